@@ -28,7 +28,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Any, Literal, Protocol
 
 import numpy as np
 import torch
@@ -41,7 +41,14 @@ from ilrl.models import MixtureQModel
 from ilrl.seeding import int_seed
 from ilrl.store import DemonstrationRecord, Episode
 
-__all__ = ["EpisodeOutcome", "InteractiveLearner", "LearnerSettings", "Segmenter", "Teacher"]
+__all__ = [
+    "EpisodeOutcome",
+    "InteractiveLearner",
+    "LearnerSettings",
+    "Plan",
+    "Segmenter",
+    "Teacher",
+]
 
 
 class Teacher(Protocol):
@@ -98,6 +105,22 @@ class LearnerSettings:
             success_lengthscale=config.success_lengthscale,
             failure_lengthscale=config.failure_lengthscale,
         )
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A learner's choice for one episode, before the teacher is involved.
+
+    Attributes:
+        kind: ``"act"`` (execute ``sequence``), ``"propose"`` (show ``sequence``
+            to the teacher) or ``"demonstrate"`` (ask for a demonstration).
+        sequence: The sequence to execute or propose (``None`` for ``"demonstrate"``).
+        score: The decision's score, recorded with the episode (``None``: none).
+    """
+
+    kind: Literal["act", "propose", "demonstrate"]
+    sequence: ActionSequence | None = None
+    score: float | None = None
 
 
 @dataclass(frozen=True)
@@ -274,29 +297,41 @@ class InteractiveLearner:
         self.timings["teacher"] += time.perf_counter() - t0
         return segmented, DemonstrationRecord.from_demonstration(demo, segmented)
 
+    def plan(self, state: Tensor) -> Plan:
+        """What to do in an episode at ``state``: act, propose, or ask (eq. 4, section 5).
+
+        Subclasses (the baselines of :mod:`ilrl.baselines`) override this; the
+        rest of the episode (asking the teacher, executing, recording) is shared.
+        """
+        decision = self.decide(state)
+        if decision.kind == ACT:
+            choice = self.choose_autonomously(state, decision.proposal)
+            if self._confident(state, choice):
+                return Plan(ACT, choice, decision.score)
+            # The safety net (ours): a choice whose lower confidence bound is not
+            # above zero is shown to the teacher instead of executed.
+            return Plan(PROPOSE, choice, decision.score)
+        return Plan(decision.kind, decision.proposal, decision.score)
+
     def run_episode(self) -> EpisodeOutcome:
         """Run the next episode: observe, decide, act or ask, execute, record."""
         episode = self.next_episode
         t_start = time.perf_counter()
         obs, _ = self.env.reset(seed=int_seed(self.seed, episode, "env"))
         state = self.features(obs)
-        decision = self.decide(state)
+        plan = self.plan(state)
         demonstration: DemonstrationRecord | None = None
         proposal: ActionSequence | None = None
-        path, to_propose = decision.kind, decision.proposal
+        path = plan.kind
         if path == ACT:
-            choice = self.choose_autonomously(state, decision.proposal)
-            if self._confident(state, choice):
-                executed, kind = choice, "autonomous"
-            else:
-                # The safety net (ours): a choice whose lower confidence bound is not
-                # above zero is shown to the teacher instead of executed.
-                path, to_propose = PROPOSE, choice
+            assert plan.sequence is not None
+            executed, kind = plan.sequence, "autonomous"
         if path == DEMONSTRATE:
             executed, demonstration = self._demonstration()
             kind = "demonstration"
         elif path == PROPOSE:
-            proposal = to_propose
+            proposal = plan.sequence
+            assert proposal is not None
             t0 = time.perf_counter()
             approved = bool(self.teacher.judge(self.env, proposal))
             self.timings["teacher"] += time.perf_counter() - t0
@@ -318,7 +353,7 @@ class InteractiveLearner:
             success=bool(info.get("success", False)),
             collision=bool(info.get("collision", False)),
             work=float(info.get("work", 0.0)),
-            decision_score=decision.score,
+            decision_score=plan.score,
             time_s=time.perf_counter() - t_start,
             extras={"collapsed": bool(info.get("collapsed", False))},
         )
