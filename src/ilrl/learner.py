@@ -34,7 +34,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from ilrl.acquisition import ExpectedDeviation, optimize_neighborhood
+from ilrl.acquisition import ExpectedDeviation, neighborhood_inputs
 from ilrl.actions import ActionSequence, ActionSpace
 from ilrl.decision import ACT, DEMONSTRATE, PROPOSE, Decision, decide
 from ilrl.models import MixtureQModel
@@ -79,9 +79,12 @@ class LearnerSettings:
             state features (``None``: the observation as it is).
         decision_weights: Per-feature weights of the observation's distance
             in eq. (4) (``None``: the model's state features, unweighted).
-        act_confidence: If set to ``kappa``, an autonomous choice is executed
-            only if ``mu - kappa * sigma > 0`` at the current state; otherwise
-            it is proposed to the teacher (ours; ``None``: the paper's rule).
+        act_confidence: If set to ``kappa``, autonomous search considers only
+            the candidates with ``mu - kappa * sigma > 0`` at the current state
+            (a safe set); when none qualifies, the learner proposes its best
+            known sequence to the teacher instead (ours; ``None``: the paper's
+            rule, every candidate).
+        weighting: The mixture's weighting rule (see :class:`MixtureQModel`).
         model_kwargs: Further keyword arguments of :class:`MixtureQModel`.
     """
 
@@ -93,17 +96,26 @@ class LearnerSettings:
     state_scale: tuple[float, ...] | None = None
     decision_weights: tuple[float, ...] | None = None
     act_confidence: float | None = None
+    weighting: str = "reduction"
     model_kwargs: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
     def from_config(cls, config: Any) -> LearnerSettings:
-        """From an :class:`ilrl.experiments.config.LearnerConfig`."""
+        """From an :class:`ilrl.experiments.config.LearnerConfig`.
+
+        Its ``position_scale`` applies to the first four observation features,
+        the stacked-boxes task's start and target positions.
+        """
+        p = config.position_scale
         return cls(
             theta=config.theta,
             alpha=config.alpha,
             q_max=config.q_max,
             success_lengthscale=config.success_lengthscale,
             failure_lengthscale=config.failure_lengthscale,
+            state_scale=(p, p, p, p, 1.0, 1.0),
+            act_confidence=config.act_confidence if config.safe_exploration else None,
+            weighting=config.weighting,
         )
 
 
@@ -184,6 +196,7 @@ class InteractiveLearner:
             max_length=self.space.max_length,
             success_lengthscale=s.success_lengthscale,
             failure_lengthscale=s.failure_lengthscale,
+            weighting=s.weighting,
             **s.model_kwargs,
         )
 
@@ -265,23 +278,42 @@ class InteractiveLearner:
         self.timings["model"] += time.perf_counter() - t0
         return decision
 
-    def choose_autonomously(self, state: Tensor, start: ActionSequence) -> ActionSequence:
-        """Maximise expected deviation over the neighbourhood of ``start`` (SPEC section 5)."""
-        t0 = time.perf_counter()
-        with torch.no_grad():
-            best_f = float(self.model.posterior(self._input(state, start).unsqueeze(0)).mean)
-        acq = ExpectedDeviation(self.model, best_f=best_f, q_max=self.settings.q_max)
-        choice, _ = optimize_neighborhood(acq, self.space, state, start)
-        self.timings["model"] += time.perf_counter() - t0
-        return choice
+    def choose_autonomously(self, state: Tensor, start: ActionSequence) -> ActionSequence | None:
+        """Maximise expected deviation over the neighbourhood of ``start`` (SPEC section 5).
 
-    def _confident(self, state: Tensor, seq: ActionSequence) -> bool:
-        kappa = self.settings.act_confidence
-        if kappa is None:
-            return True
+        With ``act_confidence = kappa`` set, only the candidates whose lower
+        confidence bound ``mu - kappa * sigma`` at ``state`` is above zero take
+        part (a safe set, ours); ``None`` is returned when there is none.
+        """
+        t0 = time.perf_counter()
+        X = neighborhood_inputs(self.space, state, start)
         with torch.no_grad():
-            post = self.model.posterior(self._input(state, seq).unsqueeze(0))
-        return float(post.mean) - kappa * float(post.variance.sqrt()) > 0.0
+            best_f = float(self.model.posterior(X[:1]).mean)
+            acq = ExpectedDeviation(self.model, best_f=best_f, q_max=self.settings.q_max)
+            values = torch.cat([acq(chunk) for chunk in X.split(4096)])
+            kappa = self.settings.act_confidence
+            if kappa is not None:
+                post = self.model.posterior(X)
+                lower = post.mean.reshape(-1) - kappa * post.variance.clamp_min(0).sqrt().reshape(
+                    -1
+                )
+                values = values.masked_fill(lower <= 0.0, float("-inf"))
+        self.timings["model"] += time.perf_counter() - t0
+        if not torch.isfinite(values).any():
+            return None
+        best = int(values.argmax())
+        return self.space.decode(X[best, 0, state.shape[0] :])[0]
+
+    def best_known_sequence(self, state: Tensor) -> ActionSequence:
+        """Of the distinct positive sequences, the one predicted best at ``state``."""
+        positives = self.positives
+        d = state.shape[0]
+        distinct = list(dict.fromkeys(self.space.decode(positives[:, d:])))
+        A = self.space.encode(distinct, dtype=state.dtype)
+        X = torch.cat([state.expand(A.shape[0], -1), A], dim=-1).unsqueeze(-2)
+        with torch.no_grad():
+            mu = self.model.posterior(X).mean.reshape(-1)
+        return distinct[int(mu.argmax())]
 
     # --------------------------------------------------------------- episode
     def _execute(self, seq: ActionSequence) -> tuple[float, dict[str, Any]]:
@@ -306,11 +338,14 @@ class InteractiveLearner:
         decision = self.decide(state)
         if decision.kind == ACT:
             choice = self.choose_autonomously(state, decision.proposal)
-            if self._confident(state, choice):
+            if choice is not None:
                 return Plan(ACT, choice, decision.score)
-            # The safety net (ours): a choice whose lower confidence bound is not
-            # above zero is shown to the teacher instead of executed.
-            return Plan(PROPOSE, choice, decision.score)
+            # The safety net (ours): no candidate is confidently good, so the
+            # learner proposes its best known sequence instead of acting.
+            t0 = time.perf_counter()
+            proposal = self.best_known_sequence(state)
+            self.timings["model"] += time.perf_counter() - t0
+            return Plan(PROPOSE, proposal, decision.score)
         return Plan(decision.kind, decision.proposal, decision.score)
 
     def run_episode(self) -> EpisodeOutcome:

@@ -49,8 +49,10 @@ class TestDefaults:
             assert env.obstacle_center == (0.5, 0.5) and env.obstacle_size == (0.2, 0.2)
             assert env.obstacle_height == 0.1
             assert (env.store_a, env.store_b) == ((0.1, 0.9), (0.9, 0.9))
-            assert (learner.theta, learner.alpha, learner.q_max) == (0.25, 1.0, 1.0)
-            assert (learner.success_lengthscale, learner.failure_lengthscale) == (0.25, 0.055)
+            assert (learner.theta, learner.alpha, learner.q_max) == (0.25, 0.25, 1.0)
+            assert (learner.success_lengthscale, learner.failure_lengthscale) == (0.25, 0.25)
+            assert (learner.position_scale, learner.act_confidence) == (0.25, 2.0)
+            assert learner.safe_exploration and learner.weighting == "precision"
         assert set(EXPERIMENTS) == {"single-box", "stack"}
 
     def test_unknown_experiment(self):
@@ -122,6 +124,12 @@ class TestErrors:
             ("[learner]\nq_max = nan", "q_max: expected a finite number, got nan"),
             ("[learner]\nfailure_lengthscale = -1", "failure_lengthscale: must be > 0"),
             ("[learner]\nmax_length = 0", "max_length: must be an integer in 1..32"),
+            ("[learner]\nsafe_exploration = 1", "safe_exploration: expected true or false, got 1"),
+            (
+                '[learner]\nweighting = "mean"',
+                "weighting: expected one of 'precision', 'reduction'",
+            ),
+            ("[learner]\nposition_scale = 0", "position_scale: must be > 0, got 0"),
             ("[env]\nobstacle_height = 0.0", "obstacle_height: must be > 0, got 0"),
             ("[env]\nobstacle_center = 0.5", "obstacle_center: expected (x, y), two numbers like"),
             ("[env]\nobstacle_center = [0.5]", "expected (x, y), two numbers, got 1: [0.5]"),
@@ -176,7 +184,11 @@ class TestDictRoundTrip:
         cfg = default_config("single-box")
         text = cfg.to_toml()
         assert text.startswith("# ilrl run single-box (default 60 episodes)\n\n[env]\n")
-        assert "obstacle_center = [0.5, 0.5]\n" in text and "failure_lengthscale = 0.055" in text
+        assert (
+            "obstacle_center = [0.5, 0.5]\n" in text
+            and "failure_lengthscale = 0.25" in text
+            and "safe_exploration = true" in text
+        )
         assert load_config(write(text), "single-box") == cfg
 
     def test_json_roundtrip(self):

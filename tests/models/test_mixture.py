@@ -35,10 +35,11 @@ def experiences(dtype=torch.float64):
     return X, Y
 
 
+@pytest.mark.parametrize("weighting", ["reduction", "precision"])
 @pytest.mark.parametrize("dtype", DTYPES)
-def test_mixture_limits(dtype):
+def test_mixture_limits(dtype, weighting):
     X, Y = experiences(dtype)
-    model = model_of(X, Y, prior_mean=0.0, prior_variance=1.0)
+    model = model_of(X, Y, prior_mean=0.0, prior_variance=1.0, weighting=weighting)
     post = model.posterior(inputs([[0.2, 0.2], [0.8, 0.8], [5.0, 5.0]], [SEQ_A] * 3, dtype))
     mean, var = post.mean.squeeze(-1).detach(), post.variance.squeeze(-1).detach()
     assert mean.dtype == dtype
@@ -50,6 +51,49 @@ def test_mixture_limits(dtype):
     w = post.weights
     assert w[0, 0] > 0.95 and w[1, 1] > 0.95
     assert torch.allclose(w.sum(-1), torch.ones(3, dtype=dtype))
+
+
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_weights_follow_their_closed_forms(dtype):
+    X, Y = experiences(dtype)
+    Q = inputs([[0.3, 0.3], [0.5, 0.5], [0.7, 0.7]], [SEQ_A] * 3, dtype)
+    for weighting in ("reduction", "precision"):
+        model = model_of(X, Y, weighting=weighting, success_weight=0.7, failure_weight=0.3)
+        _, variances, w = model.components(Q)
+        prior = torch.stack(
+            [gp.predict(Q)[2] for gp in (model.success_gp, model.failure_gp)], -1
+        ).double()
+        r = variances.double() / prior
+        gain = 1 - r if weighting == "reduction" else 1 / r - 1
+        expected = torch.tensor([0.7, 0.3], dtype=torch.float64) * (gain + 1e-6)
+        expected = expected / expected.sum(-1, keepdim=True)
+        tol = 1e-9 if dtype == torch.float64 else 1e-4
+        assert torch.allclose(w.double(), expected, atol=tol, rtol=tol)
+
+
+def test_precision_weighting_trusts_the_closer_evidence():
+    """Successes right at the query and failures of the same sequence farther off.
+
+    The fraction-of-variance rule gives the remote failures a weight that
+    keeps the mixture's sigma large at a well-known good sequence; weighting by
+    the precision each component adds lets the close successes decide.
+    """
+    s_ok = torch.tensor([[0.5, 0.5], [0.52, 0.5], [0.5, 0.52]])
+    s_bad = torch.tensor([[0.62, 0.5], [0.5, 0.62], [0.62, 0.62]])
+    X = torch.cat([inputs(s_ok, [SEQ_A] * 3), inputs(s_bad, [SEQ_A] * 3)])
+    Y = torch.cat([torch.full((3, 1), 0.8), torch.full((3, 1), -1.0)]).double()
+    q = inputs([[0.51, 0.51]], [SEQ_A]).unsqueeze(0)
+    sd = {}
+    for weighting in ("reduction", "precision"):
+        model = model_of(X, Y, weighting=weighting, failure_lengthscale=0.1)
+        post = model.posterior(q)
+        sd[weighting] = float(post.variance.sqrt())
+        w_f = float(post.weights[..., 1])
+        if weighting == "precision":
+            assert w_f < 0.01 and float(post.mean) > 0.75
+        else:
+            assert w_f > 0.05
+    assert sd["precision"] < 0.5 * sd["reduction"]
 
 
 def test_unknown_sequence_is_uncertain():
@@ -171,6 +215,8 @@ def test_bad_input():
         model_of(X, torch.full_like(Y, float("nan")))
     with pytest.raises(ValueError, match="positive"):
         model_of(X, Y, noise=0.0)
+    with pytest.raises(ValueError, match="weighting must be one of 'reduction', 'precision'"):
+        model_of(X, Y, weighting="softmax")
     model = model_of(X, Y)
     with pytest.raises(ValueError, match=r"q x 10"):
         model.posterior(X[:, :5])

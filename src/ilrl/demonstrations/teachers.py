@@ -283,6 +283,11 @@ class ScriptedTeacher:
         max_attempts: See ``library``.
         push_margin: Gap (m) a pushed box keeps from the obstacle; ``None``
             reads ``env.keep_out`` or ``env.config.keep_out`` (else 1 cm).
+        max_extra_steps: :meth:`judge` rejects a sequence with more than this
+            many steps beyond the teacher's own plan, as a person rejects
+            pointless motions (grasping at an empty place, a detour through
+            storage) even when the task ends solved; ``None`` approves any
+            sequence that succeeds.
     """
 
     def __init__(
@@ -296,7 +301,16 @@ class ScriptedTeacher:
         verify: bool = False,
         max_attempts: int = 3,
         push_margin: float | None = None,
+        max_extra_steps: int | None = 0,
     ) -> None:
+        if max_extra_steps is not None and (
+            isinstance(max_extra_steps, bool)
+            or not isinstance(max_extra_steps, int)
+            or max_extra_steps < 0
+        ):
+            raise ValueError(
+                f"max_extra_steps must be a non-negative int or None, got {max_extra_steps!r}"
+            )
         if verify and library is None:
             raise ValueError("verify=True needs a library to check the demonstrations with")
         self.library = library
@@ -308,6 +322,7 @@ class ScriptedTeacher:
         self.verify = verify
         self.max_attempts = max_attempts
         self.push_margin = push_margin
+        self.max_extra_steps = max_extra_steps
         self.n_demonstrations = 0
 
     def plan(self, env: Any) -> ActionSequence:
@@ -362,11 +377,17 @@ class ScriptedTeacher:
         return Demonstration(trajectory, plan, metadata)
 
     def judge(self, env: Any, sequence: ActionSequence) -> bool:
-        """Approve iff ``sequence`` is valid and succeeds in simulation without collision."""
+        """Approve iff ``sequence`` is valid, succeeds in simulation without collision,
+        and is no more than ``max_extra_steps`` longer than the teacher's own plan."""
         u = _unwrapped(env)
         try:
             _space(u).validate(sequence)
         except (TypeError, ValueError):
+            return False
+        if (
+            self.max_extra_steps is not None
+            and len(sequence) > len(self.plan(env)) + self.max_extra_steps
+        ):
             return False
         return self._succeeds(u, sequence)
 

@@ -18,11 +18,15 @@ TOML file of at most two tables; every key is optional::
 
     [learner]
     theta = 0.25                   # SPEC eq. (4): ask the teacher above this score
-    alpha = 1.0
+    alpha = 0.25                   # weight of the value gap in eq. (4)
     q_max = 1.0
     success_lengthscale = 0.25     # RBF width of the success GP (state part)
-    failure_lengthscale = 0.055    # ... and of the failure GP
+    failure_lengthscale = 0.25     # ... and of the failure GP (the paper: 0.055)
     max_length = 12                # longest action sequence
+    position_scale = 0.25          # positions' factor in the kernels and eq. (4)
+    safe_exploration = true        # act only on candidates with mu - kappa sigma > 0
+    act_confidence = 2.0           # ... kappa
+    weighting = "precision"        # the mixture's per-query weights
 
 :func:`load_config` validates strictly and names the file, table and key of
 every problem: unknown tables and keys (with the closest valid name), wrong
@@ -44,6 +48,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import json
 import math
 import os
 from collections.abc import Callable, Mapping
@@ -181,6 +186,23 @@ def _point(
     return check
 
 
+def _boolean(value: object) -> bool:
+    if not isinstance(value, bool):
+        raise _Invalid(f"expected true or false, got {_describe(value)}")
+    return value
+
+
+def _choice(*options: str) -> Callable[[object], str]:
+    def check(value: object) -> str:
+        if value not in options:
+            raise _Invalid(
+                f"expected one of {', '.join(map(repr, options))}, got {_describe(value)}"
+            )
+        return str(value)
+
+    return check
+
+
 def _name(value: object) -> str:
     if not isinstance(value, str) or not value or value != value.strip():
         raise _Invalid(f"expected a non-empty name, got {_describe(value)}")
@@ -269,29 +291,51 @@ class EnvConfig:
 
 @dataclass(frozen=True)
 class LearnerConfig:
-    """Learner settings (SPEC sections 3 and 4).
+    """Learner settings (SPEC sections 3 to 5); the defaults are ilrl's tuned ones.
 
     Args:
         theta: Threshold of the decision score (eq. 4): above it the learner
             asks its teacher. The paper's 0.25.
-        alpha: Weight of the value term in the decision score (eq. 4);
-            provisional until tuned with the state scaling.
+        alpha: Weight of the value term in the decision score (eq. 4). The
+            paper does not give it; 0.25 (ours, tuned with ``position_scale``
+            on seeds of our own, see the results page), so that the split of a
+            stack of three, whose best reward is near 0.5, is not always asked.
         q_max: The best possible reward ``Q_max`` (eqs. 4 and 5).
         success_lengthscale: RBF width over the state for the success GP.
-        failure_lengthscale: RBF width over the state for the failure GP (small,
-            so that failures act locally).
+        failure_lengthscale: RBF width over the state for the failure GP. The
+            paper's 0.055 makes a failure speak only for its close
+            neighbourhood; with the precision weighting the closer evidence
+            decides anyway, and a width equal to the successes' (0.25, ours)
+            lets one collision of a push warn the learner across the states
+            where the same path is blocked (see the results page).
         max_length: The longest action sequence the learner considers.
+        position_scale: Factor from the four position features (``[0, 1]``
+            workspace coordinates) to the model's state features, in the
+            kernels and in eq. (4); the box count and highlighted box keep
+            factor 1, so tasks that need different sequences stay apart.
+        safe_exploration: Search autonomously only among the candidates whose
+            lower confidence bound ``mu - act_confidence * sigma`` is above
+            zero, and propose to the teacher when there is none (ours);
+            ``false`` is the paper's search over every candidate.
+        act_confidence: ``kappa`` of ``safe_exploration``.
+        weighting: The mixture's per-query weighting rule,
+            ``"precision"`` (ours, the default) or ``"reduction"``
+            (see :class:`~ilrl.models.MixtureQModel`).
 
     Raises:
         ConfigError: Listing every invalid field.
     """
 
     theta: float = _spec(0.25, _real(0.0, low_open=True))
-    alpha: float = _spec(1.0, _real(0.0))
+    alpha: float = _spec(0.25, _real(0.0))
     q_max: float = _spec(1.0, _real(0.0, low_open=True))
     success_lengthscale: float = _spec(0.25, _real(0.0, low_open=True))
-    failure_lengthscale: float = _spec(0.055, _real(0.0, low_open=True))
+    failure_lengthscale: float = _spec(0.25, _real(0.0, low_open=True))
     max_length: int = _spec(12, _integer(1, 32))
+    position_scale: float = _spec(0.25, _real(0.0, low_open=True))
+    safe_exploration: bool = _spec(True, _boolean)
+    act_confidence: float = _spec(2.0, _real(0.0))
+    weighting: str = _spec("precision", _choice("precision", "reduction"))
 
     def __post_init__(self) -> None:
         problems = _validate(self, "[learner] ")
@@ -351,6 +395,10 @@ class ExperimentConfig:
         def value(v: Any) -> str:
             if isinstance(v, (list, tuple)):
                 return "[" + ", ".join(value(x) for x in v) + "]"
+            if isinstance(v, bool):
+                return "true" if v else "false"
+            if isinstance(v, str):
+                return json.dumps(v)  # a basic TOML string
             return repr(v)  # exact for float and int, and valid TOML for both
 
         data = self.to_dict()

@@ -37,7 +37,10 @@ from ilrl.kernels import StateActionKernel
 from ilrl.models.cache import SequenceKernelCache
 from ilrl.models.gp import ExactGPComponent
 
-__all__ = ["MixturePosterior", "MixtureQModel"]
+__all__ = ["WEIGHTINGS", "MixturePosterior", "MixtureQModel"]
+
+#: The per-query weighting rules of :class:`MixtureQModel`.
+WEIGHTINGS = ("reduction", "precision")
 
 
 class MixturePosterior(Posterior):
@@ -193,6 +196,7 @@ class MixtureQModel(Model):
         success_weight: float = 0.5,
         failure_weight: float = 0.5,
         success_threshold: float = 0.0,
+        weighting: str = "reduction",
         fit: bool = False,
     ) -> None:
         super().__init__()
@@ -210,6 +214,11 @@ class MixtureQModel(Model):
         ):
             if not value > 0:
                 raise ValueError(f"{name} must be positive, got {value}")
+        if weighting not in WEIGHTINGS:
+            raise ValueError(
+                f"weighting must be one of {', '.join(map(repr, WEIGHTINGS))}, got {weighting!r}"
+            )
+        self.weighting = weighting
         self.state_dim = state_dim
         self.max_length = max_length
         self.input_dim = state_dim + 2 * max_length
@@ -384,7 +393,11 @@ class MixtureQModel(Model):
             mu, var, prior_var = gp.predict(X)
             means.append(mu)
             variances.append(var)
-            reductions.append((1.0 - var / prior_var.clamp_min(1e-30)).clamp(0.0, 1.0))
+            ratio = (var / prior_var.clamp_min(1e-30)).clamp(0.0, 1.0)
+            if self.weighting == "precision":
+                reductions.append(1.0 / ratio.clamp_min(1e-12) - 1.0)
+            else:
+                reductions.append(1.0 - ratio)
         w = self.prior_weights * (torch.stack(reductions, -1) + self._eps)
         w = w / w.sum(-1, keepdim=True)
         return torch.stack(means, -1), torch.stack(variances, -1), w
