@@ -15,8 +15,29 @@ r"""The ``ilrl`` command line.
     DIR`` (default ``runs/EXPERIMENT-seedS``), ``--config FILE.toml``
     (:mod:`ilrl.experiments.config`), ``--resume`` (continue the run in
     ``DIR``; without ``--config`` it keeps the stored settings), ``--force``
-    (replace a run in ``DIR``), ``--teacher scripted|terminal``, ``--quiet``
-    (no progress bar and no report), ``--no-figures``.
+    (replace a run in ``DIR``), ``--teacher scripted|terminal``, ``--learner
+    ilrl|always-demo|pure-rl|confidence`` (default ``ilrl``; the others are
+    the baselines of :mod:`ilrl.baselines`), ``--quiet`` (no progress bar and
+    no report), ``--no-figures``.
+
+``ilrl sweep EXPERIMENT --seeds 0-19 --out DIR``
+    Run every learner on every seed in parallel, each run into
+    ``DIR/<learner>/seed-<S>/``, and write the median and 10th-90th
+    percentile range of each metric across seeds (``sweep.md``,
+    ``sweep.csv``), one row per run (``runs.csv``) and ``sweep.png``
+    (:mod:`ilrl.experiments.sweep`)::
+
+        ilrl sweep stack --seeds 0-19 --workers 2 --out sweeps/stack
+        ilrl sweep stack --seeds 0,3,5-7 --learners ilrl,pure-rl --out sweeps/stack
+        ilrl sweep stack --seeds 0-99 --backend ray --ray-address auto --out /shared/stack
+
+    Rerunning the same command skips the finished runs and resumes the
+    others. Options: ``--learners A,B`` (default: all four), ``--episodes N``,
+    ``--config FILE.toml``, ``--workers K`` (default: the number of CPUs),
+    ``--backend local|ray``, ``--ray-address ADDR``, ``--force`` (use a
+    ``DIR`` that holds another sweep), ``--figures`` (draw each run's
+    figures), ``--quiet``. Exit status 1 if a run failed or crashed (the
+    report names them; rerun to retry).
 
 ``ilrl policy-map DIR``
     Draw Fig. 3 of a run: for a fixed start and a grid of targets, the
@@ -30,8 +51,8 @@ r"""The ``ilrl`` command line.
 
 Exit status: 0 on success; 2 for a bad argument, a bad configuration file, a
 refused overwrite or a store that cannot be resumed (the message names the
-problem); 130 when interrupted with Ctrl-C (the committed episodes are kept,
-and ``--resume`` continues).
+problem); 1 when runs of a sweep failed; 130 when interrupted with Ctrl-C (the
+committed episodes are kept, and ``--resume``, or the same sweep, continues).
 """
 
 from __future__ import annotations
@@ -46,6 +67,8 @@ from typing import Any
 __all__ = ["build_parser", "main"]
 
 _EXPERIMENTS = ("single-box", "stack")
+#: The names of :data:`ilrl.baselines.LEARNERS`, without importing torch to build the parser.
+_LEARNERS = ("ilrl", "always-demo", "pure-rl", "confidence")
 
 
 def _demo(args: argparse.Namespace) -> int:
@@ -117,8 +140,9 @@ def _report(result: Any, quiet: bool) -> None:
     s = result.summary
     rate = s["success_rate_after_50"]
     mean = s["mean_reward_last_50"]
+    learner = "" if s.get("learner", "ilrl") == "ilrl" else f", learner {s['learner']}"
     lines = [
-        f"{s['experiment']}, seed {s['seed']}: {s['episodes']} episodes in {result.out}"
+        f"{s['experiment']}, seed {s['seed']}{learner}: {s['episodes']} episodes in {result.out}"
         + _resumed(result),
         f"  teacher requests {s['teacher_requests']} (first 50: "
         f"{s['teacher_requests_first_50']}), demonstrations {s['demonstrations']}, "
@@ -161,6 +185,7 @@ def _run(args: argparse.Namespace) -> int:
             resume=args.resume,
             force=args.force,
             teacher=args.teacher,
+            learner=args.learner,
             progress=not args.quiet,
             figures=not args.no_figures,
         )
@@ -172,11 +197,82 @@ def _run(args: argparse.Namespace) -> int:
             print(
                 f"stopped ({result.interrupted}) after episode {result.summary['episodes']}; "
                 f"continue with: ilrl run {args.experiment} --seed {args.seed} --out {out} "
-                f"--resume" + ("" if args.teacher == "scripted" else f" --teacher {args.teacher}"),
+                f"--resume"
+                + ("" if args.teacher == "scripted" else f" --teacher {args.teacher}")
+                + ("" if args.learner == "ilrl" else f" --learner {args.learner}"),
                 file=sys.stderr,
             )
         return 130 if result.interrupted == "interrupted" else 0
     return 0
+
+
+def _seeds(text: str) -> list[int]:
+    from ilrl.experiments.sweep import parse_seeds
+
+    try:
+        return parse_seeds(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _learners(text: str) -> list[str]:
+    from ilrl.experiments.sweep import parse_learners
+
+    try:
+        return parse_learners(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    prog = "ilrl sweep"
+    from ilrl.experiments.config import ConfigError, load_config
+    from ilrl.experiments.sweep import SweepError, run_sweep
+
+    if args.config is not None:
+        try:
+            config: Any = load_config(args.config, args.experiment)
+        except (ConfigError, FileNotFoundError, ModuleNotFoundError) as exc:
+            return _fail(prog, f"bad --config: {exc}")
+    else:
+        config = args.experiment
+    try:
+        result = run_sweep(
+            config,
+            args.out,
+            seeds=args.seeds,
+            learners=args.learners,
+            episodes=args.episodes,
+            workers=args.workers,
+            backend=args.backend,
+            ray_address=args.ray_address,
+            force=args.force,
+            figures=args.figures,
+            progress=not args.quiet,
+        )
+    except (SweepError, ImportError) as exc:
+        return _fail(prog, str(exc))
+    failed = result.failed
+    if not args.quiet:
+        print((result.out / "sweep.md").read_text(), end="")
+        n = len(result.runs)
+        print(
+            f"sweep of {n} runs: {n - len(result.skipped) - len(failed)} run, "
+            f"{len(result.skipped)} already complete, {len(failed)} not complete; "
+            f"wall time {_seconds(result.wall_time_s)}"
+        )
+        print("wrote " + ", ".join(p.name for p in result.files) + f" in {result.out}")
+        if result.figure_skipped:
+            print(f"figure skipped: {result.figure_skipped}")
+    if failed:
+        for run in failed:
+            print(
+                f"{prog}: {run.learner} seed {run.seed}: {run.status}: {run.error}", file=sys.stderr
+            )
+        print(f"{prog}: rerun the same command to retry (resume) these runs", file=sys.stderr)
+    if result.interrupted:
+        return 130
+    return 1 if failed else 0
 
 
 def _policy_map(args: argparse.Namespace) -> int:
@@ -270,9 +366,68 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--force", action="store_true", help="replace a run already in DIR")
     run.add_argument("--teacher", choices=("scripted", "terminal"), default="scripted")
+    run.add_argument(
+        "--learner",
+        choices=_LEARNERS,
+        default="ilrl",
+        help="ilrl (default) or a baseline (ilrl.baselines)",
+    )
     run.add_argument("--quiet", action="store_true", help="no progress bar, no report")
     run.add_argument("--no-figures", action="store_true", help="do not draw the figures")
     run.set_defaults(func=_run)
+
+    sw = sub.add_parser(
+        "sweep",
+        help="run ilrl and the baselines on many seeds, and tabulate the results",
+        description="Run every learner on every seed in parallel, each run into "
+        "DIR/<learner>/seed-<S>/, and write the median and 10th-90th percentile range of each "
+        "metric across seeds (sweep.md, sweep.csv), runs.csv and sweep.png. Rerunning the same "
+        "command skips the finished runs and resumes the others.",
+    )
+    sw.add_argument("experiment", choices=_EXPERIMENTS, help="the experiment (SPEC section 7)")
+    sw.add_argument(
+        "--seeds", type=_seeds, required=True, metavar="SEEDS", help="e.g. 0-19 or 0,3,5-7"
+    )
+    sw.add_argument("--out", type=Path, required=True, metavar="DIR", help="the sweep's directory")
+    sw.add_argument(
+        "--learners",
+        type=_learners,
+        default=None,
+        metavar="A,B",
+        help=f"comma-separated, of {','.join(_LEARNERS)} (default: all)",
+    )
+    sw.add_argument(
+        "--episodes",
+        type=_positive,
+        default=None,
+        metavar="N",
+        help="episodes per run (default: the experiment's)",
+    )
+    sw.add_argument(
+        "--config",
+        type=Path,
+        default=None,
+        metavar="FILE.toml",
+        help="[env] and [learner] settings",
+    )
+    sw.add_argument(
+        "--workers",
+        type=_positive,
+        default=None,
+        metavar="K",
+        help="runs at once (default: the number of CPUs; with ray: as many as the cluster takes)",
+    )
+    sw.add_argument("--backend", choices=("local", "ray"), default="local")
+    sw.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDR",
+        help="the Ray cluster (default: a local Ray instance); needs --backend ray",
+    )
+    sw.add_argument("--force", action="store_true", help="use a DIR that holds another sweep")
+    sw.add_argument("--figures", action="store_true", help="draw each run's figures (slower)")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar, no table")
+    sw.set_defaults(func=_sweep)
 
     pm = sub.add_parser(
         "policy-map",

@@ -13,7 +13,7 @@ terminal teacher quitting), it writes into ``DIR``:
 - ``episodes.csv``: one row per episode (:meth:`ExperienceStore.export_csv`);
 - ``summary.json``: :func:`~ilrl.experiments.summary.summarize` of the stored
   episodes, plus the run's identity (``experiment``, ``seed``, ``teacher``,
-  ``config``), ``requested_episodes``, ``complete``, ``resumed_at_episode``
+  ``learner``, ``config``), ``requested_episodes``, ``complete``, ``resumed_at_episode``
   (``null`` for a fresh run), and this session's ``wall_time_s`` with
   ``time_breakdown_s``: ``simulation``, ``model``, ``teacher`` (the
   learner's own accounting), ``store`` (commits), ``setup``, ``replay``,
@@ -22,14 +22,20 @@ terminal teacher quitting), it writes into ``DIR``:
 
 Resuming
     With ``resume=True`` the store in ``DIR`` is reopened, its run is checked
-    against the requested one (experiment, seed, teacher and every setting
-    must agree; only the number of episodes may grow), the stored episodes are
+    against the requested one (experiment, seed, teacher, learner and every
+    setting must agree; only the number of episodes may grow), the stored episodes are
     replayed into a fresh learner, and the run continues at the store's next
     episode. Every episode's randomness derives from ``(seed, episode)``, and
     the replay rebuilds the learner's model exactly, so a killed and resumed
     run gives the same episodes as an uninterrupted one. Passing the
     experiment's *name* instead of a configuration resumes with the stored
     settings.
+
+Learners
+    ``learner`` names the learner (:data:`ilrl.baselines.LEARNERS`): ``ilrl``
+    (the default) or one of the baselines of :mod:`ilrl.baselines`. It is
+    stored with the run's configuration (key ``learner``); a store written
+    before learners were named holds an ``ilrl`` run.
 
 Example:
     >>> from ilrl.experiments import default_config, run_experiment
@@ -66,6 +72,7 @@ __all__ = [
     "make_teacher",
     "run_experiment",
     "stored_config",
+    "stored_learner",
     "write_outputs",
 ]
 
@@ -165,12 +172,31 @@ def make_learner(
     config: ExperimentConfig,
     seed: int,
     on_episode: Callable[[Any], None] | None = None,
+    learner: str = "ilrl",
 ) -> Any:
-    """The :class:`~ilrl.learner.InteractiveLearner` of a configuration's ``[learner]`` settings."""
-    from ilrl.learner import InteractiveLearner, LearnerSettings
+    """The learner of a configuration's ``[learner]`` settings.
 
-    settings = LearnerSettings.from_config(config.learner)
-    return InteractiveLearner(env, teacher, library, settings, seed=seed, on_episode=on_episode)
+    Args:
+        env: The env.
+        teacher: The teacher.
+        library: The primitive library (the segmenter).
+        config: The experiment's configuration.
+        seed: The run's seed.
+        on_episode: Called with each episode's outcome.
+        learner: A name of :data:`ilrl.baselines.LEARNERS`: ``ilrl`` builds an
+            :class:`~ilrl.learner.InteractiveLearner`, the others a baseline.
+
+    Raises:
+        RunError: For an unknown learner.
+    """
+    from ilrl.baselines import learner_class
+
+    try:
+        cls, settings_cls = learner_class(learner)
+    except ValueError as exc:
+        raise RunError(str(exc)) from None
+    settings = settings_cls.from_config(config.learner)
+    return cls(env, teacher, library, settings, seed=seed, on_episode=on_episode)
 
 
 def stored_config(store: ExperienceStore) -> tuple[ExperimentConfig, str]:
@@ -181,14 +207,20 @@ def stored_config(store: ExperienceStore) -> tuple[ExperimentConfig, str]:
     """
     data = dict(store.meta.config)
     teacher = data.pop("teacher", "scripted")
+    data.pop("learner", None)
     try:
         return ExperimentConfig.from_dict(data, source=f"{store.path} (stored config)"), teacher
     except ConfigError as exc:
         raise RunError(str(exc)) from None
 
 
-def _run_config(config: ExperimentConfig, teacher: str) -> dict[str, Any]:
-    return {**config.to_dict(), "teacher": teacher}
+def stored_learner(store: ExperienceStore) -> str:
+    """The name of the learner a store's run was started with (``ilrl`` if none is stored)."""
+    return str(store.meta.config.get("learner", "ilrl"))
+
+
+def _run_config(config: ExperimentConfig, teacher: str, learner: str = "ilrl") -> dict[str, Any]:
+    return {**config.to_dict(), "teacher": teacher, "learner": learner}
 
 
 # ------------------------------------------------------------------ progress
@@ -253,7 +285,12 @@ def _check_seed(seed: Any) -> int:
 
 
 def _open_for_resume(
-    out: Path, config: ExperimentConfig | str, seed: int, teacher: str, episodes: int | None
+    out: Path,
+    config: ExperimentConfig | str,
+    seed: int,
+    teacher: str,
+    episodes: int | None,
+    learner: str = "ilrl",
 ) -> tuple[ExperienceStore, ExperimentConfig, int]:
     path = out / STORE_FILENAME
     if not path.exists():
@@ -275,9 +312,14 @@ def _open_for_resume(
                 )
             config = stored
         n = config.episodes if episodes is None else episodes
-        requested = _run_config(config, teacher)
+        requested = _run_config(config, teacher, learner)
         requested["episodes"] = store.meta.config.get("episodes", requested["episodes"])
+        unnamed = "learner" not in store.meta.config
+        if unnamed:  # a store from before learners were named holds an ilrl run
+            del requested["learner"]
         diffs = store.meta.differences(experiment=config.name, seed=seed, config=requested)
+        if unnamed and learner != stored_learner(store):
+            diffs.append(f"learner: stored {stored_learner(store)!r}, requested {learner!r}")
         if diffs:
             lines = "\n".join(f"  - {d}" for d in diffs)
             raise RunError(
@@ -296,7 +338,7 @@ def _open_for_resume(
 
 
 def _create(
-    out: Path, config: ExperimentConfig, seed: int, teacher: str, force: bool
+    out: Path, config: ExperimentConfig, seed: int, teacher: str, force: bool, learner: str = "ilrl"
 ) -> ExperienceStore:
     if out.exists() and not out.is_dir():
         raise RunError(f"--out {out} is a file, not a directory")
@@ -318,7 +360,7 @@ def _create(
             out / STORE_FILENAME,
             experiment=config.name,
             seed=seed,
-            config=_run_config(config, teacher),
+            config=_run_config(config, teacher, learner),
             force=force,
         )
     except (OSError, StoreError) as exc:
@@ -353,6 +395,7 @@ def write_outputs(
         "experiment": store.meta.experiment,
         "seed": store.meta.seed,
         "teacher": teacher,
+        "learner": stored_learner(store),
         **summarize(episodes),
         **(extra or {}),
         "config": config.to_dict(),
@@ -378,6 +421,7 @@ def run_experiment(
     resume: bool = False,
     force: bool = False,
     teacher: str = "scripted",
+    learner: str = "ilrl",
     progress: bool = False,
     figures: bool = True,
     teacher_input: IO[str] | None = None,
@@ -397,6 +441,9 @@ def run_experiment(
         resume: Continue the run stored in ``out``.
         force: Replace a run already in ``out``.
         teacher: ``"scripted"`` or ``"terminal"``.
+        learner: The learner, a name of :data:`ilrl.baselines.LEARNERS`
+            (``"ilrl"``, ``"always-demo"``, ``"pure-rl"`` or ``"confidence"``);
+            on resume it must be the stored run's.
         progress: Show a progress bar with the running counts (one line per
             episode with the terminal teacher, whose prompts share the terminal).
         figures: Draw the figures at the end.
@@ -407,7 +454,7 @@ def run_experiment(
     Raises:
         RunError: For a refused overwrite, a store that cannot be resumed (not
             a store, another run, fewer episodes than stored), a bad seed,
-            episode count or teacher.
+            episode count, teacher or learner.
     """
     t_start = time.perf_counter()
     # The heavy imports (PyBullet, the learner) count as setup.
@@ -420,6 +467,10 @@ def run_experiment(
     seed = _check_seed(seed)
     if teacher not in TEACHERS:
         raise RunError(f"unknown teacher {teacher!r}; choose one of {', '.join(TEACHERS)}")
+    from ilrl.baselines import LEARNERS
+
+    if learner not in LEARNERS:
+        raise RunError(f"unknown learner {learner!r}; choose one of {', '.join(LEARNERS)}")
     if episodes is not None and (
         isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1
     ):
@@ -428,7 +479,7 @@ def run_experiment(
         raise RunError("--resume continues the run in the directory, --force replaces it: not both")
     out = Path(out)
     if resume:
-        store, config, total = _open_for_resume(out, config, seed, teacher, episodes)
+        store, config, total = _open_for_resume(out, config, seed, teacher, episodes, learner)
     else:
         if isinstance(config, str):
             try:
@@ -436,11 +487,11 @@ def run_experiment(
             except ConfigError as exc:
                 raise RunError(str(exc)) from None
         total = config.episodes if episodes is None else episodes
-        store = _create(out, config, seed, teacher, force)
+        store = _create(out, config, seed, teacher, force, learner)
 
     timings = {"store": 0.0, "setup": 0.0, "replay": 0.0, "outputs": 0.0}
     interrupted = None
-    learner = None
+    learner_obj = None
     progress_bar = None
     with contextlib.closing(store):
         done = list(store.episodes())
@@ -460,10 +511,12 @@ def run_experiment(
                 if progress_bar is not None:
                     progress_bar.update(outcome.episode)
 
-            learner = make_learner(env, teacher_obj, library, config, seed, on_episode=commit)
+            learner_obj = make_learner(
+                env, teacher_obj, library, config, seed, on_episode=commit, learner=learner
+            )
             timings["setup"] = t_imports + time.perf_counter() - t0
             t0 = time.perf_counter()
-            learner.replay(done)
+            learner_obj.replay(done)
             timings["replay"] = time.perf_counter() - t0
             mode = "none"
             if progress:
@@ -474,7 +527,7 @@ def run_experiment(
             progress_bar = _Progress(total, done, mode, f"{config.name} seed {seed}", stream)
             try:
                 for _ in range(total - len(done)):
-                    learner.run_episode()
+                    learner_obj.run_episode()
             except TeacherQuit:
                 interrupted = "teacher quit"
             except KeyboardInterrupt:
@@ -485,7 +538,7 @@ def run_experiment(
             env.close()
 
         t0 = time.perf_counter()
-        run_times = dict(learner.timings) if learner is not None else {}
+        run_times = dict(learner_obj.timings) if learner_obj is not None else {}
         n_stored = len(store)
         extra = {
             "requested_episodes": total,

@@ -1,0 +1,947 @@
+r"""Multi-seed sweeps of ilrl and its baselines: ``ilrl sweep EXPERIMENT --seeds 0-19 --out DIR``.
+
+:func:`run_sweep` runs every (learner, seed) pair of a sweep with
+:func:`~ilrl.experiments.run.run_experiment`, each in a worker process of its
+own, into ``DIR/<learner>/seed-<S>/`` (the run's store, ``summary.json``,
+``episodes.csv``; its figures only with ``figures=True``), and then writes
+into ``DIR``:
+
+- ``sweep.json``: the sweep's identity (experiment, settings, episodes,
+  teacher) and the learners and seeds of its last invocation;
+- ``runs.csv``: one row per (learner, seed): its status, error and metrics;
+- ``sweep.csv`` and ``sweep.md``: for each learner and metric of
+  :data:`METRICS`, the median and the 10th and 90th percentiles (numpy's
+  default, linear interpolation) over the seeds whose run is complete;
+- ``sweep.png`` (with the ``plot`` extra): teacher requests and collisions
+  per learner, one point per seed;
+- ``workers.log``: what the local workers printed (warnings, and the last
+  words of a worker that died).
+
+Backends
+    ``local`` (the default) runs the pairs on a pool of ``workers`` processes
+    (started with ``spawn``, torch and the numerical libraries limited to one
+    thread each, since the parallelism is the pool's). A worker that dies (a
+    segfault, the out-of-memory killer, ``os._exit``) costs only the run it
+    was running: that run is reported as crashed, with its learner, seed and
+    exit status, a fresh worker takes its place, and the sweep goes on.
+    ``ray`` runs the same per-run function, :func:`run_one`, as Ray tasks
+    (``pip install 'ilrl[ray]'``) on the cluster at ``ray_address``, or on a
+    local Ray instance of ``workers`` CPUs if none is given; every Ray worker
+    must be able to import ilrl and reach ``DIR`` (a shared file system).
+
+Resuming and refusing
+    Rerunning the same sweep skips every run whose ``summary.json`` says it is
+    complete with the requested settings, learner, seed and episodes, resumes
+    every run that has a store but is not complete (a crashed, killed or
+    interrupted one, through ``run_experiment(resume=True)``: the episodes are
+    the same as an uninterrupted run's), and starts the others. The learners
+    and seeds may change between invocations (add seeds to a finished sweep);
+    the table covers those asked for. A ``DIR`` whose ``sweep.json`` holds a
+    different experiment, settings, episodes or teacher, or which holds files
+    but no ``sweep.json``, is refused unless ``force=True``, which replaces
+    the requested runs that do not match (and only those).
+
+Example:
+    >>> from ilrl.experiments.sweep import parse_seeds, run_sweep
+    >>> parse_seeds("0,3,5-7")
+    [0, 3, 5, 6, 7]
+    >>> result = run_sweep("single-box", "sweeps/sb", seeds=range(4), episodes=20,
+    ...                    learners=["ilrl", "pure-rl"], workers=2)  # doctest: +SKIP
+    >>> result.failed  # doctest: +SKIP
+    []
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import csv
+import dataclasses
+import io
+import json
+import math
+import multiprocessing
+import multiprocessing.connection
+import os
+import signal
+import sys
+import time
+import traceback
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, TYPE_CHECKING, Any
+
+import numpy as np
+
+from ilrl.experiments.config import ConfigError, ExperimentConfig, default_config
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.figure import Figure
+
+__all__ = [
+    "BACKENDS",
+    "METRICS",
+    "RunTask",
+    "SweepError",
+    "SweepResult",
+    "SweepRun",
+    "parse_learners",
+    "parse_seeds",
+    "plot_sweep",
+    "run_one",
+    "run_sweep",
+    "sweep_table",
+    "write_table",
+]
+
+#: The ways :func:`run_sweep` can run its runs.
+BACKENDS = ("local", "ray")
+SWEEP_FILENAME = "sweep.json"
+RUNS_CSV = "runs.csv"
+TABLE_CSV = "sweep.csv"
+TABLE_MD = "sweep.md"
+FIGURE = "sweep.png"
+WORKER_LOG = "workers.log"
+#: Environment of the worker processes: one thread per numerical library.
+THREAD_ENV = {
+    "OMP_NUM_THREADS": "1",
+    "MKL_NUM_THREADS": "1",
+    "OPENBLAS_NUM_THREADS": "1",
+    "NUMBA_NUM_THREADS": "1",
+}
+
+#: The table's metrics: the ``summary.json`` key, its label, and its format.
+METRICS: tuple[tuple[str, str, str], ...] = (
+    ("teacher_requests", "teacher requests", "count"),
+    ("demonstrations", "demonstrations", "count"),
+    ("collisions", "collisions", "count"),
+    ("last_teacher_episode", "last teacher episode", "count"),
+    ("success_rate_after_50", "success rate after episode 50", "rate"),
+    ("mean_reward_last_50", "mean reward of the last 50", "reward"),
+    ("wall_time_s", "wall time (s)", "seconds"),
+)
+
+
+class SweepError(Exception):
+    """A sweep that cannot start as asked; the message says why and what to do."""
+
+
+# ------------------------------------------------------------------ parsing
+def parse_seeds(text: str) -> list[int]:
+    """The seeds of a ``--seeds`` value: ranges and lists such as ``0-19`` or ``0,3,5-7``.
+
+    Ranges include both ends. Seeds are non-negative integers; each may
+    appear once.
+
+    Raises:
+        ValueError: For an empty value, an item that is neither a seed nor a
+            range ``A-B`` with ``A <= B``, or a seed given twice.
+    """
+    if not isinstance(text, str) or not text.strip():
+        raise ValueError("no seeds given; give a list or ranges of seeds such as 0-19 or 0,3,5-7")
+    seeds: list[int] = []
+    for item in text.split(","):
+        part = item.strip()
+        low, sep, high = part.partition("-")
+        if not (low.strip().isdigit() and (not sep or high.strip().isdigit())):
+            raise ValueError(
+                f"bad seed {part!r} in {text!r}: expected a non-negative integer or a range A-B "
+                f"such as 5-7"
+            )
+        a = int(low)
+        b = int(high) if sep else a
+        if a > b:
+            raise ValueError(
+                f"bad seed range {part!r} in {text!r}: it runs backwards; write {b}-{a}"
+            )
+        for seed in range(a, b + 1):
+            if seed in seeds:
+                raise ValueError(f"seed {seed} is given twice in {text!r}")
+            seeds.append(seed)
+    return seeds
+
+
+def parse_learners(text: str) -> list[str]:
+    """The learners of a ``--learners`` value: names of :data:`ilrl.baselines.LEARNERS`.
+
+    Raises:
+        ValueError: For an empty value, an unknown name or a name given twice.
+    """
+    from ilrl.baselines import LEARNERS
+
+    names = [name.strip() for name in text.split(",")] if isinstance(text, str) else []
+    if not names or not all(names):
+        raise ValueError(
+            f"bad --learners {text!r}: give a comma-separated list of {', '.join(LEARNERS)}"
+        )
+    for name in names:
+        if name not in LEARNERS:
+            raise ValueError(f"unknown learner {name!r}; choose from {', '.join(LEARNERS)}")
+    duplicated = sorted({n for n in names if names.count(n) > 1})
+    if duplicated:
+        raise ValueError(f"learner {duplicated[0]!r} is given twice in {text!r}")
+    return names
+
+
+# ----------------------------------------------------------------- one run
+@dataclass(frozen=True)
+class RunTask:
+    """One (learner, seed) run of a sweep: everything its worker needs, picklable.
+
+    Attributes:
+        learner: A name of :data:`ilrl.baselines.LEARNERS`.
+        seed: The run's seed.
+        out: The run's directory.
+        config: The experiment's configuration, as :meth:`ExperimentConfig.to_dict`.
+        episodes: The run's number of episodes.
+        figures: Draw the run's figures.
+        force: Replace a stored run that cannot be resumed as this one.
+    """
+
+    learner: str
+    seed: int
+    out: str
+    config: dict[str, Any]
+    episodes: int
+    figures: bool = False
+    force: bool = False
+
+
+def _error(exc: BaseException) -> str:
+    lines = traceback.format_exception_only(type(exc), exc)
+    return "".join(lines).strip()
+
+
+def _limit_threads() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    with contextlib.suppress(Exception):  # numba without a threading layer
+        import numba
+
+        numba.set_num_threads(1)
+
+
+def run_one(task: RunTask) -> dict[str, Any]:
+    """Run (or resume) one (learner, seed) of a sweep; the function each worker runs.
+
+    A run with a store in ``task.out`` is resumed; one whose store cannot be
+    resumed as asked is replaced if ``task.force``, and fails otherwise.
+
+    Returns:
+        ``learner``, ``seed``, ``status`` (``"done"``, ``"failed"`` or
+        ``"interrupted"``), ``error`` (``None`` or the message), ``summary``
+        (the run's ``summary.json``, ``None`` if it failed) and
+        ``resumed_at`` (the first episode this call ran, if it resumed).
+    """
+    from ilrl.experiments.run import RunError, run_experiment
+    from ilrl.store import STORE_FILENAME
+
+    _limit_threads()
+    out = Path(task.out)
+    base = {"learner": task.learner, "seed": task.seed}
+    try:
+        config = ExperimentConfig.from_dict(task.config, source="the sweep's config")
+        common = dict(
+            seed=task.seed, episodes=task.episodes, learner=task.learner, figures=task.figures
+        )
+        if (out / STORE_FILENAME).exists():
+            try:
+                result = run_experiment(config, out, resume=True, **common)
+            except RunError:
+                if not task.force:
+                    raise
+                result = run_experiment(config, out, force=True, **common)
+        else:
+            result = run_experiment(config, out, force=task.force, **common)
+    except Exception as exc:
+        return {**base, "status": "failed", "error": _error(exc), "summary": None}
+    status = "interrupted" if result.interrupted else "done"
+    error = f"the run stopped early ({result.interrupted})" if result.interrupted else None
+    return {
+        **base,
+        "status": status,
+        "error": error,
+        "summary": result.summary,
+        "resumed_at": result.resumed_at,
+    }
+
+
+# --------------------------------------------------------------- the sweep
+@dataclass
+class SweepRun:
+    """The outcome of one (learner, seed) of a sweep.
+
+    Attributes:
+        learner: The learner's name.
+        seed: The seed.
+        out: The run's directory.
+        status: ``"done"`` (run, or resumed, in this sweep), ``"skipped"``
+            (found complete), ``"failed"`` (the run raised), ``"crashed"``
+            (its worker died) or ``"interrupted"``.
+        error: What went wrong (``None`` if nothing did).
+        summary: The run's ``summary.json`` (``None`` if there is none).
+    """
+
+    learner: str
+    seed: int
+    out: Path
+    status: str
+    error: str | None = None
+    summary: dict[str, Any] | None = None
+
+    @property
+    def ok(self) -> bool:
+        """Whether the run is complete (run now or before)."""
+        return self.status in ("done", "skipped")
+
+
+@dataclass
+class SweepResult:
+    """What :func:`run_sweep` did.
+
+    Attributes:
+        out: The sweep's directory.
+        runs: One entry per (learner, seed), learners in the order asked.
+        table: The rows of :func:`sweep_table`.
+        files: The files written into ``out``.
+        wall_time_s: The sweep's wall time.
+        interrupted: Whether the sweep was interrupted (Ctrl-C).
+        figure_skipped: Why ``sweep.png`` was not drawn (``None`` if it was).
+    """
+
+    out: Path
+    runs: list[SweepRun]
+    table: list[dict[str, Any]]
+    files: list[Path] = field(default_factory=list)
+    wall_time_s: float = 0.0
+    interrupted: bool = False
+    figure_skipped: str | None = None
+
+    @property
+    def executed(self) -> list[SweepRun]:
+        """The runs this sweep ran or resumed (done, failed, crashed or interrupted)."""
+        return [r for r in self.runs if r.status != "skipped"]
+
+    @property
+    def skipped(self) -> list[SweepRun]:
+        """The runs found complete and not run again."""
+        return [r for r in self.runs if r.status == "skipped"]
+
+    @property
+    def failed(self) -> list[SweepRun]:
+        """The runs that failed, crashed, were interrupted or never ran."""
+        return [r for r in self.runs if not r.ok]
+
+
+def _identity(config: ExperimentConfig) -> dict[str, Any]:
+    return {"experiment": config.name, "teacher": "scripted", "config": config.to_dict()}
+
+
+def _flat(obj: Any, prefix: str = "") -> dict[str, Any]:
+    if not isinstance(obj, Mapping):
+        return {prefix.rstrip("."): obj}
+    out: dict[str, Any] = {}
+    for key, value in obj.items():
+        out.update(_flat(value, f"{prefix}{key}."))
+    return out
+
+
+def _check_dir(out: Path, identity: dict[str, Any], force: bool) -> None:
+    if out.exists() and not out.is_dir():
+        raise SweepError(f"--out {out} is a file, not a directory")
+    path = out / SWEEP_FILENAME
+    if path.exists():
+        try:
+            stored = json.loads(path.read_text())
+            stored_identity = {k: stored[k] for k in identity}
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            if force:
+                return
+            raise SweepError(
+                f"{path} is not a sweep's description ({exc}); replace the sweep with --force "
+                f"or choose another --out"
+            ) from None
+        if stored_identity == identity or force:
+            return
+        a, b = _flat(stored_identity), _flat(identity)
+        diffs = [
+            f"  - {key}: stored {a.get(key)!r}, requested {b.get(key)!r}"
+            for key in sorted(a.keys() | b.keys())
+            if a.get(key) != b.get(key)
+        ]
+        raise SweepError(
+            f"{out} holds a different sweep:\n" + "\n".join(diffs) + "\nrefusing to mix them; "
+            "rerun with the stored settings, replace its runs with --force, or choose another --out"
+        )
+    if out.is_dir() and any(out.iterdir()) and not force:
+        raise SweepError(
+            f"{out} is not empty and holds no {SWEEP_FILENAME}: not a sweep's directory; "
+            f"choose another --out (or use it anyway with --force)"
+        )
+
+
+def _finished(run_dir: Path, task: RunTask) -> dict[str, Any] | None:
+    """The run's summary if it is complete and is the run ``task`` asks for."""
+    from ilrl.experiments.run import SUMMARY_FILENAME
+
+    try:
+        summary = json.loads((run_dir / SUMMARY_FILENAME).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(summary, dict):
+        return None
+    matches = (
+        summary.get("complete") is True
+        and summary.get("learner", "ilrl") == task.learner
+        and summary.get("seed") == task.seed
+        and summary.get("teacher") == "scripted"
+        and summary.get("config") == task.config
+        and summary.get("episodes") == task.episodes
+    )
+    return summary if matches else None
+
+
+def _crash_message(exitcode: int | None) -> str:
+    if exitcode is not None and exitcode < 0:
+        with contextlib.suppress(ValueError):
+            return f"its worker process was killed by {signal.Signals(-exitcode).name}"
+    return f"its worker process died (exit status {exitcode})"
+
+
+@contextlib.contextmanager
+def _environment(env: Mapping[str, str]):
+    old = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        yield
+    finally:
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _worker_main(conn: Any, runner: Callable[[RunTask], dict[str, Any]], log: str) -> None:
+    """A local worker: runs the tasks it receives until it receives ``None``."""
+    # Ctrl-C is the parent's to handle: it stops the workers itself.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # The workers' own output (PyBullet's banner, warnings, a dying worker's last
+    # words) goes to the log, not through the progress bar.
+    with contextlib.suppress(OSError):
+        fd = os.open(log, os.O_WRONLY | os.O_CREAT | os.O_APPEND, 0o644)
+        os.dup2(fd, 1)
+        os.dup2(fd, 2)
+        os.close(fd)
+    while True:
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):
+            return
+        if task is None:
+            return
+        try:
+            result = runner(task)
+        except Exception as exc:  # a runner other than run_one may raise
+            result = {"learner": task.learner, "seed": task.seed, "status": "failed",
+                      "error": _error(exc), "summary": None}  # fmt: skip
+        conn.send(result)
+
+
+class _Worker:
+    def __init__(self, ctx: Any, runner: Callable[[RunTask], dict[str, Any]], log: str) -> None:
+        self.conn, child = ctx.Pipe()
+        self.process = ctx.Process(target=_worker_main, args=(child, runner, log), daemon=True)
+        with _environment(THREAD_ENV):
+            self.process.start()
+        child.close()
+        self.task: RunTask | None = None
+
+    def give(self, task: RunTask) -> None:
+        self.task = task
+        self.conn.send(task)
+
+    def stop(self, wait: float) -> None:
+        with contextlib.suppress(OSError, BrokenPipeError):
+            self.conn.send(None)
+        self.process.join(wait)
+        if self.process.is_alive():
+            self.process.terminate()
+            self.process.join(5)
+        self.conn.close()
+
+
+def _run_local(
+    tasks: list[RunTask],
+    workers: int,
+    runner: Callable[[RunTask], dict[str, Any]],
+    report: Callable[[RunTask, dict[str, Any]], None],
+    log: str,
+) -> None:
+    ctx = multiprocessing.get_context("spawn")
+    pending = collections.deque(tasks)
+    pool: list[_Worker] = []
+    try:
+        for _ in range(min(workers, len(pending))):
+            worker = _Worker(ctx, runner, log)
+            worker.give(pending.popleft())
+            pool.append(worker)
+        while pool:
+            waitables = [w.conn for w in pool] + [w.process.sentinel for w in pool]
+            multiprocessing.connection.wait(waitables)
+            for worker in list(pool):
+                task = worker.task
+                assert task is not None
+                result = None
+                if worker.conn.poll():
+                    with contextlib.suppress(EOFError, OSError):
+                        result = worker.conn.recv()
+                    if result is None:  # the pipe closed: the worker died
+                        worker.process.join(5)
+                elif worker.process.is_alive():
+                    continue
+                if result is None:
+                    error = _crash_message(worker.process.exitcode)
+                    result = {"learner": task.learner, "seed": task.seed, "status": "crashed",
+                              "error": error, "summary": None}  # fmt: skip
+                    worker.stop(0)
+                    pool.remove(worker)
+                    if pending:
+                        worker = _Worker(ctx, runner, log)
+                        pool.append(worker)
+                report(task, result)
+                if pending:
+                    worker.give(pending.popleft())
+                elif worker in pool:
+                    worker.stop(10)
+                    pool.remove(worker)
+    finally:
+        for worker in pool:
+            worker.process.terminate()
+            worker.process.join(5)
+            worker.conn.close()
+
+
+def _import_ray() -> Any:
+    try:
+        import ray
+    except ImportError as exc:
+        raise ImportError(
+            "--backend ray needs Ray, the optional 'ray' extra of ilrl: pip install 'ilrl[ray]' "
+            "(or use --backend local)"
+        ) from exc
+    return ray
+
+
+def _ray_task(task: RunTask, runner: Callable[[RunTask], dict[str, Any]]) -> dict[str, Any]:
+    return runner(task)
+
+
+def _run_ray(
+    tasks: list[RunTask],
+    workers: int | None,
+    address: str | None,
+    runner: Callable[[RunTask], dict[str, Any]],
+    report: Callable[[RunTask, dict[str, Any]], None],
+) -> None:
+    ray = _import_ray()
+    started = False
+    if not ray.is_initialized():
+        kwargs: dict[str, Any] = {
+            "runtime_env": {"env_vars": dict(THREAD_ENV)},
+            "log_to_driver": False,
+            "include_dashboard": False,
+            "configure_logging": False,
+        }
+        if address is None and workers is not None:
+            kwargs["num_cpus"] = workers
+        ray.init(address=address, **kwargs)
+        started = True
+    try:
+        remote = ray.remote(num_cpus=1, max_retries=0)(_ray_task)
+        pending = collections.deque(tasks)
+        limit = workers or len(tasks)
+        refs: dict[Any, RunTask] = {}
+        while pending or refs:
+            while pending and len(refs) < limit:
+                task = pending.popleft()
+                refs[remote.remote(task, runner)] = task
+            done, _ = ray.wait(list(refs), num_returns=1)
+            for ref in done:
+                task = refs.pop(ref)
+                try:
+                    result = ray.get(ref)
+                except Exception as exc:  # a crashed Ray worker, or the task raising
+                    status = "failed" if isinstance(exc, ray.exceptions.RayTaskError) else "crashed"
+                    message = _error(exc).splitlines()[0]
+                    result = {"learner": task.learner, "seed": task.seed, "status": status,
+                              "error": message, "summary": None}  # fmt: skip
+                report(task, result)
+    finally:
+        if started:
+            ray.shutdown()
+
+
+class _SweepProgress:
+    def __init__(self, total: int, initial: int, desc: str, stream: IO[str] | None) -> None:
+        self.bar = None
+        self.failed = 0
+        if stream is not None:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(
+                total=total, initial=initial, desc=desc, unit="run", file=stream, dynamic_ncols=True
+            )
+
+    def update(self, run: SweepRun) -> None:
+        self.failed += not run.ok
+        if self.bar is not None:
+            self.bar.set_postfix_str(
+                f"last {run.learner} seed {run.seed}: {run.status}, failed {self.failed}",
+                refresh=False,
+            )
+            self.bar.update(1)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+def run_sweep(
+    config: ExperimentConfig | str,
+    out: str | os.PathLike[str],
+    *,
+    seeds: Iterable[int],
+    learners: Sequence[str] | None = None,
+    episodes: int | None = None,
+    workers: int | None = None,
+    backend: str = "local",
+    ray_address: str | None = None,
+    force: bool = False,
+    figures: bool = False,
+    progress: bool = False,
+    progress_stream: IO[str] | None = None,
+    runner: Callable[[RunTask], dict[str, Any]] = run_one,
+) -> SweepResult:
+    """Run every learner on every seed, in parallel, and tabulate the metrics across seeds.
+
+    Args:
+        config: The configuration, or an experiment's name (its defaults).
+        out: The sweep's directory; run ``(learner, seed)`` goes into
+            ``out/<learner>/seed-<seed>/``.
+        seeds: The seeds (see :func:`parse_seeds`).
+        learners: Names of :data:`ilrl.baselines.LEARNERS` (default: all).
+        episodes: Episodes per run (default: the configuration's).
+        workers: Runs at once (default: the number of CPUs for ``local``; for
+            ``ray``, all that the cluster takes).
+        backend: ``"local"`` or ``"ray"``.
+        ray_address: The Ray cluster to connect to (``ray`` only; default: a
+            local Ray instance).
+        force: Use a directory holding another sweep, replacing the runs that
+            do not match.
+        figures: Draw each run's figures.
+        progress: Show a progress bar over the runs.
+        progress_stream: Where progress goes (default ``sys.stderr``).
+        runner: The per-run function (default :func:`run_one`); a module-level
+            function, since it is sent to the workers.
+
+    Returns:
+        The :class:`SweepResult`; runs that failed or crashed are in its
+        ``failed``, and rerunning the same sweep retries (resumes) them.
+
+    Raises:
+        SweepError: For bad arguments or a refused directory.
+        ImportError: For ``backend="ray"`` without Ray installed.
+    """
+    t_start = time.perf_counter()
+    from ilrl.baselines import LEARNERS
+
+    if isinstance(config, str):
+        try:
+            config = default_config(config)
+        except ConfigError as exc:
+            raise SweepError(str(exc)) from None
+    if backend not in BACKENDS:
+        raise SweepError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+    if ray_address is not None and backend != "ray":
+        raise SweepError("--ray-address needs --backend ray")
+    if episodes is not None and (
+        isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1
+    ):
+        raise SweepError(f"the number of episodes must be a positive integer, got {episodes!r}")
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
+        raise SweepError(f"the number of workers must be a positive integer, got {workers!r}")
+    seeds = list(seeds)
+    if not seeds:
+        raise SweepError("no seeds given")
+    for seed in seeds:
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise SweepError(f"seeds must be non-negative integers, got {seed!r}")
+    if len(set(seeds)) != len(seeds):
+        raise SweepError(f"a seed is given twice in {seeds}")
+    learners = list(LEARNERS) if learners is None else list(learners)
+    unknown = [name for name in learners if name not in LEARNERS]
+    if unknown or not learners or len(set(learners)) != len(learners):
+        raise SweepError(
+            f"bad learners {learners}: give distinct names among {', '.join(LEARNERS)}"
+        )
+    if episodes is not None:
+        config = dataclasses.replace(config, episodes=episodes)
+    if backend == "ray":
+        _import_ray()
+
+    out = Path(out)
+    identity = _identity(config)
+    _check_dir(out, identity, force)
+    out.mkdir(parents=True, exist_ok=True)
+    description = {**identity, "learners": learners, "seeds": seeds, "figures": figures}
+    _write_text(out / SWEEP_FILENAME, json.dumps(description, indent=2) + "\n")
+
+    runs: dict[tuple[str, int], SweepRun] = {}
+    tasks: list[RunTask] = []
+    for learner in learners:
+        for seed in seeds:
+            run_dir = out / learner / f"seed-{seed}"
+            task = RunTask(
+                learner, seed, str(run_dir), config.to_dict(), config.episodes, figures, force
+            )
+            summary = _finished(run_dir, task)
+            if summary is not None:
+                runs[learner, seed] = SweepRun(learner, seed, run_dir, "skipped", None, summary)
+            else:
+                runs[learner, seed] = SweepRun(learner, seed, run_dir, "pending", "not run")
+                tasks.append(task)
+
+    bar = _SweepProgress(
+        len(runs),
+        len(runs) - len(tasks),
+        f"sweep {config.name}",
+        (progress_stream or sys.stderr) if progress else None,
+    )
+
+    def report(task: RunTask, result: dict[str, Any]) -> None:
+        run = runs[task.learner, task.seed]
+        run.status = result["status"]
+        run.error = result.get("error")
+        run.summary = result.get("summary")
+        bar.update(run)
+
+    interrupted = False
+    try:
+        if tasks and backend == "local":
+            log = str(out / WORKER_LOG)
+            _run_local(tasks, workers or os.cpu_count() or 1, runner, report, log)
+        elif tasks:
+            _run_ray(tasks, workers, ray_address, runner, report)
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        bar.close()
+    ordered = list(runs.values())
+    for run in ordered:
+        if run.status == "pending":  # never reported: the sweep stopped before it ended
+            run.status, run.error = "interrupted", "the sweep was interrupted before it ended"
+    result = SweepResult(out=out, runs=ordered, table=[], interrupted=interrupted)
+    result.table = sweep_table(_rows(ordered), learners=learners)
+    result.files, result.figure_skipped = write_table(out, ordered, result.table)
+    result.wall_time_s = time.perf_counter() - t_start
+    return result
+
+
+def _write_text(path: Path, text: str) -> Path:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+    return path
+
+
+# ------------------------------------------------------------------- table
+def _rows(runs: Sequence[SweepRun]) -> list[dict[str, Any]]:
+    rows = []
+    for run in runs:
+        row: dict[str, Any] = {"learner": run.learner, "seed": run.seed}
+        summary = run.summary if run.ok and run.summary is not None else {}
+        for key, _, _ in METRICS:
+            row[key] = summary.get(key)
+        rows.append(row)
+    return [row for row, run in zip(rows, runs, strict=True) if run.ok]
+
+
+def sweep_table(
+    runs: Sequence[Mapping[str, Any]], learners: Sequence[str] | None = None
+) -> list[dict[str, Any]]:
+    """Each learner's median and 10th-90th percentile range of each metric across seeds.
+
+    Args:
+        runs: One mapping per complete run, with ``learner`` and the keys of
+            :data:`METRICS` (a value of ``None``, e.g. no episode after 50,
+            leaves that run out of that metric).
+        learners: The learners, in order (default: as they first appear).
+
+    Returns:
+        One row per (learner, metric): ``learner``, ``metric``, ``label``,
+        ``n`` (the runs counted), ``median``, ``p10``, ``p90``, ``min``,
+        ``max``, ``mean`` (``None`` where ``n`` is 0). Percentiles are
+        :func:`numpy.percentile`'s, with linear interpolation.
+    """
+    if learners is None:
+        learners = list(dict.fromkeys(r["learner"] for r in runs))
+    table = []
+    for learner in learners:
+        mine = [r for r in runs if r["learner"] == learner]
+        for key, label, _ in METRICS:
+            values = np.array([float(r[key]) for r in mine if r.get(key) is not None])
+            row: dict[str, Any] = {"learner": learner, "metric": key, "label": label}
+            row["n"] = int(values.size)
+            stats = ("median", "p10", "p90", "min", "max", "mean")
+            if values.size:
+                p10, median, p90 = np.percentile(values, [10, 50, 90])
+                numbers = (median, p10, p90, values.min(), values.max(), values.mean())
+                row.update({k: float(v) for k, v in zip(stats, numbers, strict=True)})
+            else:
+                row.update(dict.fromkeys(stats))
+            table.append(row)
+    return table
+
+
+def _fmt(value: float | None, kind: str) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "-"
+    if kind == "rate":
+        return f"{100 * value:.1f}%"
+    if kind == "reward":
+        return f"{value:.3f}"
+    if kind == "seconds":
+        return f"{value:.1f}"
+    return f"{value:.0f}" if float(value).is_integer() else f"{value:.1f}"
+
+
+def _markdown(runs: Sequence[SweepRun], table: Sequence[Mapping[str, Any]]) -> str:
+    kinds = {key: kind for key, _, kind in METRICS}
+    learners = list(dict.fromkeys(r.learner for r in runs))
+    seeds = sorted({r.seed for r in runs})
+    header = ["learner", "runs", *(label for _, label, _ in METRICS)]
+    lines = [
+        f"# Sweep: {len(learners)} learners x {len(seeds)} seeds",
+        "",
+        "Each cell: the median over the complete runs, and in brackets the 10th and 90th "
+        "percentiles (wall time: of each run's last session).",
+        "",
+        "| " + " | ".join(header) + " |",
+        "| " + " | ".join(["---"] + ["---:"] * (len(header) - 1)) + " |",
+    ]
+    for learner in learners:
+        mine = [r for r in runs if r.learner == learner]
+        cells = [learner, f"{sum(r.ok for r in mine)}/{len(mine)}"]
+        for row in table:
+            if row["learner"] != learner:
+                continue
+            kind = kinds[row["metric"]]
+            if row["n"] == 0:
+                cells.append("-")
+            else:
+                cells.append(
+                    f"{_fmt(row['median'], kind)} [{_fmt(row['p10'], kind)}, "
+                    f"{_fmt(row['p90'], kind)}]"
+                )
+        lines.append("| " + " | ".join(cells) + " |")
+    failed = [r for r in runs if not r.ok]
+    if failed:
+        lines += ["", f"{len(failed)} runs are not complete (rerun the sweep to retry them):", ""]
+        lines += [f"- {r.learner} seed {r.seed}: {r.status}: {r.error}" for r in failed]
+    return "\n".join(lines) + "\n"
+
+
+def _csv_text(rows: Sequence[Mapping[str, Any]], fields: Sequence[str]) -> str:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=list(fields), lineterminator="\n")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: "" if row.get(k) is None else row[k] for k in fields})
+    return buffer.getvalue()
+
+
+def write_table(
+    out: Path, runs: Sequence[SweepRun], table: Sequence[Mapping[str, Any]]
+) -> tuple[list[Path], str | None]:
+    """Write ``runs.csv``, ``sweep.csv``, ``sweep.md`` and (with matplotlib) ``sweep.png``.
+
+    Returns:
+        The files written, and why the figure was skipped (``None`` if drawn).
+    """
+    keys = [key for key, _, _ in METRICS]
+    run_rows = []
+    for run in runs:
+        summary = run.summary or {}
+        run_rows.append(
+            {
+                "learner": run.learner,
+                "seed": run.seed,
+                "status": run.status,
+                "error": run.error,
+                "episodes": summary.get("episodes"),
+                **{key: summary.get(key) for key in keys},
+                "failures": summary.get("failures"),
+                "dir": str(run.out.relative_to(out)) if run.out.is_relative_to(out) else run.out,
+            }
+        )
+    run_fields = ["learner", "seed", "status", "error", "episodes", *keys, "failures", "dir"]
+    stat_fields = ["learner", "metric", "n", "median", "p10", "p90", "min", "max", "mean"]
+    files = [
+        _write_text(out / RUNS_CSV, _csv_text(run_rows, run_fields)),
+        _write_text(out / TABLE_CSV, _csv_text(table, stat_fields)),
+        _write_text(out / TABLE_MD, _markdown(runs, table)),
+    ]
+    skipped = None
+    try:
+        from ilrl.experiments.figures import save_figure
+
+        files.append(save_figure(plot_sweep(runs), out / FIGURE))
+    except ImportError as exc:
+        skipped = str(exc)
+    return files, skipped
+
+
+def plot_sweep(runs: Sequence[SweepRun]) -> Figure:
+    """Teacher requests and collisions per learner, one point per seed, median as a bar.
+
+    Raises:
+        ImportError: Without matplotlib (``pip install 'ilrl[plot]'``).
+    """
+    try:
+        from matplotlib.figure import Figure
+    except ImportError as exc:
+        raise ImportError(
+            "the sweep's figure needs matplotlib, the optional 'plot' extra: "
+            "pip install 'ilrl[plot]'"
+        ) from exc
+    learners = list(dict.fromkeys(r.learner for r in runs))
+    fig = Figure(figsize=(4 + 1.2 * len(learners), 3.6), layout="constrained")
+    axes = fig.subplots(1, 2)
+    for ax, key, label in zip(
+        axes, ("teacher_requests", "collisions"), ("teacher requests", "collisions"), strict=True
+    ):
+        for i, learner in enumerate(learners):
+            values = np.array(
+                [
+                    float(r.summary[key])
+                    for r in runs
+                    if r.learner == learner and r.ok and r.summary is not None
+                ]
+            )
+            if not values.size:
+                continue
+            # A fixed spread (not random jitter), so that the figure is reproducible.
+            offsets = np.linspace(-0.25, 0.25, values.size) if values.size > 1 else np.zeros(1)
+            ax.scatter(i + offsets, values, s=14, alpha=0.7, color=f"C{i}", linewidths=0)
+            ax.hlines(np.median(values), i - 0.35, i + 0.35, color="black", linewidth=1.5)
+        ax.set_xticks(range(len(learners)), learners, rotation=20)
+        ax.set_ylabel(f"{label} per run")
+        ax.set_title(label)
+        ax.set_ylim(bottom=-0.5)
+        ax.grid(axis="y", alpha=0.3)
+    return fig
