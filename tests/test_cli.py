@@ -259,3 +259,73 @@ def test_ctrl_c_keeps_the_episodes_and_writes_the_outputs(tmp_path: Path):
     with ExperienceStore.open(out / STORE_FILENAME, read_only=True) as store:
         assert summary["episodes"] == len(store) >= 2
     assert (out / "fig5_decisions.png").exists()
+
+
+# ---------------------------------------------------- baselines and sweeps
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["sweep", "stack", "--seeds", "5-3", "--out", "x"], "runs backwards; write 3-5"),
+        (["sweep", "stack", "--seeds", "0,a", "--out", "x"], "bad seed 'a'"),
+        (["sweep", "stack", "--seeds", "0"], "the following arguments are required: --out"),
+        (["sweep", "stack", "--out", "x"], "the following arguments are required: --seeds"),
+        (
+            ["sweep", "stack", "--seeds", "0", "--out", "x", "--learners", "ilrl,greedy"],
+            "unknown learner 'greedy'",
+        ),
+        (["sweep", "stack", "--seeds", "0", "--out", "x", "--workers", "0"], "positive integer"),
+        (["sweep", "stack", "--seeds", "0", "--out", "x", "--backend", "slurm"], "invalid choice"),
+        (["run", "stack", "--learner", "greedy"], "invalid choice: 'greedy'"),
+    ],
+)
+def test_bad_sweep_arguments(argv, message, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_sweep_refusals(tmp_path: Path, capsys, monkeypatch):
+    argv = ["sweep", "single-box", "--seeds", "0", "--out", str(tmp_path / "s")]
+    rc, _, err = run_cli([*argv, "--ray-address", "auto"], capsys)
+    assert rc == 2 and "--ray-address needs --backend ray" in err
+    monkeypatch.setitem(sys.modules, "ray", None)  # Ray missing
+    rc, _, err = run_cli([*argv, "--backend", "ray"], capsys)
+    assert rc == 2 and "pip install 'ilrl[ray]'" in err
+    (tmp_path / "s").mkdir()
+    (tmp_path / "s" / "notes.txt").write_text("mine")
+    rc, _, err = run_cli(argv, capsys)
+    assert rc == 2 and "holds no sweep.json" in err
+
+
+def test_run_a_baseline(tmp_path: Path, capsys):
+    needs_sim()
+    out = tmp_path / "demo-only"
+    argv = ["run", "single-box", "--episodes", "2", "--learner", "always-demo", "--out", str(out)]
+    rc, stdout, _ = run_cli([*argv, "--no-figures"], capsys)
+    assert rc == 0 and "single-box, seed 0, learner always-demo: 2 episodes" in stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["learner"] == "always-demo" and summary["demonstrations"] == 2
+    rc, _, err = run_cli(
+        ["run", "single-box", "--episodes", "3", "--out", str(out), "--resume"], capsys
+    )
+    assert rc == 2 and "learner: stored 'always-demo', requested 'ilrl'" in err
+
+
+def test_a_sweep_from_the_command_line(tmp_path: Path, capsys):
+    needs_sim()
+    out = tmp_path / "sweep"
+    argv = ["sweep", "single-box", "--seeds", "0-1", "--episodes", "2", "--learners",
+            "always-demo", "--workers", "2", "--out", str(out)]  # fmt: skip
+    rc, stdout, stderr = run_cli(argv, capsys)
+    assert rc == 0, stderr
+    assert "| always-demo | 2/2 | 2 [2, 2] | 2 [2, 2] | 0 [0, 0] |" in stdout
+    assert "sweep of 2 runs: 2 run, 0 already complete, 0 not complete; wall time" in stdout
+    assert "run/s" in stderr or "s/run" in stderr  # the progress bar
+    assert {p.name for p in out.iterdir()} >= {"sweep.md", "sweep.csv", "runs.csv", "sweep.json"}
+    rc, stdout, _ = run_cli([*argv, "--quiet"], capsys)
+    assert rc == 0 and stdout == ""
+    rc, stdout, _ = run_cli(argv, capsys)
+    assert rc == 0 and "2 already complete" in stdout
+    rc, _, err = run_cli([*argv[:-2], "--episodes", "3", "--out", str(out)], capsys)
+    assert rc == 2 and "holds a different sweep" in err and "--force" in err

@@ -34,8 +34,9 @@ Resuming
 Learners
     ``learner`` names the learner (:data:`ilrl.baselines.LEARNERS`): ``ilrl``
     (the default) or one of the baselines of :mod:`ilrl.baselines`. It is
-    stored with the run's configuration (key ``learner``); a store written
-    before learners were named holds an ``ilrl`` run.
+    stored with the run's configuration (key ``learner_name``, beside the
+    ``learner`` table of settings) and in ``summary.json`` (key ``learner``);
+    a store written before learners were named holds an ``ilrl`` run.
 
 Example:
     >>> from ilrl.experiments import default_config, run_experiment
@@ -81,6 +82,9 @@ TEACHERS = ("scripted", "terminal")
 CSV_FILENAME = "episodes.csv"
 SUMMARY_FILENAME = "summary.json"
 CONFIG_FILENAME = "config.toml"
+#: The key of the learner's name in a run's stored configuration (``learner`` is
+#: the table of its settings there; ``summary.json`` calls the name ``learner``).
+LEARNER_KEY = "learner_name"
 
 
 #: Everything a run writes into its directory; ``--force`` removes these, and only these.
@@ -207,7 +211,7 @@ def stored_config(store: ExperienceStore) -> tuple[ExperimentConfig, str]:
     """
     data = dict(store.meta.config)
     teacher = data.pop("teacher", "scripted")
-    data.pop("learner", None)
+    data.pop(LEARNER_KEY, None)
     try:
         return ExperimentConfig.from_dict(data, source=f"{store.path} (stored config)"), teacher
     except ConfigError as exc:
@@ -216,11 +220,11 @@ def stored_config(store: ExperienceStore) -> tuple[ExperimentConfig, str]:
 
 def stored_learner(store: ExperienceStore) -> str:
     """The name of the learner a store's run was started with (``ilrl`` if none is stored)."""
-    return str(store.meta.config.get("learner", "ilrl"))
+    return str(store.meta.config.get(LEARNER_KEY, "ilrl"))
 
 
 def _run_config(config: ExperimentConfig, teacher: str, learner: str = "ilrl") -> dict[str, Any]:
-    return {**config.to_dict(), "teacher": teacher, "learner": learner}
+    return {**config.to_dict(), "teacher": teacher, LEARNER_KEY: learner}
 
 
 # ------------------------------------------------------------------ progress
@@ -314,11 +318,13 @@ def _open_for_resume(
         n = config.episodes if episodes is None else episodes
         requested = _run_config(config, teacher, learner)
         requested["episodes"] = store.meta.config.get("episodes", requested["episodes"])
-        unnamed = "learner" not in store.meta.config
-        if unnamed:  # a store from before learners were named holds an ilrl run
-            del requested["learner"]
+        # The learner is compared here (a store from before learners were named
+        # holds none, and an ilrl run), the rest by the store.
+        del requested[LEARNER_KEY]
+        if LEARNER_KEY in store.meta.config:
+            requested[LEARNER_KEY] = store.meta.config[LEARNER_KEY]
         diffs = store.meta.differences(experiment=config.name, seed=seed, config=requested)
-        if unnamed and learner != stored_learner(store):
+        if learner != stored_learner(store):
             diffs.append(f"learner: stored {stored_learner(store)!r}, requested {learner!r}")
         if diffs:
             lines = "\n".join(f"  - {d}" for d in diffs)

@@ -19,8 +19,9 @@ into ``DIR``:
 
 Backends
     ``local`` (the default) runs the pairs on a pool of ``workers`` processes
-    (started with ``spawn``, torch and the numerical libraries limited to one
-    thread each, since the parallelism is the pool's). A worker that dies (a
+    (forked from a clean fork server that has imported ilrl once, or started
+    with ``spawn`` where there is none; torch and the numerical libraries
+    limited to one thread each, since the parallelism is the pool's). A worker that dies (a
     segfault, the out-of-memory killer, ``os._exit``) costs only the run it
     was running: that run is reported as crashed, with its learner, seed and
     exit status, a fresh worker takes its place, and the sweep goes on.
@@ -213,6 +214,17 @@ def _error(exc: BaseException) -> str:
     return "".join(lines).strip()
 
 
+def _unfinished(task: RunTask, status: str, error: str) -> dict[str, Any]:
+    """The result of a run that did not finish."""
+    return {
+        "learner": task.learner,
+        "seed": task.seed,
+        "status": status,
+        "error": error,
+        "summary": None,
+    }
+
+
 def _limit_threads() -> None:
     import torch
 
@@ -256,7 +268,7 @@ def run_one(task: RunTask) -> dict[str, Any]:
         else:
             result = run_experiment(config, out, force=task.force, **common)
     except Exception as exc:
-        return {**base, "status": "failed", "error": _error(exc), "summary": None}
+        return _unfinished(task, "failed", _error(exc))
     status = "interrupted" if result.interrupted else "done"
     error = f"the run stopped early ({result.interrupted})" if result.interrupted else None
     return {
@@ -445,9 +457,27 @@ def _worker_main(conn: Any, runner: Callable[[RunTask], dict[str, Any]], log: st
         try:
             result = runner(task)
         except Exception as exc:  # a runner other than run_one may raise
-            result = {"learner": task.learner, "seed": task.seed, "status": "failed",
-                      "error": _error(exc), "summary": None}  # fmt: skip
+            result = _unfinished(task, "failed", _error(exc))
         conn.send(result)
+
+
+#: What a fork server imports once, so that its workers start without importing them.
+_PRELOAD = [
+    "ilrl.experiments.sweep",
+    "ilrl.experiments.run",
+    "ilrl.baselines",
+    "ilrl.envs",
+    "ilrl.demonstrations",
+]
+
+
+def _context() -> Any:
+    """``forkserver`` (a clean process forking the workers) where there is one, else ``spawn``."""
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(_PRELOAD)
+        return ctx
+    return multiprocessing.get_context("spawn")
 
 
 class _Worker:
@@ -480,7 +510,7 @@ def _run_local(
     report: Callable[[RunTask, dict[str, Any]], None],
     log: str,
 ) -> None:
-    ctx = multiprocessing.get_context("spawn")
+    ctx = _context()
     pending = collections.deque(tasks)
     pool: list[_Worker] = []
     try:
@@ -504,8 +534,7 @@ def _run_local(
                     continue
                 if result is None:
                     error = _crash_message(worker.process.exitcode)
-                    result = {"learner": task.learner, "seed": task.seed, "status": "crashed",
-                              "error": error, "summary": None}  # fmt: skip
+                    result = _unfinished(task, "crashed", error)
                     worker.stop(0)
                     pool.remove(worker)
                     if pending:
@@ -575,9 +604,7 @@ def _run_ray(
                     result = ray.get(ref)
                 except Exception as exc:  # a crashed Ray worker, or the task raising
                     status = "failed" if isinstance(exc, ray.exceptions.RayTaskError) else "crashed"
-                    message = _error(exc).splitlines()[0]
-                    result = {"learner": task.learner, "seed": task.seed, "status": status,
-                              "error": message, "summary": None}  # fmt: skip
+                    result = _unfinished(task, status, _error(exc).splitlines()[0])
                 report(task, result)
     finally:
         if started:
