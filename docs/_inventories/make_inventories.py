@@ -89,6 +89,7 @@ PROJECTS = (
             ),
             ("collections.Counter", "py:class", "library/collections.html#$"),
             ("enum.Enum", "py:class", "library/enum.html#$"),
+            ("multiprocessing", "py:module", "library/multiprocessing.html#module-$"),
             ("os.PathLike", "py:class", "library/os.html#$"),
             ("os.replace", "py:function", "library/os.html#$"),
             ("argparse.ArgumentParser", "py:class", "library/argparse.html#$"),
@@ -106,6 +107,7 @@ PROJECTS = (
         url="https://numpy.org/doc/stable/",
         objects=(
             ("numpy.ndarray", "py:class", "reference/generated/numpy.ndarray.html#$"),
+            ("numpy.percentile", "py:function", "reference/generated/numpy.percentile.html#$"),
             ("numpy.random.Generator", "py:class", "reference/random/generator.html#$"),
             ("numpy.random.default_rng", "py:function", "reference/random/generator.html#$"),
             (

@@ -62,6 +62,7 @@ import torch
 from botorch.acquisition.analytic import LogExpectedImprovement
 from torch import Tensor
 
+import ilrl.learner
 from ilrl.acquisition import optimize_neighborhood
 from ilrl.actions import ActionSequence
 from ilrl.learner import InteractiveLearner, LearnerSettings, Plan
@@ -83,10 +84,27 @@ DEFAULT_LEARNER = "ilrl"
 class AlwaysDemoLearner(InteractiveLearner):
     """Learning from demonstration only: every episode is a demonstration.
 
-    Takes the arguments of :class:`~ilrl.learner.InteractiveLearner`. The
-    value model is still updated (so the runs' stores are alike), but it
+    The value model is still updated (so the runs' stores are alike), but it
     never decides anything.
+
+    Args:
+        env: As for :class:`~ilrl.learner.InteractiveLearner`.
+        teacher: As for :class:`~ilrl.learner.InteractiveLearner`.
+        segmenter: As for :class:`~ilrl.learner.InteractiveLearner`.
+        settings: The model's settings (default: their defaults).
+        kwargs: ``seed`` and ``on_episode``, as for
+            :class:`~ilrl.learner.InteractiveLearner`.
     """
+
+    def __init__(
+        self,
+        env: Any,
+        teacher: ilrl.learner.Teacher,
+        segmenter: ilrl.learner.Segmenter,
+        settings: LearnerSettings | None = None,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(env, teacher, segmenter, settings, **kwargs)
 
     def plan(self, state: Tensor) -> Plan:
         """Always ask the teacher for a demonstration."""
@@ -96,9 +114,25 @@ class AlwaysDemoLearner(InteractiveLearner):
 class PureRLLearner(InteractiveLearner):
     """Expected improvement around the eq. (4) example, after one demonstration.
 
-    Takes the arguments of :class:`~ilrl.learner.InteractiveLearner`; its
-    ``theta`` is not used (there is no threshold).
+    Args:
+        env: As for :class:`~ilrl.learner.InteractiveLearner`.
+        teacher: As for :class:`~ilrl.learner.InteractiveLearner`.
+        segmenter: As for :class:`~ilrl.learner.InteractiveLearner`.
+        settings: The learner's settings; ``theta`` is not used (there is no
+            threshold), ``alpha`` and the rest are.
+        kwargs: ``seed`` and ``on_episode``, as for
+            :class:`~ilrl.learner.InteractiveLearner`.
     """
+
+    def __init__(
+        self,
+        env: Any,
+        teacher: ilrl.learner.Teacher,
+        segmenter: ilrl.learner.Segmenter,
+        settings: LearnerSettings | None = None,
+        **kwargs: Any,
+    ) -> None:
+        super().__init__(env, teacher, segmenter, settings, **kwargs)
 
     def plan(self, state: Tensor) -> Plan:
         """Episode 1: a demonstration; afterwards maximise EI around ``a_hat``."""
@@ -134,14 +168,16 @@ class ConfidenceSettings(LearnerSettings):
         max_std: Act when the posterior standard deviation of the best known
             sequence at the current state is below this; ask for a
             demonstration otherwise. The value model's prior standard
-            deviation is 1 and its noise standard deviation 0.01; at the
-            state of a success the success GP's standard deviation is near
-            the noise, and it reaches about 0.3 at a distance of about a
-            fifth of its state lengthscale. The default 0.2 acts where the
-            success GP has seen that sequence succeed close by.
+            deviation is 1 (far from all data) and its noise standard
+            deviation 0.01. The default 0.5 acts where the experiences explain
+            at least three quarters of the prior variance of that sequence at
+            that state: in a six-dimensional state of random positions that
+            takes several successes of the sequence close by, so the baseline
+            asks for most demonstrations early and acts more as they
+            accumulate. A larger value asks less and risks more.
     """
 
-    max_std: float = 0.2
+    max_std: float = 0.5
 
     def __post_init__(self) -> None:
         parent = getattr(super(), "__post_init__", None)
@@ -154,11 +190,13 @@ class ConfidenceSettings(LearnerSettings):
             )
 
     @classmethod
-    def from_config(cls, config: Any, *, max_std: float = 0.2) -> ConfidenceSettings:
-        """From an :class:`ilrl.experiments.config.LearnerConfig`, with ``max_std``."""
+    def from_config(cls, config: Any, *, max_std: float | None = None) -> ConfidenceSettings:
+        """From an :class:`ilrl.experiments.config.LearnerConfig`, and ``max_std`` (default 0.5)."""
         base = LearnerSettings.from_config(config)
         fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(LearnerSettings)}
-        return cls(**fields, max_std=max_std)
+        if max_std is not None:
+            fields["max_std"] = max_std
+        return cls(**fields)
 
 
 class ConfidenceLearner(InteractiveLearner):
@@ -168,9 +206,9 @@ class ConfidenceLearner(InteractiveLearner):
         env: As for :class:`~ilrl.learner.InteractiveLearner`.
         teacher: As for :class:`~ilrl.learner.InteractiveLearner`.
         segmenter: As for :class:`~ilrl.learner.InteractiveLearner`.
-        settings: A :class:`ConfidenceSettings` (default: its defaults).
-        seed: As for :class:`~ilrl.learner.InteractiveLearner`.
-        on_episode: As for :class:`~ilrl.learner.InteractiveLearner`.
+        settings: A :class:`ConfidenceSettings` (default: their defaults).
+        kwargs: ``seed`` and ``on_episode``, as for
+            :class:`~ilrl.learner.InteractiveLearner`.
 
     Raises:
         TypeError: If ``settings`` is not a :class:`ConfidenceSettings`.
@@ -179,8 +217,8 @@ class ConfidenceLearner(InteractiveLearner):
     def __init__(
         self,
         env: Any,
-        teacher: Any,
-        segmenter: Any,
+        teacher: ilrl.learner.Teacher,
+        segmenter: ilrl.learner.Segmenter,
         settings: ConfidenceSettings | None = None,
         **kwargs: Any,
     ) -> None:

@@ -810,10 +810,10 @@ def sweep_table(
         learners: The learners, in order (default: as they first appear).
 
     Returns:
-        One row per (learner, metric): ``learner``, ``metric``, ``label``,
-        ``n`` (the runs counted), ``median``, ``p10``, ``p90``, ``min``,
-        ``max``, ``mean`` (``None`` where ``n`` is 0). Percentiles are
-        :func:`numpy.percentile`'s, with linear interpolation.
+        The rows, one per learner and metric, with the keys ``learner``,
+        ``metric``, ``label``, ``n`` (the runs counted), ``median``, ``p10``,
+        ``p90``, ``min``, ``max`` and ``mean`` (``None`` where ``n`` is 0).
+        The percentiles are :func:`numpy.percentile`'s, linearly interpolated.
     """
     if learners is None:
         learners = list(dict.fromkeys(r["learner"] for r in runs))
