@@ -329,3 +329,37 @@ def test_a_sweep_from_the_command_line(tmp_path: Path, capsys):
     assert rc == 0 and "2 already complete" in stdout
     rc, _, err = run_cli([*argv[:-2], "--episodes", "3", "--out", str(out)], capsys)
     assert rc == 2 and "holds a different sweep" in err and "--force" in err
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_a_sweep_and_the_same_command_resumes_it(tmp_path: Path, capsys):
+    """SIGINT mid-sweep: exit status 130, the runs' outputs written, then a rerun completes it."""
+    needs_sim()
+    import signal
+
+    out = tmp_path / "sweep"
+    argv = ["sweep", "stack", "--seeds", "0-1", "--episodes", "40", "--learners", "ilrl",
+            "--workers", "2", "--out", str(out)]  # fmt: skip
+    env = {**os.environ, "PYTHONPATH": f"{SRC}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ilrl.cli", *argv],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    try:
+        _wait_for_episodes(proc, out / "ilrl" / "seed-0" / STORE_FILENAME, 2, timeout=120)
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=90)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, stderr.decode()
+    assert b"rerun the same command" in stderr
+    summary = json.loads((out / "ilrl" / "seed-0" / "summary.json").read_text())
+    assert summary["interrupted"] == "interrupted" and not summary["complete"]
+    stopped_at = summary["episodes"]
+    assert b"ilrl seed 0: interrupted" in stderr
+    rc, stdout, _ = run_cli(argv, capsys)
+    assert rc == 0 and "0 not complete" in stdout
+    summary = json.loads((out / "ilrl" / "seed-0" / "summary.json").read_text())
+    assert summary["complete"] and summary["resumed_at_episode"] == stopped_at + 1

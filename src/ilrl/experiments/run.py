@@ -530,7 +530,8 @@ def run_experiment(
             stream = progress_stream or (
                 (teacher_output or sys.stdout) if mode == "lines" else sys.stderr
             )
-            progress_bar = _Progress(total, done, mode, f"{config.name} seed {seed}", stream)
+            desc = f"{config.name} seed {seed}" + ("" if learner == "ilrl" else f" {learner}")
+            progress_bar = _Progress(total, done, mode, desc, stream)
             try:
                 for _ in range(total - len(done)):
                     learner_obj.run_episode()

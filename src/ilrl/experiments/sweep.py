@@ -333,7 +333,7 @@ class SweepResult:
 
     @property
     def executed(self) -> list[SweepRun]:
-        """The runs this sweep ran or resumed (done, failed, crashed or interrupted)."""
+        """The runs this sweep did not find complete: run, resumed, or stopped before their end."""
         return [r for r in self.runs if r.status != "skipped"]
 
     @property
@@ -436,10 +436,24 @@ def _environment(env: Mapping[str, str]):
                 os.environ[k] = v
 
 
+def _stop_run(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt
+
+
 def _worker_main(conn: Any, runner: Callable[[RunTask], dict[str, Any]], log: str) -> None:
     """A local worker: runs the tasks it receives until it receives ``None``."""
-    # Ctrl-C is the parent's to handle: it stops the workers itself.
+    # Ctrl-C is the parent's to handle. It stops a worker with SIGTERM, which
+    # interrupts the run as Ctrl-C interrupts ``ilrl run``: the committed
+    # episodes are kept and the run's outputs written.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _stop_run)
+    try:
+        _serve(conn, runner, log)
+    except KeyboardInterrupt:
+        pass
+
+
+def _serve(conn: Any, runner: Callable[[RunTask], dict[str, Any]], log: str) -> None:
     # The workers' own output (PyBullet's banner, warnings, a dying worker's last
     # words) goes to the log, not through the progress bar.
     with contextlib.suppress(OSError):
@@ -461,12 +475,13 @@ def _worker_main(conn: Any, runner: Callable[[RunTask], dict[str, Any]], log: st
         conn.send(result)
 
 
-#: What a fork server imports once, so that its workers start without importing them.
+#: What a fork server imports once, so that its workers start without importing them
+#: (torch, BoTorch, the learner; not PyBullet, quick to import, whose banner on
+#: stderr belongs in the workers' log).
 _PRELOAD = [
     "ilrl.experiments.sweep",
     "ilrl.experiments.run",
     "ilrl.baselines",
-    "ilrl.envs",
     "ilrl.demonstrations",
 ]
 
@@ -491,7 +506,9 @@ class _Worker:
 
     def give(self, task: RunTask) -> None:
         self.task = task
-        self.conn.send(task)
+        # A worker that died meanwhile is found by its sentinel, and the task reported.
+        with contextlib.suppress(OSError):
+            self.conn.send(task)
 
     def stop(self, wait: float) -> None:
         with contextlib.suppress(OSError, BrokenPipeError):
@@ -546,11 +563,28 @@ def _run_local(
                 elif worker in pool:
                     worker.stop(10)
                     pool.remove(worker)
+    except KeyboardInterrupt:
+        _interrupt(pool, report)
+        raise
     finally:
         for worker in pool:
             worker.process.terminate()
             worker.process.join(5)
             worker.conn.close()
+
+
+def _interrupt(
+    pool: list[_Worker], report: Callable[[RunTask, dict[str, Any]], None], grace: float = 60.0
+) -> None:
+    """Stop the workers' runs (SIGTERM) and collect what they report, for ``grace`` seconds."""
+    for worker in pool:
+        if worker.process.is_alive():
+            worker.process.terminate()
+    deadline = time.monotonic() + grace
+    for worker in pool:
+        with contextlib.suppress(EOFError, OSError):
+            if worker.task is not None and worker.conn.poll(max(deadline - time.monotonic(), 0)):
+                report(worker.task, worker.conn.recv())
 
 
 def _import_ray() -> Any:
@@ -702,6 +736,8 @@ def run_sweep(
         isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
     ):
         raise SweepError(f"the number of workers must be a positive integer, got {workers!r}")
+    if isinstance(seeds, str):
+        raise SweepError(f"seeds must be integers, got the string {seeds!r}; see parse_seeds")
     seeds = list(seeds)
     if not seeds:
         raise SweepError("no seeds given")
@@ -710,6 +746,10 @@ def run_sweep(
             raise SweepError(f"seeds must be non-negative integers, got {seed!r}")
     if len(set(seeds)) != len(seeds):
         raise SweepError(f"a seed is given twice in {seeds}")
+    if isinstance(learners, str):
+        raise SweepError(
+            f"learners must be a list of names, got the string {learners!r}; see parse_learners"
+        )
     learners = list(LEARNERS) if learners is None else list(learners)
     unknown = [name for name in learners if name not in LEARNERS]
     if unknown or not learners or len(set(learners)) != len(learners):
@@ -774,7 +814,8 @@ def run_sweep(
             run.status, run.error = "interrupted", "the sweep was interrupted before it ended"
     result = SweepResult(out=out, runs=ordered, table=[], interrupted=interrupted)
     result.table = sweep_table(_rows(ordered), learners=learners)
-    result.files, result.figure_skipped = write_table(out, ordered, result.table)
+    title = f"{config.name}, {config.episodes} episodes"
+    result.files, result.figure_skipped = write_table(out, ordered, result.table, title=title)
     result.wall_time_s = time.perf_counter() - t_start
     return result
 
@@ -847,13 +888,20 @@ def _fmt(value: float | None, kind: str) -> str:
     return f"{value:.0f}" if float(value).is_integer() else f"{value:.1f}"
 
 
-def _markdown(runs: Sequence[SweepRun], table: Sequence[Mapping[str, Any]]) -> str:
+def _plural(n: int, what: str) -> str:
+    return f"{n} {what}{'' if n == 1 else 's'}"
+
+
+def _markdown(
+    runs: Sequence[SweepRun], table: Sequence[Mapping[str, Any]], title: str | None
+) -> str:
     kinds = {key: kind for key, _, kind in METRICS}
     learners = list(dict.fromkeys(r.learner for r in runs))
     seeds = sorted({r.seed for r in runs})
     header = ["learner", "runs", *(label for _, label, _ in METRICS)]
     lines = [
-        f"# Sweep: {len(learners)} learners x {len(seeds)} seeds",
+        f"# Sweep{f' of {title}' if title else ''}: {_plural(len(learners), 'learner')} x "
+        f"{_plural(len(seeds), 'seed')}",
         "",
         "Each cell: the median over the complete runs, and in brackets the 10th and 90th "
         "percentiles (wall time: of each run's last session).",
@@ -893,9 +941,19 @@ def _csv_text(rows: Sequence[Mapping[str, Any]], fields: Sequence[str]) -> str:
 
 
 def write_table(
-    out: Path, runs: Sequence[SweepRun], table: Sequence[Mapping[str, Any]]
+    out: Path,
+    runs: Sequence[SweepRun],
+    table: Sequence[Mapping[str, Any]],
+    *,
+    title: str | None = None,
 ) -> tuple[list[Path], str | None]:
     """Write ``runs.csv``, ``sweep.csv``, ``sweep.md`` and (with matplotlib) ``sweep.png``.
+
+    Args:
+        out: The sweep's directory.
+        runs: Every run of the sweep.
+        table: The rows of :func:`sweep_table`.
+        title: What the sweep is, for the heading of ``sweep.md``.
 
     Returns:
         The files written, and why the figure was skipped (``None`` if drawn).
@@ -921,7 +979,7 @@ def write_table(
     files = [
         _write_text(out / RUNS_CSV, _csv_text(run_rows, run_fields)),
         _write_text(out / TABLE_CSV, _csv_text(table, stat_fields)),
-        _write_text(out / TABLE_MD, _markdown(runs, table)),
+        _write_text(out / TABLE_MD, _markdown(runs, table, title)),
     ]
     skipped = None
     try:
