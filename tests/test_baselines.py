@@ -231,3 +231,32 @@ def test_a_store_without_a_learner_holds_an_ilrl_run(tmp_path: Path):
         run_experiment("single-box", tmp_path, episodes=1, resume=True, learner="always-demo")
     result = run_experiment("single-box", tmp_path, episodes=1, resume=True, figures=False)
     assert result.episodes_run == 1 and result.summary["learner"] == "ilrl"
+
+
+def test_a_baselines_own_settings_are_stored_and_checked_on_resume(tmp_path: Path):
+    from ilrl.baselines import learner_options
+
+    assert learner_options("confidence") == {"max_std": ConfidenceSettings().max_std}
+    assert learner_options("ilrl") == {} == learner_options("pure-rl")
+    out = tmp_path / "c"
+    result = run_experiment("single-box", out, episodes=1, learner="confidence", figures=False)
+    assert result.summary["learner_options"] == learner_options("confidence")
+    with ExperienceStore.open(out / STORE_FILENAME, read_only=True) as store:
+        assert store.meta.config["learner_options"] == learner_options("confidence")
+    # A run stored with another max_std (an older default) is not resumed with this one.
+    config = default_config("single-box")
+    ExperienceStore.create(
+        tmp_path / "old" / STORE_FILENAME,
+        experiment="single-box",
+        seed=0,
+        config={
+            **config.to_dict(),
+            "teacher": "scripted",
+            "learner_name": "confidence",
+            "learner_options": {"max_std": 0.5},
+        },
+    ).close()
+    with pytest.raises(RunError, match=r"learner_options\.max_std: stored 0\.5, requested 0\.2"):
+        run_experiment(
+            "single-box", tmp_path / "old", episodes=1, resume=True, learner="confidence"
+        )

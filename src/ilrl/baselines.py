@@ -75,6 +75,7 @@ __all__ = [
     "ConfidenceSettings",
     "PureRLLearner",
     "learner_class",
+    "learner_options",
 ]
 
 #: The learner of a run whose stored configuration names none.
@@ -167,17 +168,16 @@ class ConfidenceSettings(LearnerSettings):
     Attributes:
         max_std: Act when the posterior standard deviation of the best known
             sequence at the current state is below this; ask for a
-            demonstration otherwise. The value model's prior standard
-            deviation is 1 (far from all data) and its noise standard
-            deviation 0.01. The default 0.5 acts where the experiences explain
-            at least three quarters of the prior variance of that sequence at
-            that state: in a six-dimensional state of random positions that
-            takes several successes of the sequence close by, so the baseline
-            asks for most demonstrations early and acts more as they
-            accumulate. A larger value asks less and risks more.
+            demonstration otherwise. The default 0.2 (the value model's prior
+            standard deviation is 1) acts when two standard deviations, 0.4,
+            are at most half the gap between a typical success (a reward near
+            0.8) and a failure (0): when the model can tell the sequence's
+            success from its failure there. How often that holds depends on
+            the model's settings (its state scaling above all); a larger value
+            asks less and risks more.
     """
 
-    max_std: float = 0.5
+    max_std: float = 0.2
 
     def __post_init__(self) -> None:
         parent = getattr(super(), "__post_init__", None)
@@ -191,7 +191,7 @@ class ConfidenceSettings(LearnerSettings):
 
     @classmethod
     def from_config(cls, config: Any, *, max_std: float | None = None) -> ConfidenceSettings:
-        """From an :class:`ilrl.experiments.config.LearnerConfig`, and ``max_std`` (default 0.5)."""
+        """From an :class:`ilrl.experiments.config.LearnerConfig`, and ``max_std`` (default 0.2)."""
         base = LearnerSettings.from_config(config)
         fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(LearnerSettings)}
         if max_std is not None:
@@ -281,3 +281,18 @@ def learner_class(name: str) -> tuple[type[InteractiveLearner], type[LearnerSett
     if name not in LEARNERS:
         raise ValueError(f"unknown learner {name!r}; choose one of {', '.join(LEARNERS)}")
     return LEARNERS[name]
+
+
+def learner_options(name: str) -> dict[str, Any]:
+    """A learner's own settings beyond :class:`~ilrl.learner.LearnerSettings`, at their defaults.
+
+    They are what :func:`ilrl.experiments.run.make_learner` builds the learner
+    with, and are stored with its runs. Example: ``{"max_std": 0.2}`` for
+    ``confidence``, ``{}`` for ``ilrl``.
+
+    Raises:
+        ValueError: For an unknown name.
+    """
+    _, settings_cls = learner_class(name)
+    shared = {f.name for f in dataclasses.fields(LearnerSettings)}
+    return {f.name: f.default for f in dataclasses.fields(settings_cls) if f.name not in shared}

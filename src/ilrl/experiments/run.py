@@ -36,7 +36,9 @@ Learners
     (the default) or one of the baselines of :mod:`ilrl.baselines`. It is
     stored with the run's configuration (key ``learner_name``, beside the
     ``learner`` table of settings) and in ``summary.json`` (key ``learner``);
-    a store written before learners were named holds an ``ilrl`` run.
+    a store written before learners were named holds an ``ilrl`` run. A
+    baseline's own settings (:func:`ilrl.baselines.learner_options`) are
+    stored too (``learner_options``), so a run is not resumed with others.
 
 Example:
     >>> from ilrl.experiments import default_config, run_experiment
@@ -85,6 +87,8 @@ CONFIG_FILENAME = "config.toml"
 #: The key of the learner's name in a run's stored configuration (``learner`` is
 #: the table of its settings there; ``summary.json`` calls the name ``learner``).
 LEARNER_KEY = "learner_name"
+#: The key of a baseline's own settings (e.g. ``max_std``) in a run's stored configuration.
+OPTIONS_KEY = "learner_options"
 
 
 #: Everything a run writes into its directory; ``--force`` removes these, and only these.
@@ -212,6 +216,7 @@ def stored_config(store: ExperienceStore) -> tuple[ExperimentConfig, str]:
     data = dict(store.meta.config)
     teacher = data.pop("teacher", "scripted")
     data.pop(LEARNER_KEY, None)
+    data.pop(OPTIONS_KEY, None)
     try:
         return ExperimentConfig.from_dict(data, source=f"{store.path} (stored config)"), teacher
     except ConfigError as exc:
@@ -224,7 +229,13 @@ def stored_learner(store: ExperienceStore) -> str:
 
 
 def _run_config(config: ExperimentConfig, teacher: str, learner: str = "ilrl") -> dict[str, Any]:
-    return {**config.to_dict(), "teacher": teacher, LEARNER_KEY: learner}
+    from ilrl.baselines import learner_options
+
+    data = {**config.to_dict(), "teacher": teacher, LEARNER_KEY: learner}
+    options = learner_options(learner)
+    if options:  # so that a change of a baseline's own default is not resumed over
+        data[OPTIONS_KEY] = options
+    return data
 
 
 # ------------------------------------------------------------------ progress
@@ -402,6 +413,7 @@ def write_outputs(
         "seed": store.meta.seed,
         "teacher": teacher,
         "learner": stored_learner(store),
+        "learner_options": dict(store.meta.config.get(OPTIONS_KEY, {})),
         **summarize(episodes),
         **(extra or {}),
         "config": config.to_dict(),

@@ -396,6 +396,7 @@ def _check_dir(out: Path, identity: dict[str, Any], force: bool) -> None:
 
 def _finished(run_dir: Path, task: RunTask) -> dict[str, Any] | None:
     """The run's summary if it is complete and is the run ``task`` asks for."""
+    from ilrl.baselines import learner_options
     from ilrl.experiments.run import SUMMARY_FILENAME
 
     try:
@@ -407,6 +408,7 @@ def _finished(run_dir: Path, task: RunTask) -> dict[str, Any] | None:
     matches = (
         summary.get("complete") is True
         and summary.get("learner", "ilrl") == task.learner
+        and summary.get("learner_options", {}) == learner_options(task.learner)
         and summary.get("seed") == task.seed
         and summary.get("teacher") == "scripted"
         and summary.get("config") == task.config
