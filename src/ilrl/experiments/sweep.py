@@ -67,7 +67,6 @@ import os
 import signal
 import sys
 import time
-import traceback
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -210,8 +209,7 @@ class RunTask:
 
 
 def _error(exc: BaseException) -> str:
-    lines = traceback.format_exception_only(type(exc), exc)
-    return "".join(lines).strip()
+    return f"{type(exc).__name__}: {exc}".strip()
 
 
 def _unfinished(task: RunTask, status: str, error: str) -> dict[str, Any]:
@@ -261,9 +259,9 @@ def run_one(task: RunTask) -> dict[str, Any]:
         if (out / STORE_FILENAME).exists():
             try:
                 result = run_experiment(config, out, resume=True, **common)
-            except RunError:
+            except RunError as exc:
                 if not task.force:
-                    raise
+                    raise RunError(f"{exc}\nreplace this run with --force") from None
                 result = run_experiment(config, out, force=True, **common)
         else:
             result = run_experiment(config, out, force=task.force, **common)
