@@ -67,7 +67,6 @@ import os
 import signal
 import sys
 import time
-import traceback
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -210,8 +209,7 @@ class RunTask:
 
 
 def _error(exc: BaseException) -> str:
-    lines = traceback.format_exception_only(type(exc), exc)
-    return "".join(lines).strip()
+    return f"{type(exc).__name__}: {exc}".strip()
 
 
 def _unfinished(task: RunTask, status: str, error: str) -> dict[str, Any]:
@@ -261,9 +259,9 @@ def run_one(task: RunTask) -> dict[str, Any]:
         if (out / STORE_FILENAME).exists():
             try:
                 result = run_experiment(config, out, resume=True, **common)
-            except RunError:
+            except RunError as exc:
                 if not task.force:
-                    raise
+                    raise RunError(f"{exc}\nreplace this run with --force") from None
                 result = run_experiment(config, out, force=True, **common)
         else:
             result = run_experiment(config, out, force=task.force, **common)
@@ -396,6 +394,7 @@ def _check_dir(out: Path, identity: dict[str, Any], force: bool) -> None:
 
 def _finished(run_dir: Path, task: RunTask) -> dict[str, Any] | None:
     """The run's summary if it is complete and is the run ``task`` asks for."""
+    from ilrl.baselines import learner_options
     from ilrl.experiments.run import SUMMARY_FILENAME
 
     try:
@@ -407,6 +406,7 @@ def _finished(run_dir: Path, task: RunTask) -> dict[str, Any] | None:
     matches = (
         summary.get("complete") is True
         and summary.get("learner", "ilrl") == task.learner
+        and summary.get("learner_options", {}) == learner_options(task.learner)
         and summary.get("seed") == task.seed
         and summary.get("teacher") == "scripted"
         and summary.get("config") == task.config
