@@ -12,7 +12,8 @@ $(VENV)/.installed: pyproject.toml constraints/cpu.txt
 	$(PIP) install -q --upgrade pip
 	# The CPU build of torch first: a bare `torch` would pull several GB of CUDA.
 	$(PIP) install -q -c constraints/cpu.txt torch
-	$(PIP) install -q -c constraints/cpu.txt -e ".[dev]"
+	# ray too, so that the Ray backend of `ilrl sweep` is tested on a local instance.
+	$(PIP) install -q -c constraints/cpu.txt -e ".[dev,ray]"
 	touch $@
 
 install: $(VENV)/.installed
