@@ -51,7 +51,7 @@ class TestDefaults:
             assert (env.store_a, env.store_b) == ((0.1, 0.9), (0.9, 0.9))
             assert (learner.theta, learner.alpha, learner.q_max) == (0.25, 0.25, 1.0)
             assert (learner.success_lengthscale, learner.failure_lengthscale) == (0.25, 0.25)
-            assert (learner.position_scale, learner.act_confidence) == (0.25, 2.0)
+            assert (learner.position_scale, learner.act_confidence) == (0.5, 2.0)
             assert learner.safe_exploration and learner.weighting == "precision"
         assert set(EXPERIMENTS) == {"single-box", "stack"}
 

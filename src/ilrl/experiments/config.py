@@ -23,7 +23,7 @@ TOML file of at most two tables; every key is optional::
     success_lengthscale = 0.25     # RBF width of the success GP (state part)
     failure_lengthscale = 0.25     # ... and of the failure GP (the paper: 0.055)
     max_length = 12                # longest action sequence
-    position_scale = 0.25          # positions' factor in the kernels and eq. (4)
+    position_scale = 0.5           # positions' factor in the kernels and eq. (4)
     safe_exploration = true        # act only on candidates with mu - kappa sigma > 0
     act_confidence = 2.0           # ... kappa
     weighting = "precision"        # the mixture's per-query weights
@@ -332,7 +332,7 @@ class LearnerConfig:
     success_lengthscale: float = _spec(0.25, _real(0.0, low_open=True))
     failure_lengthscale: float = _spec(0.25, _real(0.0, low_open=True))
     max_length: int = _spec(12, _integer(1, 32))
-    position_scale: float = _spec(0.25, _real(0.0, low_open=True))
+    position_scale: float = _spec(0.5, _real(0.0, low_open=True))
     safe_exploration: bool = _spec(True, _boolean)
     act_confidence: float = _spec(2.0, _real(0.0))
     weighting: str = _spec("precision", _choice("precision", "reduction"))

@@ -1,13 +1,14 @@
-"""How the teacher's burden and the safety change with the decision threshold θ.
+"""How the teacher's burden and the safety change with one learner setting.
 
-Runs the learner with the scripted teacher on an experiment for each θ and
-seed (in a process pool), prints a table of medians and ranges, and writes the
-per-run counts as JSON and a figure (teacher requests and collisions against θ,
-one point per seed). Until ``ilrl sweep`` exists (issue 7) this is the way to
-sweep a setting.
+Runs the learner with the scripted teacher on an experiment for each value of
+one ``[learner]`` setting (``theta``, ``position_scale``, ``act_confidence``,
+...) and each seed, in a process pool; prints a table of medians and ranges,
+and writes the per-run counts as JSON and a figure (teacher requests and
+collisions against the setting, one point per seed). ``ilrl sweep`` compares
+learners; this script traces one learner's trade-off.
 
-    python scripts/theta_sweep.py --experiment stack --thetas 0.25 0.5 0.75 1.0 1.5 \\
-        --seeds 5 --out docs/_static/theta_sweep
+    python scripts/setting_sweep.py --experiment stack --setting position_scale \\
+        --values 0.25 0.3 0.4 0.5 --seeds 20 --out docs/_static/position_scale_sweep_stack
 """
 
 from __future__ import annotations
@@ -21,8 +22,11 @@ import time
 from pathlib import Path
 
 
-def run_one(job: tuple[str, int, int, float]) -> dict:
-    experiment, episodes, seed, theta = job
+def run_one(job: tuple[str, int, int, str, float]) -> dict:
+    experiment, episodes, seed, setting, value = job
+    import torch
+
+    torch.set_num_threads(1)
     from ilrl.demonstrations import PrimitiveLibrary
     from ilrl.experiments.config import default_config
     from ilrl.experiments.run import make_env, make_teacher
@@ -32,15 +36,17 @@ def run_one(job: tuple[str, int, int, float]) -> dict:
     env = make_env(config)
     library = PrimitiveLibrary.default()
     teacher = make_teacher("scripted", library, seed=seed)
-    settings = dataclasses.replace(LearnerSettings.from_config(config.learner), theta=theta)
+    learner_config = dataclasses.replace(config.learner, **{setting: value})
+    settings = LearnerSettings.from_config(learner_config)
     learner = InteractiveLearner(env, teacher, library, settings, seed=seed)
     counts = {
-        "theta": theta,
+        "value": value,
         "seed": seed,
         "teacher_requests": 0,
         "demonstrations": 0,
         "collisions": 0,
         "failures": 0,
+        "failures_after_50": 0,
         "last_teacher_episode": 0,
     }
     for outcome in learner.run(episodes):
@@ -51,6 +57,7 @@ def run_one(job: tuple[str, int, int, float]) -> dict:
         counts["demonstrations"] += ep.decision.value == "demonstration"
         counts["collisions"] += ep.collision
         counts["failures"] += not ep.success
+        counts["failures_after_50"] += ep.episode > 50 and not ep.success
     env.close()
     return counts
 
@@ -61,31 +68,49 @@ def main() -> None:
     )
     parser.add_argument("--experiment", default="stack", choices=["stack", "single-box"])
     parser.add_argument("--episodes", type=int, default=None)
-    parser.add_argument("--thetas", type=float, nargs="+", default=[0.25, 0.5, 0.75, 1.0, 1.5])
+    parser.add_argument("--setting", default="theta", help="a [learner] setting (default theta)")
+    parser.add_argument("--values", type=float, nargs="+", required=True)
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--out", type=Path, default=Path("theta_sweep"))
+    parser.add_argument("--out", type=Path, default=Path("setting_sweep"))
     args = parser.parse_args()
-    from ilrl.experiments.config import default_config
+    from ilrl.experiments.config import LearnerConfig, default_config
+
+    if args.setting not in LearnerConfig.__dataclass_fields__:
+        parser.error(
+            f"--setting {args.setting!r} is not a [learner] setting; choose one of "
+            + ", ".join(LearnerConfig.__dataclass_fields__)
+        )
 
     episodes = args.episodes or default_config(args.experiment).episodes
-    jobs = [(args.experiment, episodes, s, t) for t in args.thetas for s in range(args.seeds)]
+    jobs = [
+        (args.experiment, episodes, s, args.setting, v)
+        for v in args.values
+        for s in range(args.seeds)
+    ]
     t0 = time.perf_counter()
     with mp.get_context("spawn").Pool(args.workers) as pool:
         rows = pool.map(run_one, jobs)
     wall = time.perf_counter() - t0
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.with_suffix(".json").write_text(json.dumps(rows, indent=1))
-    keys = ("teacher_requests", "demonstrations", "collisions", "failures", "last_teacher_episode")
-    print(f"{args.experiment}, {episodes} episodes, {args.seeds} seeds per theta, {wall:.0f} s")
-    print("theta  " + "  ".join(f"{k:>24s}" for k in keys))
-    for theta in args.thetas:
-        sel = [r for r in rows if r["theta"] == theta]
+    keys = (
+        "teacher_requests",
+        "demonstrations",
+        "collisions",
+        "failures_after_50",
+        "last_teacher_episode",
+    )
+    name = args.setting
+    print(f"{args.experiment}, {episodes} episodes, {args.seeds} seeds per {name}, {wall:.0f} s")
+    print(f"{name:>14s}  " + "  ".join(f"{k:>24s}" for k in keys))
+    for value in args.values:
+        sel = [r for r in rows if r["value"] == value]
         cells = []
         for k in keys:
             v = sorted(r[k] for r in sel)
             cells.append(f"{statistics.median(v):>8g} [{v[0]:g}, {v[-1]:g}]".rjust(24))
-        print(f"{theta:5g}  " + "  ".join(cells))
+        print(f"{value:14g}  " + "  ".join(cells))
     try:
         import matplotlib
 
@@ -98,17 +123,19 @@ def main() -> None:
     for ax, key, label in zip(
         axes, ("teacher_requests", "collisions"), ("teacher requests", "collisions"), strict=True
     ):
-        for theta in args.thetas:
-            vals = [r[key] for r in rows if r["theta"] == theta]
-            jitter = [(j - (len(vals) - 1) / 2) * 0.02 for j in range(len(vals))]
+        span = (max(args.values) - min(args.values)) or 1.0
+        for value in args.values:
+            vals = [r[key] for r in rows if r["value"] == value]
+            jitter = [(j - (len(vals) - 1) / 2) * 0.002 * span for j in range(len(vals))]
             ax.scatter(
-                [theta + d for d in jitter],
+                [value + d for d in jitter],
                 vals,
                 s=18,
                 color="tab:blue" if key != "collisions" else "tab:red",
             )
-            ax.plot([theta - 0.05, theta + 0.05], [statistics.median(vals)] * 2, color="k", lw=2)
-        ax.set(xlabel="θ", ylabel=f"{label} in {episodes} episodes", title=label)
+            half = 0.04 * span
+            ax.plot([value - half, value + half], [statistics.median(vals)] * 2, color="k", lw=2)
+        ax.set(xlabel=name, ylabel=f"{label} in {episodes} episodes", title=label)
         ax.grid(alpha=0.3)
     fig.suptitle(f"{args.experiment}: one point per seed, bar = median")
     fig.tight_layout()
