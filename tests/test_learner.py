@@ -108,3 +108,36 @@ def test_act_confidence_turns_unsure_choices_into_proposals(library):
     # Without the net the same (huge) theta acts alone after the first episode.
     free = episodes_of(make(library, seed=2, theta=10.0), 6)
     assert all(e.decision == "autonomous" for e in free[1:])
+
+
+def test_the_safe_set_keeps_only_confident_candidates(library):
+    # After a few episodes, every candidate the search may execute has a positive
+    # lower confidence bound; with an absurd kappa none has, and the learner
+    # proposes its best known sequence (a known positive one) instead.
+    learner = make(library, seed=3, theta=10.0, act_confidence=2.0)
+    episodes_of(learner, 5)
+    d = learner.state_dim
+    # A state the learner has succeeded in: there its own sequence is confidently good.
+    state = learner.positives[-1, :d].clone()
+    start = learner.decide(state).example_sequence
+    choice = learner.choose_autonomously(state, start)
+    assert choice is not None
+    post = learner.model.posterior(learner._input(state, choice).unsqueeze(0))
+    assert float(post.mean) - 2.0 * float(post.variance.sqrt()) > 0
+    strict = make(library, seed=3, theta=10.0, act_confidence=1e6)
+    episodes_of(strict, 5)
+    assert strict.choose_autonomously(state, start) is None
+    plan = strict.plan(state)
+    assert plan.kind == "propose"
+    known = set(strict.space.decode(strict.positives[:, d:]))
+    assert plan.sequence in known
+
+
+def test_default_settings_of_the_experiments_are_the_tuned_ones():
+    from ilrl.experiments.config import LearnerConfig
+
+    s = LearnerSettings.from_config(LearnerConfig())
+    assert s.state_scale == (0.5, 0.5, 0.5, 0.5, 1.0, 1.0)
+    assert s.act_confidence == 2.0 and s.weighting == "precision"
+    off = LearnerSettings.from_config(LearnerConfig(safe_exploration=False))
+    assert off.act_confidence is None

@@ -146,6 +146,21 @@ def test_judge_approves_the_plan_and_rejects_failures():
     assert not teacher.judge(three, S("grasp:start_0 fly:moon"))
 
 
+def test_judge_rejects_pointless_steps_unless_allowed():
+    one = env_with(*CLEAR, 1, 0)
+    teacher = ScriptedTeacher()
+    plan = teacher.plan(one)
+    # Wandering about first still solves the task, but no person approves it.
+    detour = S("retract:rest retract:store_a_0 " + str(plan))
+    assert one.simulate(detour)["success"]
+    assert teacher.judge(one, plan) and not teacher.judge(one, detour)
+    assert ScriptedTeacher(max_extra_steps=2).judge(one, detour)
+    assert ScriptedTeacher(max_extra_steps=None).judge(one, detour)
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ValueError, match="max_extra_steps must be a non-negative int"):
+            ScriptedTeacher(max_extra_steps=bad)
+
+
 def test_simulate_leaves_the_task_unchanged():
     env = env_with(*CLEAR, 3, 0)
     before = env.task
