@@ -136,7 +136,8 @@ def test_the_safe_set_keeps_only_confident_candidates(library):
 def test_default_settings_of_the_experiments_are_the_tuned_ones():
     from ilrl.experiments.config import LearnerConfig
 
-    s = LearnerSettings.from_config(LearnerConfig())
+    s = LearnerSettings.tabletop()
+    assert s == LearnerSettings.from_config(LearnerConfig())
     assert s.state_scale == (0.5, 0.5, 0.5, 0.5, 1.0, 1.0)
     assert s.act_confidence == 2.0 and s.weighting == "precision"
     off = LearnerSettings.from_config(LearnerConfig(safe_exploration=False))

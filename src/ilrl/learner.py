@@ -69,6 +69,9 @@ class Segmenter(Protocol):
 class LearnerSettings:
     """The learner's parameters (SPEC sections 3 to 5).
 
+    The defaults are the paper's method as written; :meth:`tabletop` gives
+    ilrl's tuned settings for the stacked-boxes task.
+
     Attributes:
         theta: Act alone when the eq. (4) score is below this.
         alpha: Weight of the value gap against the state distance in eq. (4).
@@ -98,6 +101,19 @@ class LearnerSettings:
     act_confidence: float | None = None
     weighting: str = "reduction"
     model_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    @classmethod
+    def tabletop(cls) -> LearnerSettings:
+        """ilrl's tuned settings for the stacked-boxes task (what ``ilrl run`` uses).
+
+        ``LearnerSettings()`` is the paper's method as written (no state
+        scaling, no safe set); these are the defaults of
+        :class:`~ilrl.experiments.config.LearnerConfig`, tuned on seeds of
+        our own (docs: results).
+        """
+        from ilrl.experiments.config import LearnerConfig
+
+        return cls.from_config(LearnerConfig())
 
     @classmethod
     def from_config(cls, config: Any) -> LearnerSettings:

@@ -17,15 +17,19 @@ from ilrl.experiments import run_experiment
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    "experiment, episodes, max_demonstrations",
-    [("single-box", 20, 1), ("stack", 30, 10)],
+    "experiment, episodes, seed, max_demonstrations, max_requests",
+    # Measured with the tuned defaults: 1/14, 4/28 and 6/43 (demonstrations/requests).
+    [("single-box", 20, 0, 1, 16), ("stack", 30, 0, 4, 29), ("stack", 60, 1, 6, 46)],
 )
-def test_short_runs_stay_safe_and_cheap(tmp_path, experiment, episodes, max_demonstrations):
+def test_short_runs_stay_safe_and_cheap(
+    tmp_path, experiment, episodes, seed, max_demonstrations, max_requests
+):
     out = tmp_path / experiment
-    result = run_experiment(experiment, out, seed=0, episodes=episodes, figures=False)
+    result = run_experiment(experiment, out, seed=seed, episodes=episodes, figures=False)
     s = result.summary
     assert s["episodes"] == episodes
     assert s["collisions"] == 0
     assert s["failures"] == 0
     assert s["demonstrations"] <= max_demonstrations
+    assert s["teacher_requests"] <= max_requests
     assert s["mean_reward"] > 0.7
