@@ -65,6 +65,7 @@ from torch import Tensor
 import ilrl.learner
 from ilrl.acquisition import optimize_neighborhood
 from ilrl.actions import ActionSequence
+from ilrl.decision import best_known_sequence
 from ilrl.learner import InteractiveLearner, LearnerSettings, Plan
 
 __all__ = [
@@ -146,7 +147,8 @@ class PureRLLearner(InteractiveLearner):
         else:
             # The demonstration failed, so there is no positive example: start
             # from the experienced sequence predicted best here (never the teacher).
-            start, score = self._best_sequence(state, self.model.train_inputs[0]), None
+            start = best_known_sequence(self.model, self.space, state, self.model.train_inputs[0])
+            score = None
         assert start is not None
         with torch.no_grad():
             best_f = float(self.model.posterior(self._input(state, start).unsqueeze(0)).mean)
@@ -154,11 +156,6 @@ class PureRLLearner(InteractiveLearner):
         choice, _ = optimize_neighborhood(acq, self.space, state, start)
         self.timings["model"] += time.perf_counter() - t0
         return Plan("act", choice, score)
-
-    def _best_sequence(self, state: Tensor, inputs: Tensor) -> ActionSequence:
-        sequences = list(dict.fromkeys(self.space.decode(inputs[:, self.state_dim :])))
-        mean, _ = _predict(self, state, sequences)
-        return sequences[int(mean.argmax())]
 
 
 @dataclass(frozen=True)

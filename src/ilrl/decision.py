@@ -24,7 +24,15 @@ from torch import Tensor
 
 from ilrl.actions import ActionSequence, ActionSpace
 
-__all__ = ["ACT", "DEMONSTRATE", "PROPOSE", "Decision", "decide", "decision_scores"]
+__all__ = [
+    "ACT",
+    "DEMONSTRATE",
+    "PROPOSE",
+    "Decision",
+    "best_known_sequence",
+    "decide",
+    "decision_scores",
+]
 
 ACT: Literal["act"] = "act"
 PROPOSE: Literal["propose"] = "propose"
@@ -147,10 +155,21 @@ def _best_score(
     return best_i, best
 
 
-def _best_known_sequence(
-    model: Model, space: ActionSpace, state: Tensor, sequences: list[ActionSequence]
+def best_known_sequence(
+    model: Model, space: ActionSpace, state: Tensor, positives: Tensor
 ) -> ActionSequence:
-    """Of the distinct ``sequences``, the one with the highest predicted value at ``state``."""
+    """Of the distinct sequences of ``positives``, the one predicted best at ``state``.
+
+    Args:
+        model: The value model.
+        space: The action space of the encoding.
+        state: The current state, a ``d_s`` tensor.
+        positives: A non-empty ``n+ x (d_s + 2*max_length)`` tensor of experiences.
+
+    Returns:
+        The sequence with the highest posterior mean at ``state`` (ties: the first).
+    """
+    sequences = list(dict.fromkeys(space.decode(positives[:, state.shape[0] :])))
     A = space.encode(sequences, dtype=state.dtype, device=state.device)
     X = torch.cat([state.expand(A.shape[0], -1), A], dim=-1).unsqueeze(-2)
     with torch.no_grad():
@@ -222,6 +241,5 @@ def decide(
     )
     if score < theta:
         return Decision(kind=ACT, proposal=example_sequence, **common)
-    distinct = list(dict.fromkeys(space.decode(positives[:, state_dim:])))
-    proposal = _best_known_sequence(model, space, state, distinct)
+    proposal = best_known_sequence(model, space, state, positives)
     return Decision(kind=PROPOSE, proposal=proposal, **common)

@@ -36,7 +36,7 @@ from torch import Tensor
 
 from ilrl.acquisition import ExpectedDeviation, neighborhood_inputs
 from ilrl.actions import ActionSequence, ActionSpace
-from ilrl.decision import ACT, DEMONSTRATE, PROPOSE, Decision, decide
+from ilrl.decision import ACT, DEMONSTRATE, PROPOSE, Decision, best_known_sequence, decide
 from ilrl.models import MixtureQModel
 from ilrl.seeding import int_seed
 from ilrl.store import DemonstrationRecord, Episode
@@ -322,14 +322,7 @@ class InteractiveLearner:
 
     def best_known_sequence(self, state: Tensor) -> ActionSequence:
         """Of the distinct positive sequences, the one predicted best at ``state``."""
-        positives = self.positives
-        d = state.shape[0]
-        distinct = list(dict.fromkeys(self.space.decode(positives[:, d:])))
-        A = self.space.encode(distinct, dtype=state.dtype)
-        X = torch.cat([state.expand(A.shape[0], -1), A], dim=-1).unsqueeze(-2)
-        with torch.no_grad():
-            mu = self.model.posterior(X).mean.reshape(-1)
-        return distinct[int(mu.argmax())]
+        return best_known_sequence(self.model, self.space, state, self.positives)
 
     # --------------------------------------------------------------- episode
     def _execute(self, seq: ActionSequence) -> tuple[float, dict[str, Any]]:
