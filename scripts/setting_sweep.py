@@ -76,10 +76,11 @@ def main() -> None:
     args = parser.parse_args()
     from ilrl.experiments.config import LearnerConfig, default_config
 
-    if args.setting not in LearnerConfig.__dataclass_fields__:
+    numeric = [f.name for f in dataclasses.fields(LearnerConfig) if f.type in ("float", float)]
+    if args.setting not in numeric:
         parser.error(
-            f"--setting {args.setting!r} is not a [learner] setting; choose one of "
-            + ", ".join(LearnerConfig.__dataclass_fields__)
+            f"--setting {args.setting!r} is not a numeric [learner] setting; choose one of "
+            + ", ".join(numeric)
         )
 
     episodes = args.episodes or default_config(args.experiment).episodes

@@ -117,3 +117,14 @@ def test_pruned_argmin_equals_scoring_every_positive(seed):
         assert pruned.score == pytest.approx(float(scores.min()), abs=1e-12)
         full = decide(model, SPACE, state, positives.clone(), theta=0.25, alpha=0.5)
         assert full.example_index == pruned.example_index
+
+
+def test_best_known_sequence_needs_positives():
+    from ilrl.decision import best_known_sequence
+
+    X = inputs([[0.5, 0.5], [0.5, 0.5]], [LIFT, PUSH])
+    model = model_of(X, torch.tensor([[0.6], [0.9]], dtype=torch.float64))
+    state = torch.tensor([0.5, 0.5], dtype=torch.float64)
+    assert best_known_sequence(model, SPACE, state, X) == PUSH
+    with pytest.raises(ValueError, match="non-empty n x d tensor of positives"):
+        best_known_sequence(model, SPACE, state, X[:0])

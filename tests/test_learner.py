@@ -142,3 +142,15 @@ def test_default_settings_of_the_experiments_are_the_tuned_ones():
     assert s.act_confidence == 2.0 and s.weighting == "precision"
     off = LearnerSettings.from_config(LearnerConfig(safe_exploration=False))
     assert off.act_confidence is None
+
+
+def test_a_plan_names_a_known_kind_and_carries_its_sequence():
+    from ilrl.actions import ActionSequence
+    from ilrl.learner import Plan
+
+    seq = ActionSequence.parse("grasp:start_0 displace:target_0 retract:rest")
+    assert Plan("act", seq).sequence == seq and Plan("demonstrate").sequence is None
+    with pytest.raises(ValueError, match="kind must be 'act', 'propose' or 'demonstrate'"):
+        Plan("explore", seq)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="a plan to propose needs a sequence"):
+        Plan("propose")

@@ -169,6 +169,11 @@ def best_known_sequence(
     Returns:
         The sequence with the highest posterior mean at ``state`` (ties: the first).
     """
+    if positives.dim() != 2 or positives.shape[0] == 0:
+        raise ValueError(
+            f"best_known_sequence needs a non-empty n x d tensor of positives, got shape "
+            f"{tuple(positives.shape)}; ask for a demonstration first"
+        )
     sequences = list(dict.fromkeys(space.decode(positives[:, state.shape[0] :])))
     A = space.encode(sequences, dtype=state.dtype, device=state.device)
     X = torch.cat([state.expand(A.shape[0], -1), A], dim=-1).unsqueeze(-2)

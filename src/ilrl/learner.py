@@ -11,6 +11,11 @@ it knows enough to act alone, and then
   sequence and executes that (``demonstration``);
 - **asks for a demonstration** directly when it has no positive experience.
 
+With the safe set on (``act_confidence``, ours), acting considers only the
+candidates whose lower confidence bound at the current state is above zero;
+when there is none the learner proposes its best known sequence instead, so a
+proposal may carry an eq. (4) score below ``theta``.
+
 Every executed sequence and every rejected proposal becomes an experience of
 the value model, which is updated in place by rank-one Cholesky extensions.
 
@@ -149,6 +154,14 @@ class Plan:
     kind: Literal["act", "propose", "demonstrate"]
     sequence: ActionSequence | None = None
     score: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in (ACT, PROPOSE, DEMONSTRATE):
+            raise ValueError(
+                f"a plan's kind must be 'act', 'propose' or 'demonstrate', got {self.kind!r}"
+            )
+        if self.kind != DEMONSTRATE and self.sequence is None:
+            raise ValueError(f"a plan to {self.kind} needs a sequence")
 
 
 @dataclass(frozen=True)
@@ -307,13 +320,16 @@ class InteractiveLearner:
             best_f = float(self.model.posterior(X[:1]).mean)
             acq = ExpectedDeviation(self.model, best_f=best_f, q_max=self.settings.q_max)
             values = torch.cat([acq(chunk) for chunk in X.split(4096)])
+            if not torch.isfinite(values).all():
+                raise RuntimeError("expected deviation returned non-finite values")
             kappa = self.settings.act_confidence
             if kappa is not None:
-                post = self.model.posterior(X)
-                lower = post.mean.reshape(-1) - kappa * post.variance.clamp_min(0).sqrt().reshape(
-                    -1
-                )
-                values = values.masked_fill(lower <= 0.0, float("-inf"))
+                lower = []
+                for chunk in X.split(4096):
+                    post = self.model.posterior(chunk)
+                    sd = post.variance.clamp_min(0).sqrt()
+                    lower.append((post.mean - kappa * sd).reshape(-1))
+                values = values.masked_fill(torch.cat(lower) <= 0.0, float("-inf"))
         self.timings["model"] += time.perf_counter() - t0
         if not torch.isfinite(values).any():
             return None

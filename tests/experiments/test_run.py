@@ -252,3 +252,33 @@ def test_policy_map_of_a_short_run(short_run: Path):
     json.dumps(pm.to_dict())
     with pytest.raises(ValueError, match="not admissible"):
         policy_map(short_run, start=(0.5, 0.5))
+
+
+def test_a_store_from_before_the_tuned_settings_resumes_with_its_own(tmp_path: Path):
+    """A stored config without the newer [learner] keys ran with their legacy values."""
+    import dataclasses
+    import sqlite3
+
+    from ilrl.experiments.config import LEGACY_LEARNER_SETTINGS, LearnerConfig
+
+    base = default_config("single-box")
+    legacy = dataclasses.replace(base, learner=LearnerConfig(**LEGACY_LEARNER_SETTINGS))
+    whole = run_experiment(legacy, tmp_path / "whole", seed=4, episodes=6, figures=False)
+    old = tmp_path / "old"
+    run_experiment(legacy, old, seed=4, episodes=3, figures=False)
+    # Make it look like a store written before the settings existed.
+    with sqlite3.connect(old / STORE_FILENAME) as db:
+        (text,) = db.execute("SELECT value FROM meta WHERE key = 'config'").fetchone()
+        config = json.loads(text)
+        for key in LEGACY_LEARNER_SETTINGS:
+            del config["learner"][key]
+        db.execute("UPDATE meta SET value = ? WHERE key = 'config'", (json.dumps(config),))
+    resumed = run_experiment("single-box", old, seed=4, episodes=6, figures=False, resume=True)
+    assert resumed.resumed_at == 4
+    with ExperienceStore.open(whole.out / STORE_FILENAME) as a:
+        with ExperienceStore.open(old / STORE_FILENAME) as b:
+            strip = [dataclasses.replace(e, time_s=0.0) for e in a.episodes()]
+            assert [dataclasses.replace(e, time_s=0.0) for e in b.episodes()] == strip
+    # Today's defaults are another run: refused.
+    with pytest.raises(RunError, match="position_scale"):
+        run_experiment(base, old, seed=4, episodes=8, figures=False, resume=True)

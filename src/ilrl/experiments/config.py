@@ -66,6 +66,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 
 __all__ = [
     "EXPERIMENTS",
+    "LEGACY_LEARNER_SETTINGS",
     "ConfigError",
     "EnvConfig",
     "ExperimentConfig",
@@ -342,6 +343,16 @@ class LearnerConfig:
         if problems:
             raise ConfigError(problems)
 
+
+#: The ``[learner]`` settings added after the first stores were written, with the
+#: values that reproduce those runs exactly (positions unscaled, no safe set,
+#: the fraction-of-variance weighting); a stored config without them means these.
+LEGACY_LEARNER_SETTINGS: dict[str, Any] = {
+    "position_scale": 1.0,
+    "safe_exploration": False,
+    "act_confidence": 2.0,
+    "weighting": "reduction",
+}
 
 _SECTIONS: dict[str, type[EnvConfig] | type[LearnerConfig]] = {
     "env": EnvConfig,

@@ -146,7 +146,7 @@ def policy_map(
         StoreError: If ``source`` is not a store (or holds no episode).
         ValueError: For an inadmissible start, a grid below 2 or bad stages.
     """
-    from ilrl.experiments.run import make_env, make_learner, stored_config
+    from ilrl.experiments.run import make_env, make_learner, stored_config, stored_learner
 
     if isinstance(grid, bool) or not isinstance(grid, int) or grid < 2:
         raise ValueError(f"--grid must be an integer of at least 2, got {grid!r}")
@@ -156,6 +156,7 @@ def policy_map(
     store, owned = _open(source)
     try:
         config, _ = stored_config(store)
+        learner_name = stored_learner(store)
         episodes = list(store.episodes())
         seed = store.meta.seed
     finally:
@@ -216,21 +217,21 @@ def policy_map(
             episodes=len(episodes),
         )
         for k in kept:
-            learner = make_learner(env, _NoTeacher(), library, config, seed)
+            learner = make_learner(env, _NoTeacher(), library, config, seed, learner=learner_name)
             learner.replay(episodes[:k])
             out.demonstrations[k] = sum(e.decision is Decision.DEMONSTRATION for e in episodes[:k])
             strategies, sequences, proposals = [], [], []
-            for state in states:
-                decision = learner.decide(state)
-                if decision.kind == "act":
-                    seq = learner.choose_autonomously(state, decision.proposal)
-                    strategies.append(classify(seq))
-                    sequences.append(str(seq))
+            for obs in states:
+                # The learner's own choice, on its own (scaled) features.
+                plan = learner.plan(learner.features(obs))
+                if plan.kind == "act":
+                    strategies.append(classify(plan.sequence))
+                    sequences.append(str(plan.sequence))
                     proposals.append(None)
                 else:
                     strategies.append("ask")
                     sequences.append(None)
-                    proposals.append(None if decision.proposal is None else str(decision.proposal))
+                    proposals.append(None if plan.sequence is None else str(plan.sequence))
             out.strategies[k] = strategies
             out.sequences[k] = sequences
             out.proposals[k] = proposals

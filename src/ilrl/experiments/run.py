@@ -60,7 +60,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-from ilrl.experiments.config import ConfigError, ExperimentConfig, default_config
+from ilrl.experiments.config import (
+    LEGACY_LEARNER_SETTINGS,
+    ConfigError,
+    ExperimentConfig,
+    default_config,
+)
 from ilrl.experiments.figures import FIGURES, POLICY_MAP, POLICY_MAP_DATA
 from ilrl.experiments.summary import summarize
 from ilrl.store import STORE_FILENAME, Decision, ExperienceStore, StoreError
@@ -217,6 +222,10 @@ def stored_config(store: ExperienceStore) -> tuple[ExperimentConfig, str]:
     teacher = data.pop("teacher", "scripted")
     data.pop(LEARNER_KEY, None)
     data.pop(OPTIONS_KEY, None)
+    # A store written before a setting existed ran with its legacy value, not
+    # with today's default.
+    if isinstance(data.get("learner"), dict):
+        data["learner"] = {**LEGACY_LEARNER_SETTINGS, **data["learner"]}
     try:
         return ExperimentConfig.from_dict(data, source=f"{store.path} (stored config)"), teacher
     except ConfigError as exc:
@@ -334,6 +343,15 @@ def _open_for_resume(
         del requested[LEARNER_KEY]
         if LEARNER_KEY in store.meta.config:
             requested[LEARNER_KEY] = store.meta.config[LEARNER_KEY]
+        stored_table = store.meta.config.get("learner", {})
+        requested["learner"] = {
+            k: v
+            for k, v in requested["learner"].items()
+            # A legacy store's missing setting matches its legacy value.
+            if k in stored_table
+            or k not in LEGACY_LEARNER_SETTINGS
+            or v != LEGACY_LEARNER_SETTINGS[k]
+        }
         diffs = store.meta.differences(experiment=config.name, seed=seed, config=requested)
         if learner != stored_learner(store):
             diffs.append(f"learner: stored {stored_learner(store)!r}, requested {learner!r}")

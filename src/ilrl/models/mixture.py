@@ -10,14 +10,19 @@ The weighting rule is ours (the paper gives none). Component ``c``'s weight is
 
 .. math::
 
-    w_c(x) \propto \pi_c \left(\rho_c(x) + \epsilon\right), \qquad
-    \rho_c(x) = 1 - \sigma_c^2(x) / \sigma_{0,c}^2(x),
+    w_c(x) \propto \pi_c \left(g_c(x) + \epsilon\right),
 
-the fraction of its prior variance that its data explains at ``x``, times a
-prior weight ``\pi_c``. Near failures only, ``w_f \to 1``; near successes
-only, ``w_s \to 1``; far from all data both components equal the shared prior
-``N(m, \sigma_0^2)`` and so does the mixture, whatever the weights. The
-mixture's moments are ``\mu = \sum_c w_c \mu_c`` and
+a prior weight ``\pi_c`` times how much its data informs the query, measured
+on the posterior variance against the prior's: ``weighting="reduction"``
+(the default of this class) takes the fraction of the prior variance its data
+explains, ``g_c = 1 - \sigma_c^2 / \sigma_{0,c}^2``; ``weighting="precision"``
+(the learner's tuned default) the precision its data adds,
+``g_c = \sigma_{0,c}^2 / \sigma_c^2 - 1``, so that closer evidence outweighs
+farther evidence of the other kind instead of being capped at 1.
+Near failures only, ``w_f \to 1``; near successes only, ``w_s \to 1``; far
+from all data both components equal the shared prior ``N(m, \sigma_0^2)``
+and so does the mixture, whatever the weights. The mixture's moments are
+``\mu = \sum_c w_c \mu_c`` and
 ``\sigma^2 = \sum_c w_c (\sigma_c^2 + \mu_c^2) - \mu^2``.
 """
 
@@ -167,6 +172,8 @@ class MixtureQModel(Model):
         success_weight: The prior weight ``pi_s`` of the success component.
         failure_weight: The prior weight ``pi_f`` of the failure component.
         success_threshold: Rewards above this go to the success GP.
+        weighting: The per-query weighting rule, one of :data:`WEIGHTINGS`
+            (see the module's description).
         fit: Fit the kernel hyperparameters by marginal likelihood (the
             default keeps them fixed, as in the paper).
 
