@@ -8,7 +8,9 @@ learner's experience does. One episode = ``decide`` (eq. 4 over the positives)
 (about 900 candidates) + adding the executed experience to the model.
 
 Prints, for n = 150, 1000, 5000: the median episode time and its breakdown
-(kernel: time in both components' cross-covariance calls during the search,
+(episode: decide + the learner's search with its safe set, ``safe``, +
+update; search: ``optimize_neighborhood`` with ExpectedDeviation alone, broken
+down into kernel: time in both components' cross-covariance calls,
 memoised string-kernel values included; solve: the rest of the components'
 predictions, mostly triangular solves; acq+rest: the rest of the search, from
 building the candidates to expected deviation), and the model update.
@@ -25,7 +27,12 @@ import time
 
 import torch
 
-from ilrl.acquisition import ExpectedDeviation, neighborhood_inputs, optimize_neighborhood
+from ilrl.acquisition import (
+    ExpectedDeviation,
+    neighborhood_inputs,
+    optimize_neighborhood,
+    safe_expected_deviation,
+)
 from ilrl.actions import ActionSequence, ActionSpace, Step
 from ilrl.decision import decide
 from ilrl.models import MixtureQModel
@@ -103,11 +110,11 @@ def timed(fn, *args, **kwargs) -> float:
     return time.perf_counter() - t0
 
 
-def bench(n: int, repeats: int) -> dict[str, float]:
+def bench(n: int, repeats: int, weighting: str = "precision") -> dict[str, float]:
     space = ActionSpace.tabletop(max_length=12)
     X, Y = experiences(space, n + repeats + 1)
     t0 = time.perf_counter()
-    model = MixtureQModel(X[:n], Y[:n], state_dim=STATE_DIM, max_length=12)
+    model = MixtureQModel(X[:n], Y[:n], state_dim=STATE_DIM, max_length=12, weighting=weighting)
     build = time.perf_counter() - t0
     long_seq = ActionSequence(
         [Step("grasp", "start_1"), Step("displace", "store_a_0")] * 2
@@ -115,7 +122,7 @@ def bench(n: int, repeats: int) -> dict[str, float]:
         + [Step("grasp", "store_a_0"), Step("displace", "target_1"), Step("retract", "rest")]
     )
     rows: dict[str, list[float]] = {
-        k: [] for k in ("episode", "decide", "search", "update", "kernel", "solve")
+        k: [] for k in ("episode", "decide", "search", "safe", "update", "kernel", "solve")
     }
     for r in range(repeats):
         state = torch.rand(
@@ -131,9 +138,15 @@ def bench(n: int, repeats: int) -> dict[str, float]:
         with Stopwatch(model) as watch:
             t_search = timed(optimize_neighborhood, acq, space, state, long_seq)
         t_kernel, t_solve = watch.kernel, watch.predict - watch.kernel
+        # The learner's own search: the same posterior also gives the safe set.
+        t0 = time.perf_counter()
+        candidates = neighborhood_inputs(space, state, long_seq)
+        safe_expected_deviation(model, candidates, best_f, kappa=2.0)
+        t_safe = time.perf_counter() - t0
         new = n + r
         t_update = timed(model.add_observations, X[new : new + 1], Y[new : new + 1])
-        rows["episode"].append(t_decide + t_search + t_update)
+        rows["episode"].append(t_decide + t_safe + t_update)
+        rows["safe"].append(t_safe)
         rows["decide"].append(t_decide)
         rows["search"].append(t_search)
         rows["update"].append(t_update)
@@ -151,19 +164,37 @@ def main() -> None:
     )
     parser.add_argument("--sizes", type=int, nargs="+", default=[150, 1000, 5000])
     parser.add_argument("--repeats", type=int, default=7)
+    parser.add_argument(
+        "--weighting",
+        default="precision",
+        choices=["precision", "reduction"],
+        help="the mixture's weighting rule (the learner's default: precision)",
+    )
     args = parser.parse_args()
     torch.set_num_threads(2)
     print(f"threads={torch.get_num_threads()}, medians of {args.repeats} episodes, milliseconds")
-    header = ("n", "episode", "decide", "search", "update", "kernel", "solve", "acq+rest", "build")
+    header = (
+        "n",
+        "episode",
+        "decide",
+        "search",
+        "safe",
+        "update",
+        "kernel",
+        "solve",
+        "acq+rest",
+        "build",
+    )
     print(" ".join(f"{h:>9}" for h in header))
     for n in args.sizes:
-        r = bench(n, args.repeats)
+        r = bench(n, args.repeats, args.weighting)
         rest = r["search"] - r["kernel"] - r["solve"]
         vals = (
             n,
             r["episode"],
             r["decide"],
             r["search"],
+            r["safe"],
             r["update"],
             r["kernel"],
             r["solve"],

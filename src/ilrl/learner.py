@@ -39,7 +39,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from ilrl.acquisition import ExpectedDeviation, neighborhood_inputs
+from ilrl.acquisition import neighborhood_inputs, safe_expected_deviation
 from ilrl.actions import ActionSequence, ActionSpace
 from ilrl.decision import ACT, DEMONSTRATE, PROPOSE, Decision, best_known_sequence, decide
 from ilrl.models import MixtureQModel
@@ -316,20 +316,12 @@ class InteractiveLearner:
         """
         t0 = time.perf_counter()
         X = neighborhood_inputs(self.space, state, start)
+        s = self.settings
         with torch.no_grad():
             best_f = float(self.model.posterior(X[:1]).mean)
-            acq = ExpectedDeviation(self.model, best_f=best_f, q_max=self.settings.q_max)
-            values = torch.cat([acq(chunk) for chunk in X.split(4096)])
-            if not torch.isfinite(values).all():
-                raise RuntimeError("expected deviation returned non-finite values")
-            kappa = self.settings.act_confidence
-            if kappa is not None:
-                lower = []
-                for chunk in X.split(4096):
-                    post = self.model.posterior(chunk)
-                    sd = post.variance.clamp_min(0).sqrt()
-                    lower.append((post.mean - kappa * sd).reshape(-1))
-                values = values.masked_fill(torch.cat(lower) <= 0.0, float("-inf"))
+        values = safe_expected_deviation(
+            self.model, X, best_f, q_max=s.q_max, kappa=s.act_confidence
+        )
         self.timings["model"] += time.perf_counter() - t0
         if not torch.isfinite(values).any():
             return None

@@ -6,6 +6,7 @@ from ilrl.acquisition.expected_deviation import (
     ExpectedDegradation,
     ExpectedDeviation,
     expected_deviation_terms,
+    safe_expected_deviation,
 )
 from ilrl.acquisition.neighborhood import neighborhood_inputs, optimize_neighborhood
 
@@ -15,4 +16,5 @@ __all__ = [
     "expected_deviation_terms",
     "neighborhood_inputs",
     "optimize_neighborhood",
+    "safe_expected_deviation",
 ]

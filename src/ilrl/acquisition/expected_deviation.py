@@ -23,7 +23,12 @@ from botorch.models.model import Model
 from botorch.utils.transforms import t_batch_mode_transform
 from torch import Tensor
 
-__all__ = ["ExpectedDegradation", "ExpectedDeviation", "expected_deviation_terms"]
+__all__ = [
+    "ExpectedDegradation",
+    "ExpectedDeviation",
+    "expected_deviation_terms",
+    "safe_expected_deviation",
+]
 
 
 def _h(u: Tensor) -> Tensor:
@@ -105,3 +110,51 @@ class ExpectedDeviation(_ReferenceValueAcquisition):
         """Evaluate on a ``b x 1 x d`` tensor; returns a ``b`` tensor."""
         ei, edeg = self._terms(X)
         return ei - (self.q_max - (self.best_f - edeg)).square()
+
+
+def safe_expected_deviation(
+    model: Model,
+    X: Tensor,
+    best_f: float,
+    *,
+    q_max: float = 1.0,
+    kappa: float | None = None,
+    max_batch_size: int = 4096,
+) -> Tensor:
+    r"""Expected deviation of candidates, ``-inf`` outside the safe set.
+
+    One posterior per batch gives both :class:`ExpectedDeviation`'s value (the
+    same arithmetic, with BoTorch's variance floor of ``1e-12``) and the lower
+    confidence bound ``mu - kappa * sigma``; candidates whose bound is not above
+    zero get ``-inf`` (ours: the learner's safe set).
+
+    Args:
+        model: A single-output model.
+        X: A ``b x 1 x d`` tensor of candidates.
+        best_f: The reference value ``Q_best``.
+        q_max: The best possible value.
+        kappa: The safe set's ``kappa``; ``None`` keeps every candidate.
+        max_batch_size: Candidates per posterior call, to bound memory.
+
+    Returns:
+        A ``b`` tensor.
+
+    Raises:
+        RuntimeError: If the model's predictions make a value NaN.
+    """
+    out = []
+    with torch.no_grad():
+        for chunk in X.split(max_batch_size):
+            post = model.posterior(chunk)
+            mean = post.mean.reshape(-1)
+            variance = post.variance.reshape(-1)
+            ei, edeg = expected_deviation_terms(mean, variance.clamp_min(1e-12).sqrt(), best_f)
+            ed = ei - (q_max - (best_f - edeg)).square()
+            if kappa is not None:
+                lower = mean - kappa * variance.clamp_min(0).sqrt()
+                ed = ed.masked_fill(lower <= 0.0, float("-inf"))
+            out.append(ed)
+    values = torch.cat(out)
+    if torch.isnan(values).any():
+        raise RuntimeError("expected deviation is NaN for some candidates")
+    return values
