@@ -106,6 +106,7 @@ class AlwaysDemoLearner(InteractiveLearner):
         settings: LearnerSettings | None = None,
         **kwargs: Any,
     ) -> None:
+        # Spelled out (not inherited) so that the docs resolve the protocol types.
         super().__init__(env, teacher, segmenter, settings, **kwargs)
 
     def plan(self, state: Tensor) -> Plan:
