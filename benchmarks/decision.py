@@ -7,13 +7,16 @@ learner's experience does. One episode = ``decide`` (eq. 4 over the positives)
 + expected deviation over the one-edit neighbourhood of a long sequence
 (about 900 candidates) + adding the executed experience to the model.
 
-Prints, for n = 150, 1000, 5000: the median episode time and its breakdown
-(episode: decide + the learner's search with its safe set, ``safe``, +
-update; search: ``optimize_neighborhood`` with ExpectedDeviation alone, broken
-down into kernel: time in both components' cross-covariance calls,
-memoised string-kernel values included; solve: the rest of the components'
-predictions, mostly triangular solves; acq+rest: the rest of the search, from
-building the candidates to expected deviation), and the model update.
+Prints, for n = 150, 1000, 5000: the median episode time and its breakdown.
+episode: decide + the learner's search with its safe set (``safe``) + update.
++reach: the same episode with broad reach, the learner's default, which adds a
+second model's bounds for 3 candidates (those whose sequence reaches) and its
+update. search: ``optimize_neighborhood`` with
+ExpectedDeviation alone, broken down into kernel (time in both components'
+cross-covariance calls, memoised string-kernel values included), solve (the
+rest of the components' predictions, mostly triangular solves) and acq+rest
+(the rest of the search, from building the candidates to expected deviation).
+update: adding one experience to the model.
 
     python benchmarks/decision.py [--sizes 150 1000 5000] [--repeats 7]
 """
@@ -29,6 +32,7 @@ import torch
 
 from ilrl.acquisition import (
     ExpectedDeviation,
+    expected_deviation_and_posterior,
     neighborhood_inputs,
     optimize_neighborhood,
     safe_expected_deviation,
@@ -116,13 +120,17 @@ def bench(n: int, repeats: int, weighting: str = "precision") -> dict[str, float
     t0 = time.perf_counter()
     model = MixtureQModel(X[:n], Y[:n], state_dim=STATE_DIM, max_length=12, weighting=weighting)
     build = time.perf_counter() - t0
+    # Broad reach's second model: the same experiences, positions scaled 0.1 / 0.5.
+    factor = torch.tensor([0.2] * 4 + [1.0] * (X.shape[-1] - 4), dtype=X.dtype)
+    XR = X * factor
+    reach = MixtureQModel(XR[:n], Y[:n], state_dim=STATE_DIM, max_length=12, weighting=weighting)
     long_seq = ActionSequence(
         [Step("grasp", "start_1"), Step("displace", "store_a_0")] * 2
         + [Step("grasp", "start_0"), Step("push", "target_0")] * 2
         + [Step("grasp", "store_a_0"), Step("displace", "target_1"), Step("retract", "rest")]
     )
     rows: dict[str, list[float]] = {
-        k: [] for k in ("episode", "decide", "search", "safe", "update", "kernel", "solve")
+        k: [] for k in ("episode", "reach", "decide", "search", "safe", "update", "kernel", "solve")
     }
     for r in range(repeats):
         state = torch.rand(
@@ -143,9 +151,17 @@ def bench(n: int, repeats: int, weighting: str = "precision") -> dict[str, float
         candidates = neighborhood_inputs(space, state, long_seq)
         safe_expected_deviation(model, candidates, best_f, kappa=2.0)
         t_safe = time.perf_counter() - t0
+        # Broad reach: ED and the bounds from one posterior, then the reach model on
+        # the few candidates whose sequence reaches (here 3), and a second update.
+        t0 = time.perf_counter()
+        expected_deviation_and_posterior(model, candidates, best_f)
+        expected_deviation_and_posterior(reach, candidates[:3] * factor, best_f)
+        t_reach = time.perf_counter() - t0
         new = n + r
         t_update = timed(model.add_observations, X[new : new + 1], Y[new : new + 1])
+        t_reach += timed(reach.add_observations, XR[new : new + 1], Y[new : new + 1])
         rows["episode"].append(t_decide + t_safe + t_update)
+        rows["reach"].append(t_decide + t_reach + t_update)
         rows["safe"].append(t_safe)
         rows["decide"].append(t_decide)
         rows["search"].append(t_search)
@@ -176,6 +192,7 @@ def main() -> None:
     header = (
         "n",
         "episode",
+        "+reach",
         "decide",
         "search",
         "safe",
@@ -192,6 +209,7 @@ def main() -> None:
         vals = (
             n,
             r["episode"],
+            r["reach"],
             r["decide"],
             r["search"],
             r["safe"],

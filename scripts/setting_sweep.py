@@ -8,7 +8,11 @@ collisions against the setting, one point per seed). ``ilrl sweep`` compares
 learners; this script traces one learner's trade-off.
 
     python scripts/setting_sweep.py --experiment stack --setting position_scale \\
-        --values 0.25 0.3 0.4 0.5 --seeds 20 --out docs/_static/position_scale_sweep_stack
+        --values 0.25 0.3 0.4 0.5 --seeds 20 --fix broad_reach=false \\
+        --out docs/_static/position_scale_sweep_stack
+
+``--fix KEY=VALUE`` (repeatable, VALUE in TOML syntax) holds another
+``[learner]`` setting at a value other than its default.
 """
 
 from __future__ import annotations
@@ -22,8 +26,8 @@ import time
 from pathlib import Path
 
 
-def run_one(job: tuple[str, int, int, str, float]) -> dict:
-    experiment, episodes, seed, setting, value = job
+def run_one(job: tuple[str, int, int, str, float, dict]) -> dict:
+    experiment, episodes, seed, setting, value, fixed = job
     import torch
 
     torch.set_num_threads(1)
@@ -36,7 +40,7 @@ def run_one(job: tuple[str, int, int, str, float]) -> dict:
     env = make_env(config)
     library = PrimitiveLibrary.default()
     teacher = make_teacher("scripted", library, seed=seed)
-    learner_config = dataclasses.replace(config.learner, **{setting: value})
+    learner_config = dataclasses.replace(config.learner, **{**fixed, setting: value})
     settings = LearnerSettings.from_config(learner_config)
     learner = InteractiveLearner(env, teacher, library, settings, seed=seed)
     counts = {
@@ -73,8 +77,35 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=Path("setting_sweep"))
+    parser.add_argument(
+        "--fix",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="hold another [learner] setting at VALUE (TOML syntax), e.g. broad_reach=false",
+    )
     args = parser.parse_args()
-    from ilrl.experiments.config import LearnerConfig, default_config
+    import tomllib
+
+    from ilrl.experiments.config import ConfigError, LearnerConfig, default_config
+
+    fixed = {}
+    for item in args.fix:
+        key, sep, text = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError("expected KEY=VALUE")
+            fixed[key.strip()] = tomllib.loads(f"v = {text.strip()}")["v"]
+        except (ValueError, tomllib.TOMLDecodeError) as exc:
+            parser.error(f"--fix {item!r}: {exc}; give KEY=VALUE, VALUE in TOML (true, 0.5)")
+    names = {f.name for f in dataclasses.fields(LearnerConfig)}
+    unknown = sorted(set(fixed) - names)
+    if unknown:
+        parser.error(f"--fix: unknown [learner] settings {unknown}; known: {sorted(names)}")
+    try:
+        LearnerConfig(**fixed)
+    except (ConfigError, TypeError) as exc:
+        parser.error(f"--fix: {exc}")
 
     numeric = [f.name for f in dataclasses.fields(LearnerConfig) if f.type in ("float", float)]
     if args.setting not in numeric:
@@ -85,7 +116,7 @@ def main() -> None:
 
     episodes = args.episodes or default_config(args.experiment).episodes
     jobs = [
-        (args.experiment, episodes, s, args.setting, v)
+        (args.experiment, episodes, s, args.setting, v, fixed)
         for v in args.values
         for s in range(args.seeds)
     ]
@@ -103,7 +134,10 @@ def main() -> None:
         "last_teacher_episode",
     )
     name = args.setting
-    print(f"{args.experiment}, {episodes} episodes, {args.seeds} seeds per {name}, {wall:.0f} s")
+    held = "".join(f", {k}={v}" for k, v in fixed.items())
+    print(
+        f"{args.experiment}, {episodes} episodes, {args.seeds} seeds per {name}{held}, {wall:.0f} s"
+    )
     print(f"{name:>14s}  " + "  ".join(f"{k:>24s}" for k in keys))
     for value in args.values:
         sel = [r for r in rows if r["value"] == value]

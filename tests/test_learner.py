@@ -140,8 +140,14 @@ def test_default_settings_of_the_experiments_are_the_tuned_ones():
     assert s == LearnerSettings.from_config(LearnerConfig())
     assert s.state_scale == (0.5, 0.5, 0.5, 0.5, 1.0, 1.0)
     assert s.act_confidence == 2.0 and s.weighting == "precision"
+    assert s.reach_scale == s.decision_weights == (0.1, 0.1, 0.1, 0.1, 1.0, 1.0)
+    assert s.reach_vetting == 3 and s.tainted_confidence == 5.0 and s.context_features == (4, 5)
     off = LearnerSettings.from_config(LearnerConfig(safe_exploration=False))
     assert off.act_confidence is None
+    # Broad reach is a widening of the safe set: without the safe set there is none.
+    assert off.reach_scale is None and off.decision_weights is None
+    narrow = LearnerSettings.from_config(LearnerConfig(broad_reach=False))
+    assert narrow.reach_scale is None and narrow.tainted_confidence is None
 
 
 def test_a_plan_names_a_known_kind_and_carries_its_sequence():
@@ -154,3 +160,113 @@ def test_a_plan_names_a_known_kind_and_carries_its_sequence():
         Plan("explore", seq)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="a plan to propose needs a sequence"):
         Plan("propose")
+
+
+# ------------------------------------------------------------ broad reach (ours)
+LIFT = "grasp:start_0 displace:target_0 retract:rest"
+PUSH = "grasp:start_0 push:target_0 retract:rest"
+
+
+def crafted(n, xy, executed, decision="autonomous", proposal=None, reward=0.8):
+    from ilrl.actions import ActionSequence
+
+    return Episode(
+        episode=n,
+        state=(*xy, 0.0, 0.0),
+        decision=decision,
+        proposal=None if proposal is None else ActionSequence.parse(proposal),
+        executed=ActionSequence.parse(executed),
+        reward=reward,
+        success=reward > 0,
+        collision=reward < 0,
+        work=0.2,
+        decision_score=None,
+        time_s=0.0,
+    )
+
+
+def tabletop_learner(library, **config):
+    from ilrl.experiments.config import LearnerConfig
+
+    settings = LearnerSettings.from_config(LearnerConfig(**config))
+    env = gym.make("ilrl/TabletopSingleBox-v0")
+    return InteractiveLearner(env, ScriptedTeacher(library, seed=0), library, settings, seed=0)
+
+
+# A push shown, then rejected where a lift was shown instead, and the lift approved
+# twice more: three vetted lifts, an exonerated lift step, a blamed push step.
+HISTORY = [
+    crafted(1, (0.1, 0.1, 0.3, 0.1), PUSH, "demonstration", reward=0.9),
+    crafted(2, (0.1, 0.5, 0.9, 0.5), LIFT, "demonstration", proposal=PUSH),
+    crafted(3, (0.2, 0.8, 0.8, 0.3), LIFT, "proposal_accepted", proposal=LIFT),
+    crafted(4, (0.9, 0.2, 0.1, 0.7), LIFT, "proposal_accepted", proposal=LIFT),
+]
+
+
+def test_a_vetted_sequence_reaches_states_its_local_evidence_does_not(library):
+    from ilrl.actions import ActionSequence
+
+    far = torch.tensor([0.6, 0.95, 0.05, 0.05, 0.0, 0.0], dtype=torch.float64)
+    lift = ActionSequence.parse(LIFT)
+    local = tabletop_learner(library, broad_reach=False)
+    local.replay(HISTORY)
+    assert local.choose_autonomously(local.features(far), lift) is None
+    broad = tabletop_learner(library)
+    broad.replay(HISTORY)
+    state = broad.features(far)
+    assert broad.vetting.reaches(state, lift)
+    assert broad.choose_autonomously(state, lift) == lift
+    # Whatever it may choose there is the lift: the push is blamed and needs local evidence.
+    assert broad.plan(state).sequence == lift
+    # Without the third vetted success the lift does not reach either.
+    short = tabletop_learner(library)
+    short.replay(HISTORY[:3])
+    assert short.choose_autonomously(short.features(far), lift) is None
+
+
+def test_a_sequence_that_failed_in_the_class_needs_the_stricter_bound(library):
+    from ilrl.actions import ActionSequence
+
+    here = (0.1, 0.1, 0.3, 0.1)
+    history = [crafted(1, here, PUSH, "demonstration", reward=0.9)]
+    history += [crafted(n, here, PUSH, reward=0.9) for n in range(2, 6)]
+    history.append(crafted(6, (0.1, 0.5, 0.9, 0.5), PUSH, reward=-1.0))  # a collision
+    push = ActionSequence.parse(PUSH)
+    state_obs = torch.tensor([*here, 0.0, 0.0], dtype=torch.float64)
+    lenient = tabletop_learner(library, tainted_confidence=2.0)
+    lenient.replay(history)
+    assert lenient.choose_autonomously(lenient.features(state_obs), push) == push
+    strict = tabletop_learner(library, tainted_confidence=1e6)
+    strict.replay(history)
+    assert strict.vetting.is_tainted(strict.features(state_obs), push)
+    assert strict.choose_autonomously(strict.features(state_obs), push) is None
+
+
+def test_replay_rebuilds_the_vetting_of_an_uninterrupted_run(library):
+    from ilrl.experiments.config import LearnerConfig
+
+    settings = LearnerSettings.from_config(LearnerConfig())
+
+    def build():
+        env = gym.make("ilrl/TabletopStack-v0")
+        return InteractiveLearner(env, ScriptedTeacher(library, seed=6), library, settings, seed=6)
+
+    full_learner = build()
+    full = episodes_of(full_learner, 10)
+    resumed = build()
+    resumed.replay(full[:6])
+    rest = episodes_of(resumed, 4)
+    assert [strip_time(e) for e in rest] == [strip_time(e) for e in full[6:]]
+    for name in ("vetted", "successes", "tainted", "blamed", "exonerated"):
+        assert getattr(resumed.vetting, name) == getattr(full_learner.vetting, name)
+    assert torch.equal(
+        resumed.reach_model.train_inputs[0], full_learner.reach_model.train_inputs[0]
+    )
+
+
+def test_reach_scale_must_match_the_state(library):
+    env = gym.make("ilrl/TabletopSingleBox-v0")
+    with pytest.raises(ValueError, match="reach_scale has 2 factors"):
+        InteractiveLearner(
+            env, ScriptedTeacher(library), library, LearnerSettings(reach_scale=(0.1, 0.1))
+        )

@@ -15,6 +15,10 @@ With the safe set on (``act_confidence``, ours), acting considers only the
 candidates whose lower confidence bound at the current state is above zero;
 when there is none the learner proposes its best known sequence instead, so a
 proposal may carry an eq. (4) score below ``theta``.
+With ``reach_scale`` set (broad reach, ours), a sequence that the teacher has
+vetted across a task class, and whose steps the teacher's rejections have
+cleared, may also enter the safe set by its bound under a second model that
+carries its successes across the class (see :mod:`ilrl.vetting`).
 
 Every executed sequence and every rejected proposal becomes an experience of
 the value model, which is updated in place by rank-one Cholesky extensions.
@@ -39,12 +43,17 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from ilrl.acquisition import neighborhood_inputs, safe_expected_deviation
+from ilrl.acquisition import (
+    expected_deviation_and_posterior,
+    neighborhood_inputs,
+    safe_expected_deviation,
+)
 from ilrl.actions import ActionSequence, ActionSpace
 from ilrl.decision import ACT, DEMONSTRATE, PROPOSE, Decision, best_known_sequence, decide
 from ilrl.models import MixtureQModel
 from ilrl.seeding import int_seed
 from ilrl.store import DemonstrationRecord, Episode
+from ilrl.vetting import Vetting
 
 __all__ = [
     "EpisodeOutcome",
@@ -93,6 +102,18 @@ class LearnerSettings:
             known sequence to the teacher instead (ours; ``None``: the paper's
             rule, every candidate).
         weighting: The mixture's weighting rule (see :class:`MixtureQModel`).
+        reach_scale: Per-feature factors from the observation to the state
+            features of a second value model, for the sequences that
+            :class:`~ilrl.vetting.Vetting` says reach across their task class
+            (ours; ``None``: no such model, every sequence needs the local
+            evidence of the first). The safe set admits such a sequence when
+            its bound under this model is above zero.
+        reach_vetting: Vetted successes a sequence needs in a task class to reach.
+        context_features: Indices of the state features that name a task class
+            (features of a few discrete values), for :class:`~ilrl.vetting.Vetting`.
+        tainted_confidence: ``kappa`` of the safe set for a sequence that failed
+            or was rejected in the current task class (ours; ``None``: the same
+            ``act_confidence`` as every other).
         model_kwargs: Further keyword arguments of :class:`MixtureQModel`.
     """
 
@@ -105,6 +126,10 @@ class LearnerSettings:
     decision_weights: tuple[float, ...] | None = None
     act_confidence: float | None = None
     weighting: str = "reduction"
+    reach_scale: tuple[float, ...] | None = None
+    reach_vetting: int = 3
+    context_features: tuple[int, ...] = ()
+    tainted_confidence: float | None = None
     model_kwargs: dict[str, Any] = field(default_factory=dict)
 
     @classmethod
@@ -124,10 +149,15 @@ class LearnerSettings:
     def from_config(cls, config: Any) -> LearnerSettings:
         """From an :class:`ilrl.experiments.config.LearnerConfig`.
 
-        Its ``position_scale`` applies to the first four observation features,
-        the stacked-boxes task's start and target positions.
+        Its ``position_scale`` and ``reach_scale`` apply to the first four
+        observation features, the stacked-boxes task's start and target
+        positions; the last two (box count, highlighted box) name the task class.
+        With ``broad_reach`` on, eq. (4) measures positions with
+        ``reach_scale`` too, so the safe set, not the distance, decides whether
+        a known task class needs the teacher.
         """
-        p = config.position_scale
+        p, r = config.position_scale, config.reach_scale
+        reach = config.broad_reach and config.safe_exploration
         return cls(
             theta=config.theta,
             alpha=config.alpha,
@@ -135,8 +165,13 @@ class LearnerSettings:
             success_lengthscale=config.success_lengthscale,
             failure_lengthscale=config.failure_lengthscale,
             state_scale=(p, p, p, p, 1.0, 1.0),
+            decision_weights=(r, r, r, r, 1.0, 1.0) if reach else None,
             act_confidence=config.act_confidence if config.safe_exploration else None,
             weighting=config.weighting,
+            reach_scale=(r, r, r, r, 1.0, 1.0) if reach else None,
+            reach_vetting=config.reach_vetting,
+            context_features=(4, 5),
+            tainted_confidence=config.tainted_confidence if reach else None,
         )
 
 
@@ -215,6 +250,22 @@ class InteractiveLearner:
         self.timings = {"simulation": 0.0, "model": 0.0, "teacher": 0.0}
         empty = torch.empty(0, self.state_dim + self.space.dim, dtype=torch.float64)
         self.model = self._new_model(empty, empty[:, :1])
+        s = self.settings
+        self.vetting = Vetting(s.context_features, s.reach_vetting)
+        self.reach_model: MixtureQModel | None = None
+        self._reach_factor: Tensor | None = None
+        if s.reach_scale is not None:
+            if len(s.reach_scale) != self.state_dim:
+                raise ValueError(
+                    f"reach_scale has {len(s.reach_scale)} factors for a state of "
+                    f"{self.state_dim} features; give one per feature"
+                )
+            base = torch.ones(self.state_dim, dtype=torch.float64)
+            if s.state_scale is not None:
+                base = torch.as_tensor(s.state_scale, dtype=torch.float64)
+            # From the model's state features to the reach model's.
+            self._reach_factor = torch.as_tensor(s.reach_scale, dtype=torch.float64) / base
+            self.reach_model = self._new_model(empty, empty[:, :1])
 
     def _new_model(self, X: Tensor, Y: Tensor) -> MixtureQModel:
         s = self.settings
@@ -248,7 +299,16 @@ class InteractiveLearner:
 
     def _add(self, state: Tensor, seq: ActionSequence, reward: float) -> None:
         Y = torch.tensor([[float(reward)]], dtype=torch.float64)
-        self.model.add_observations(self._input(state, seq), Y)
+        X = self._input(state, seq)
+        self.model.add_observations(X, Y)
+        if self.reach_model is not None:
+            self.reach_model.add_observations(self._reach_inputs(X), Y)
+
+    def _reach_inputs(self, X: Tensor) -> Tensor:
+        assert self._reach_factor is not None
+        return torch.cat(
+            [X[..., : self.state_dim] * self._reach_factor, X[..., self.state_dim :]], -1
+        )
 
     def replay(self, episodes: Iterable[Episode]) -> None:
         """Rebuild the model from stored episodes (for ``--resume``).
@@ -273,6 +333,7 @@ class InteractiveLearner:
             if ep.rejected_proposal is not None:
                 self._add(state, ep.rejected_proposal, -1.0)
             self._add(state, ep.executed, ep.reward)
+            self.vetting.observe(ep, state)
             demonstrations += ep.decision == "demonstration"
             self.next_episode += 1
         if demonstrations and hasattr(self.teacher, "n_demonstrations"):
@@ -312,21 +373,56 @@ class InteractiveLearner:
 
         With ``act_confidence = kappa`` set, only the candidates whose lower
         confidence bound ``mu - kappa * sigma`` at ``state`` is above zero take
-        part (a safe set, ours); ``None`` is returned when there is none.
+        part (a safe set, ours); ``None`` is returned when there is none. A
+        candidate that failed or was rejected in this task class needs its
+        bound with ``tainted_confidence`` instead; with ``reach_scale`` set, a
+        candidate that :class:`~ilrl.vetting.Vetting` lets reach across the
+        class also qualifies by its bound under the reach model.
         """
         t0 = time.perf_counter()
         X = neighborhood_inputs(self.space, state, start)
         s = self.settings
         with torch.no_grad():
             best_f = float(self.model.posterior(X[:1]).mean)
-        values = safe_expected_deviation(
-            self.model, X, best_f, q_max=s.q_max, kappa=s.act_confidence
-        )
+        if s.reach_scale is None and s.tainted_confidence is None:
+            values = safe_expected_deviation(
+                self.model, X, best_f, q_max=s.q_max, kappa=s.act_confidence
+            )
+        else:
+            values = self._vetted_expected_deviation(state, X, best_f)
         self.timings["model"] += time.perf_counter() - t0
         if not torch.isfinite(values).any():
             return None
         best = int(values.argmax())
         return self.space.decode(X[best, 0, state.shape[0] :])[0]
+
+    def _vetted_expected_deviation(self, state: Tensor, X: Tensor, best_f: float) -> Tensor:
+        s = self.settings
+        d = self.state_dim
+        ed, mean, variance = expected_deviation_and_posterior(self.model, X, best_f, q_max=s.q_max)
+        if s.act_confidence is None:
+            return ed
+        std = variance.clamp_min(0).sqrt()
+        safe = mean - s.act_confidence * std > 0
+        if s.tainted_confidence is not None:
+            strict = mean - s.tainted_confidence * std > 0
+            for i in torch.nonzero(safe & ~strict).reshape(-1).tolist():
+                if self.vetting.is_tainted(state, self.space.decode(X[i, 0, d:])[0]):
+                    safe[i] = False
+        if self.reach_model is not None:
+            reaching = self.vetting.reaching(state)
+            if reaching:
+                codes = self.space.encode(reaching, dtype=X.dtype)
+                # Candidates whose sequence reaches: few, so only they meet the reach model.
+                rows = (X[:, 0, d:].unsqueeze(1) == codes).all(-1).any(-1) & ~safe
+                idx = torch.nonzero(rows).reshape(-1)
+                if idx.numel():
+                    _, mean, variance = expected_deviation_and_posterior(
+                        self.reach_model, self._reach_inputs(X[idx]), best_f, q_max=s.q_max
+                    )
+                    lower = mean - s.act_confidence * variance.clamp_min(0).sqrt()
+                    safe[idx[lower > 0]] = True
+        return ed.masked_fill(~safe, float("-inf"))
 
     def best_known_sequence(self, state: Tensor) -> ActionSequence:
         """Of the distinct positive sequences, the one predicted best at ``state``."""
@@ -409,6 +505,7 @@ class InteractiveLearner:
             time_s=time.perf_counter() - t_start,
             extras={"collapsed": bool(info.get("collapsed", False))},
         )
+        self.vetting.observe(record, state)
         outcome = EpisodeOutcome(record, demonstration, info)
         self.next_episode += 1
         if self.on_episode is not None:

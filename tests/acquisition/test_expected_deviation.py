@@ -12,6 +12,7 @@ from gpytorch.distributions import MultivariateNormal
 from ilrl.acquisition import (
     ExpectedDegradation,
     ExpectedDeviation,
+    expected_deviation_and_posterior,
     expected_deviation_terms,
     optimize_neighborhood,
     safe_expected_deviation,
@@ -166,3 +167,15 @@ def test_safe_expected_deviation_is_expected_deviation_on_the_safe_set(dtype):
     nan = mock(torch.full_like(mean, float("nan")), variance)
     with pytest.raises(RuntimeError, match="NaN"):
         safe_expected_deviation(nan, X, 0.7)
+
+
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_expected_deviation_and_posterior_returns_what_the_value_came_from(dtype):
+    mean = torch.tensor([0.8, 0.5, 0.1, -0.3, 0.9], dtype=dtype).reshape(5, 1, 1)
+    variance = torch.tensor([0.01, 0.04, 0.09, 0.01, 0.5], dtype=dtype).reshape(5, 1, 1)
+    model = mock(mean, variance)
+    X = torch.zeros(5, 1, 3, dtype=dtype)
+    ed, mu, var = expected_deviation_and_posterior(model, X, 0.7, q_max=1.0)
+    assert torch.equal(ed, safe_expected_deviation(model, X, 0.7, q_max=1.0))
+    assert torch.equal(mu, mean.reshape(-1)) and torch.equal(var, variance.reshape(-1))
+    assert ed.dtype == dtype

@@ -18,8 +18,15 @@ from ilrl.experiments import run_experiment
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "experiment, episodes, seed, max_demonstrations, max_requests",
-    # Measured with the tuned defaults: 1/14, 4/28 and 6/43 (demonstrations/requests).
-    [("single-box", 20, 0, 1, 16), ("stack", 30, 0, 4, 29), ("stack", 60, 1, 6, 46)],
+    # Measured with the tuned defaults (demonstrations/requests): 1/14, 4/28, 6/32 and
+    # 5/21. Seed 4 is one where broad reach sets in early (its first push is
+    # rejected in episode 9); without it seed 1 asked 43 times in 60 episodes.
+    [
+        ("single-box", 20, 0, 1, 16),
+        ("stack", 30, 0, 4, 29),
+        ("stack", 60, 1, 6, 34),
+        ("stack", 60, 4, 5, 23),
+    ],
 )
 def test_short_runs_stay_safe_and_cheap(
     tmp_path, experiment, episodes, seed, max_demonstrations, max_requests

@@ -5,6 +5,7 @@ from __future__ import annotations
 from ilrl.acquisition.expected_deviation import (
     ExpectedDegradation,
     ExpectedDeviation,
+    expected_deviation_and_posterior,
     expected_deviation_terms,
     safe_expected_deviation,
 )
@@ -13,6 +14,7 @@ from ilrl.acquisition.neighborhood import neighborhood_inputs, optimize_neighbor
 __all__ = [
     "ExpectedDegradation",
     "ExpectedDeviation",
+    "expected_deviation_and_posterior",
     "expected_deviation_terms",
     "neighborhood_inputs",
     "optimize_neighborhood",

@@ -26,6 +26,7 @@ from torch import Tensor
 __all__ = [
     "ExpectedDegradation",
     "ExpectedDeviation",
+    "expected_deviation_and_posterior",
     "expected_deviation_terms",
     "safe_expected_deviation",
 ]
@@ -112,6 +113,49 @@ class ExpectedDeviation(_ReferenceValueAcquisition):
         return ei - (self.q_max - (self.best_f - edeg)).square()
 
 
+def expected_deviation_and_posterior(
+    model: Model,
+    X: Tensor,
+    best_f: float,
+    *,
+    q_max: float = 1.0,
+    max_batch_size: int = 4096,
+) -> tuple[Tensor, Tensor, Tensor]:
+    r"""Expected deviation of candidates with the posterior mean and variance it came from.
+
+    The same arithmetic as :class:`ExpectedDeviation` (with BoTorch's variance
+    floor of ``1e-12``), batched; for callers that also need confidence
+    bounds of the same candidates without a second posterior.
+
+    Args:
+        model: A single-output model.
+        X: A ``b x 1 x d`` tensor of candidates.
+        best_f: The reference value ``Q_best``.
+        q_max: The best possible value.
+        max_batch_size: Candidates per posterior call, to bound memory.
+
+    Returns:
+        ``(ed, mean, variance)``, each a ``b`` tensor.
+
+    Raises:
+        RuntimeError: If the model's predictions make a value NaN.
+    """
+    eds, means, variances = [], [], []
+    with torch.no_grad():
+        for chunk in X.split(max_batch_size):
+            post = model.posterior(chunk)
+            mean = post.mean.reshape(-1)
+            variance = post.variance.reshape(-1)
+            ei, edeg = expected_deviation_terms(mean, variance.clamp_min(1e-12).sqrt(), best_f)
+            eds.append(ei - (q_max - (best_f - edeg)).square())
+            means.append(mean)
+            variances.append(variance)
+    ed = torch.cat(eds)
+    if torch.isnan(ed).any():
+        raise RuntimeError("expected deviation is NaN for some candidates")
+    return ed, torch.cat(means), torch.cat(variances)
+
+
 def safe_expected_deviation(
     model: Model,
     X: Tensor,
@@ -142,19 +186,10 @@ def safe_expected_deviation(
     Raises:
         RuntimeError: If the model's predictions make a value NaN.
     """
-    out = []
-    with torch.no_grad():
-        for chunk in X.split(max_batch_size):
-            post = model.posterior(chunk)
-            mean = post.mean.reshape(-1)
-            variance = post.variance.reshape(-1)
-            ei, edeg = expected_deviation_terms(mean, variance.clamp_min(1e-12).sqrt(), best_f)
-            ed = ei - (q_max - (best_f - edeg)).square()
-            if kappa is not None:
-                lower = mean - kappa * variance.clamp_min(0).sqrt()
-                ed = ed.masked_fill(lower <= 0.0, float("-inf"))
-            out.append(ed)
-    values = torch.cat(out)
-    if torch.isnan(values).any():
-        raise RuntimeError("expected deviation is NaN for some candidates")
-    return values
+    ed, mean, variance = expected_deviation_and_posterior(
+        model, X, best_f, q_max=q_max, max_batch_size=max_batch_size
+    )
+    if kappa is None:
+        return ed
+    lower = mean - kappa * variance.clamp_min(0).sqrt()
+    return ed.masked_fill(lower <= 0.0, float("-inf"))

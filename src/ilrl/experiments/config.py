@@ -322,6 +322,16 @@ class LearnerConfig:
         weighting: The mixture's per-query weighting rule,
             ``"precision"`` (ours, the default) or ``"reduction"``
             (see :class:`~ilrl.models.MixtureQModel`).
+        broad_reach: Let the sequences the teacher has vetted across a task
+            class be judged by a second model whose positions are scaled by
+            ``reach_scale``, and measure eq. (4)'s positions with it too (ours;
+            needs ``safe_exploration``; see :mod:`ilrl.vetting`).
+        reach_scale: Factor from the four position features to the reach
+            model's state features (and eq. (4)'s, with ``broad_reach``).
+        reach_vetting: Vetted successes (demonstrated or approved) a sequence
+            needs in a task class before it may reach across it.
+        tainted_confidence: ``kappa`` of the safe set for a sequence that failed
+            or was rejected in the current task class (with ``broad_reach``).
 
     Raises:
         ConfigError: Listing every invalid field.
@@ -337,6 +347,10 @@ class LearnerConfig:
     safe_exploration: bool = _spec(True, _boolean)
     act_confidence: float = _spec(2.0, _real(0.0))
     weighting: str = _spec("precision", _choice("precision", "reduction"))
+    broad_reach: bool = _spec(True, _boolean)
+    reach_scale: float = _spec(0.1, _real(0.0, low_open=True))
+    reach_vetting: int = _spec(3, _integer(1))
+    tainted_confidence: float = _spec(5.0, _real(0.0))
 
     def __post_init__(self) -> None:
         problems = _validate(self, "[learner] ")
@@ -346,12 +360,17 @@ class LearnerConfig:
 
 #: The ``[learner]`` settings added after the first stores were written, with the
 #: values that reproduce those runs exactly (positions unscaled, no safe set,
-#: the fraction-of-variance weighting); a stored config without them means these.
+#: the fraction-of-variance weighting, no broad reach); a stored config without
+#: them means these.
 LEGACY_LEARNER_SETTINGS: dict[str, Any] = {
     "position_scale": 1.0,
     "safe_exploration": False,
     "act_confidence": 2.0,
     "weighting": "reduction",
+    "broad_reach": False,
+    "reach_scale": 0.1,
+    "reach_vetting": 3,
+    "tainted_confidence": 5.0,
 }
 
 _SECTIONS: dict[str, type[EnvConfig] | type[LearnerConfig]] = {

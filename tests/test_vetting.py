@@ -1,0 +1,106 @@
+from __future__ import annotations
+
+import pytest
+import torch
+
+from ilrl.actions import ActionSequence
+from ilrl.store import Episode
+from ilrl.vetting import Vetting
+
+LIFT = ActionSequence.parse("grasp:start_0 displace:target_0 retract:rest")
+PUSH = ActionSequence.parse("grasp:start_0 push:target_0 retract:rest")
+LIFT_TOP = ActionSequence.parse("grasp:start_1 displace:target_0 retract:rest")
+ONE_BOX = (0.0, 0.0)
+TWO_BOXES_TOP = (0.5, 0.5)
+
+
+def state(cls=ONE_BOX, xy=(0.1, 0.2, 0.3, 0.4)) -> torch.Tensor:
+    return torch.tensor([*xy, *cls], dtype=torch.float64)
+
+
+def episode(n, executed, decision="autonomous", proposal=None, success=True, cls=ONE_BOX):
+    return Episode(
+        episode=n,
+        state=tuple(state(cls).tolist()),
+        decision=decision,
+        proposal=proposal,
+        executed=executed,
+        reward=0.8 if success else -1.0,
+        success=success,
+        collision=not success,
+        work=0.2,
+        decision_score=None,
+        time_s=0.0,
+    )
+
+
+def feed(vetting: Vetting, episodes) -> None:
+    for ep in episodes:
+        vetting.observe(ep, torch.tensor(ep.state, dtype=torch.float64))
+
+
+def test_nothing_reaches_before_the_teacher_has_shown_a_state_sensitive_sequence():
+    # Three approved pushes look exactly like three approved lifts: neither reaches.
+    v = Vetting(context=(4, 5), required=3)
+    feed(v, [episode(1, PUSH, "demonstration")])
+    feed(v, [episode(n, PUSH, "proposal_accepted", proposal=PUSH) for n in (2, 3)])
+    assert v.vetted[((0.0, 0.0), str(PUSH))] == 3
+    assert not v.reaches(state(), PUSH)
+
+
+def test_a_rejection_blames_the_rejected_steps_and_clears_the_shown_ones():
+    v = Vetting(context=(4, 5), required=3)
+    feed(v, [episode(1, PUSH, "demonstration")])
+    # The push worked before in this class; here it is rejected and a lift shown.
+    feed(v, [episode(2, LIFT, "demonstration", proposal=PUSH)])
+    assert v.blamed == {"push:target_0"}
+    assert v.exonerated == {"displace:target_0"}
+    assert v.is_tainted(state(), PUSH) and not v.is_tainted(state(), LIFT)
+    feed(v, [episode(n, LIFT, "proposal_accepted", proposal=LIFT) for n in (3, 4)])
+    assert v.reaches(state(), LIFT)  # three vetted successes, an exonerated step
+    assert not v.reaches(state(), PUSH)  # tainted here, and its push step is blamed
+    # The exoneration carries to other classes, the vetting does not.
+    assert not v.reaches(state(TWO_BOXES_TOP), LIFT_TOP)
+    feed(
+        v,
+        [
+            episode(n, LIFT_TOP, "proposal_accepted", proposal=LIFT_TOP, cls=TWO_BOXES_TOP)
+            for n in (5, 6, 7)
+        ],
+    )
+    assert v.reaches(state(TWO_BOXES_TOP), LIFT_TOP)
+
+
+def test_a_wrong_sequence_for_the_class_blames_nothing():
+    # The top box's lift proposed for a single box never worked in that class: a
+    # plain mistake, not a sign that its steps depend on the positions.
+    v = Vetting(context=(4, 5), required=1)
+    feed(v, [episode(1, LIFT, "demonstration", proposal=LIFT_TOP)])
+    assert v.blamed == set() and v.exonerated == set()
+    assert v.is_tainted(state(), LIFT_TOP)
+
+
+def test_autonomous_successes_are_not_vetting_and_failures_taint():
+    v = Vetting(context=(4, 5), required=1)
+    feed(v, [episode(1, PUSH, "demonstration")])
+    feed(v, [episode(2, LIFT, "demonstration", proposal=PUSH)])
+    feed(v, [episode(3, LIFT)])  # autonomous: the learner's own choice proves less
+    assert v.vetted[((0.0, 0.0), str(LIFT))] == 1
+    feed(v, [episode(4, LIFT, success=False)])
+    assert not v.reaches(state(), LIFT)
+
+
+def test_positions_do_not_split_a_class():
+    v = Vetting(context=(4, 5), required=1)
+    feed(v, [episode(1, PUSH, "demonstration"), episode(2, LIFT, "demonstration", proposal=PUSH)])
+    assert v.reaches(state(xy=(0.9, 0.9, 0.0, 0.0)), LIFT)
+
+
+def test_bad_arguments_are_refused():
+    with pytest.raises(ValueError, match="required"):
+        Vetting(context=(4, 5), required=0)
+    v = Vetting(context=(7,), required=1)
+    with pytest.raises(ValueError, match="out of range"):
+        v.reaches(state(), LIFT)
+    with pytest.raises(ValueError, match="1-d"):
+        v.reaches(state().unsqueeze(0), LIFT)
