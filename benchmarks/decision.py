@@ -11,7 +11,8 @@ Prints, for n = 150, 1000, 5000: the median episode time and its breakdown.
 episode: decide + the learner's search with its safe set (``safe``) + update.
 +reach: the same episode with broad reach, the learner's default, which adds a
 second model's bounds for 3 candidates (those whose sequence reaches) and its
-update. search: ``optimize_neighborhood`` with
+update; the vetting's own bookkeeping (a few sequences per task class in
+Python sets) is left out. search: ``optimize_neighborhood`` with
 ExpectedDeviation alone, broken down into kernel (time in both components'
 cross-covariance calls, memoised string-kernel values included), solve (the
 rest of the components' predictions, mostly triangular solves) and acq+rest

@@ -98,6 +98,8 @@ def main() -> None:
             fixed[key.strip()] = tomllib.loads(f"v = {text.strip()}")["v"]
         except (ValueError, tomllib.TOMLDecodeError) as exc:
             parser.error(f"--fix {item!r}: {exc}; give KEY=VALUE, VALUE in TOML (true, 0.5)")
+    if args.setting in fixed:
+        parser.error(f"--fix {args.setting}: that is the swept --setting; drop one of them")
     names = {f.name for f in dataclasses.fields(LearnerConfig)}
     unknown = sorted(set(fixed) - names)
     if unknown:

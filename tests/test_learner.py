@@ -266,7 +266,47 @@ def test_replay_rebuilds_the_vetting_of_an_uninterrupted_run(library):
 
 def test_reach_scale_must_match_the_state(library):
     env = gym.make("ilrl/TabletopSingleBox-v0")
+    settings = LearnerSettings(reach_scale=(0.1, 0.1), act_confidence=2.0, context_features=(0,))
     with pytest.raises(ValueError, match="reach_scale has 2 factors"):
-        InteractiveLearner(
-            env, ScriptedTeacher(library), library, LearnerSettings(reach_scale=(0.1, 0.1))
-        )
+        InteractiveLearner(env, ScriptedTeacher(library), library, settings)
+    wide = LearnerSettings(act_confidence=2.0, context_features=(4, 6))
+    with pytest.raises(ValueError, match="beyond the state's 6"):
+        InteractiveLearner(env, ScriptedTeacher(library), library, wide)
+
+
+@pytest.mark.parametrize(
+    "fields, message",
+    [
+        (dict(reach_scale=(0.1,) * 6, context_features=(4, 5)), "needs act_confidence"),
+        (dict(reach_scale=(0.1,) * 6, act_confidence=2.0), "needs context_features"),
+        (
+            dict(reach_scale=(0.0,) * 6, act_confidence=2.0, context_features=(4,)),
+            "reach_scale factors must be > 0",
+        ),
+        (dict(tainted_confidence=5.0), "it needs act_confidence"),
+        (dict(tainted_confidence=1.0, act_confidence=2.0), "can only tighten"),
+        (dict(reach_vetting=0), "reach_vetting must be an integer >= 1"),
+        (dict(reach_vetting=2.5), "reach_vetting must be an integer"),
+        (dict(context_features=(-1,)), "context_features must be feature indices"),
+    ],
+)
+def test_settings_that_would_do_nothing_or_harm_are_refused(fields, message):
+    with pytest.raises(ValueError, match=message):
+        LearnerSettings(**fields)
+
+
+def test_the_baselines_drop_broad_reach(library):
+    from ilrl.baselines import ConfidenceLearner, ConfidenceSettings, PureRLLearner
+    from ilrl.experiments.config import LearnerConfig
+
+    env = gym.make("ilrl/TabletopSingleBox-v0")
+    teacher = ScriptedTeacher(library)
+    settings = LearnerSettings.from_config(LearnerConfig())
+    pure = PureRLLearner(env, teacher, library, settings)
+    assert pure.reach_model is None and pure.settings.decision_weights is None
+    assert pure.settings == LearnerSettings.from_config(LearnerConfig(broad_reach=False))
+    confident = ConfidenceLearner(
+        env, teacher, library, ConfidenceSettings.from_config(LearnerConfig(), max_std=0.3)
+    )
+    assert confident.reach_model is None and confident.settings.max_std == 0.3
+    assert InteractiveLearner(env, teacher, library, settings).reach_model is not None

@@ -96,6 +96,14 @@ def test_positions_do_not_split_a_class():
     assert v.reaches(state(xy=(0.9, 0.9, 0.0, 0.0)), LIFT)
 
 
+def test_the_lists_of_a_class_hold_its_tainted_and_reaching_sequences():
+    v = Vetting(context=(4, 5), required=1)
+    feed(v, [episode(1, PUSH, "demonstration"), episode(2, LIFT, "demonstration", proposal=PUSH)])
+    assert v.tainted_in(state()) == [PUSH]
+    assert v.reaching(state()) == [LIFT]
+    assert v.tainted_in(state(TWO_BOXES_TOP)) == [] and v.reaching(state(TWO_BOXES_TOP)) == []
+
+
 def test_bad_arguments_are_refused():
     with pytest.raises(ValueError, match="required"):
         Vetting(context=(4, 5), required=0)
@@ -104,3 +112,8 @@ def test_bad_arguments_are_refused():
         v.reaches(state(), LIFT)
     with pytest.raises(ValueError, match="1-d"):
         v.reaches(state().unsqueeze(0), LIFT)
+    with pytest.raises(TypeError, match="tensor"):
+        v.reaches([0.0] * 6, LIFT)
+    for context in [(-1,), (4.0,), (True,)]:
+        with pytest.raises(ValueError, match="feature indices"):
+            Vetting(context=context, required=1)

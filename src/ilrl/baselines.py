@@ -5,8 +5,12 @@ only :meth:`~ilrl.learner.InteractiveLearner.plan`, the episode's choice; the
 episode loop, the teacher's part, the recording, the experience store and the
 replay of ``--resume`` are the learner's own, so every baseline is as
 deterministic per seed as ilrl, and a killed and resumed baseline run repeats
-an uninterrupted one bit for bit. ``ilrl run --learner NAME`` and ``ilrl
-sweep --learners`` select them by the names of :data:`LEARNERS`:
+an uninterrupted one bit for bit. Broad reach (:mod:`ilrl.vetting`) is ilrl's own: the
+baselines drop it from their settings
+(:meth:`~ilrl.learner.LearnerSettings.without_broad_reach`), eq. (4)'s
+weights included, so they behave as they did before it existed.
+``ilrl run --learner NAME`` and ``ilrl sweep --learners`` select them by the
+names of :data:`LEARNERS`:
 
 ``ilrl``
     :class:`~ilrl.learner.InteractiveLearner`, the method of the paper.
@@ -98,6 +102,8 @@ class AlwaysDemoLearner(InteractiveLearner):
             :class:`~ilrl.learner.InteractiveLearner`.
     """
 
+    broad_reach = False
+
     def __init__(
         self,
         env: Any,
@@ -126,6 +132,8 @@ class PureRLLearner(InteractiveLearner):
         kwargs: ``seed`` and ``on_episode``, as for
             :class:`~ilrl.learner.InteractiveLearner`.
     """
+
+    broad_reach = False
 
     def __init__(
         self,
@@ -212,6 +220,8 @@ class ConfidenceLearner(InteractiveLearner):
         TypeError: If ``settings`` is not a :class:`ConfidenceSettings`.
     """
 
+    broad_reach = False
+
     def __init__(
         self,
         env: Any,
@@ -229,7 +239,7 @@ class ConfidenceLearner(InteractiveLearner):
                 f"ConfidenceSettings.from_config(...)"
             )
         super().__init__(env, teacher, segmenter, settings, **kwargs)
-        self.settings: ConfidenceSettings = settings
+        assert isinstance(self.settings, ConfidenceSettings)
 
     def plan(self, state: Tensor) -> Plan:
         """Act on the best known sequence if its standard deviation is below ``max_std``.

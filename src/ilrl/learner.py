@@ -34,10 +34,11 @@ returning an object with ``trajectory`` and ``intended``; the segmenter has
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Any, Literal, Protocol
+from typing import Any, ClassVar, Literal, Protocol
 
 import numpy as np
 import torch
@@ -131,6 +132,55 @@ class LearnerSettings:
     context_features: tuple[int, ...] = ()
     tainted_confidence: float | None = None
     model_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        problems = []
+        if self.reach_scale is not None:
+            if self.act_confidence is None:
+                problems.append("reach_scale widens the safe set, so it needs act_confidence")
+            if not self.context_features:
+                problems.append(
+                    "reach_scale needs context_features, the state features that name a task class"
+                )
+            if not all(f > 0 for f in self.reach_scale):
+                problems.append(f"reach_scale factors must be > 0, got {self.reach_scale}")
+            if self.state_scale is not None and not all(f > 0 for f in self.state_scale):
+                problems.append(
+                    f"with reach_scale, state_scale factors must be > 0, got {self.state_scale}"
+                )
+        if self.tainted_confidence is not None:
+            if self.act_confidence is None:
+                problems.append("tainted_confidence tightens the safe set; it needs act_confidence")
+            elif not self.tainted_confidence >= self.act_confidence:
+                problems.append(
+                    f"tainted_confidence ({self.tainted_confidence}) can only tighten the safe "
+                    f"set: give a value >= act_confidence ({self.act_confidence})"
+                )
+        if isinstance(self.reach_vetting, bool) or not isinstance(self.reach_vetting, int):
+            problems.append(f"reach_vetting must be an integer >= 1, got {self.reach_vetting!r}")
+        elif self.reach_vetting < 1:
+            problems.append(f"reach_vetting must be an integer >= 1, got {self.reach_vetting}")
+        indices = self.context_features
+        if any(isinstance(i, bool) or not isinstance(i, int) or i < 0 for i in indices):
+            problems.append(
+                f"context_features must be feature indices (integers >= 0), got "
+                f"{self.context_features}"
+            )
+        if problems:
+            raise ValueError("invalid LearnerSettings: " + "; ".join(problems))
+
+    def without_broad_reach(self) -> LearnerSettings:
+        """These settings with broad reach off, as the baselines use them.
+
+        Drops ``reach_scale`` and ``tainted_confidence``, and the eq. (4)
+        weights that :meth:`from_config` derives from ``reach_scale``.
+        """
+        if self.reach_scale is None and self.tainted_confidence is None:
+            return self
+        weights = None if self.reach_scale is not None else self.decision_weights
+        return dataclasses.replace(
+            self, reach_scale=None, tainted_confidence=None, decision_weights=weights
+        )
 
     @classmethod
     def tabletop(cls) -> LearnerSettings:
@@ -228,6 +278,10 @@ class InteractiveLearner:
         ...     print(outcome.episode.decision, outcome.episode.reward)
     """
 
+    #: Whether this learner uses broad reach when its settings ask for it; the
+    #: baselines of :mod:`ilrl.baselines` do not (their settings drop it).
+    broad_reach: ClassVar[bool] = True
+
     def __init__(
         self,
         env: Any,
@@ -242,6 +296,8 @@ class InteractiveLearner:
         self.teacher = teacher
         self.segmenter = segmenter
         self.settings = settings or LearnerSettings()
+        if not self.broad_reach:
+            self.settings = self.settings.without_broad_reach()
         self.seed = int(seed)
         self.on_episode = on_episode
         self.space: ActionSpace = env.unwrapped.action_sequence_space
@@ -251,6 +307,11 @@ class InteractiveLearner:
         empty = torch.empty(0, self.state_dim + self.space.dim, dtype=torch.float64)
         self.model = self._new_model(empty, empty[:, :1])
         s = self.settings
+        if any(i >= self.state_dim for i in s.context_features):
+            raise ValueError(
+                f"context_features {s.context_features} name features beyond the state's "
+                f"{self.state_dim}; give indices below {self.state_dim}"
+            )
         self.vetting = Vetting(s.context_features, s.reach_vetting)
         self.reach_model: MixtureQModel | None = None
         self._reach_factor: Tensor | None = None
@@ -398,24 +459,21 @@ class InteractiveLearner:
 
     def _vetted_expected_deviation(self, state: Tensor, X: Tensor, best_f: float) -> Tensor:
         s = self.settings
-        d = self.state_dim
         ed, mean, variance = expected_deviation_and_posterior(self.model, X, best_f, q_max=s.q_max)
         if s.act_confidence is None:
             return ed
         std = variance.clamp_min(0).sqrt()
         safe = mean - s.act_confidence * std > 0
         if s.tainted_confidence is not None:
-            strict = mean - s.tainted_confidence * std > 0
-            for i in torch.nonzero(safe & ~strict).reshape(-1).tolist():
-                if self.vetting.is_tainted(state, self.space.decode(X[i, 0, d:])[0]):
-                    safe[i] = False
+            tainted = self.vetting.tainted_in(state)
+            if tainted:
+                strict = mean - s.tainted_confidence * std > 0
+                safe &= strict | ~self._rows_of(X, tainted)
         if self.reach_model is not None:
             reaching = self.vetting.reaching(state)
             if reaching:
-                codes = self.space.encode(reaching, dtype=X.dtype)
-                # Candidates whose sequence reaches: few, so only they meet the reach model.
-                rows = (X[:, 0, d:].unsqueeze(1) == codes).all(-1).any(-1) & ~safe
-                idx = torch.nonzero(rows).reshape(-1)
+                # Few candidates reach, so only they meet the reach model.
+                idx = torch.nonzero(self._rows_of(X, reaching) & ~safe).reshape(-1)
                 if idx.numel():
                     _, mean, variance = expected_deviation_and_posterior(
                         self.reach_model, self._reach_inputs(X[idx]), best_f, q_max=s.q_max
@@ -423,6 +481,11 @@ class InteractiveLearner:
                     lower = mean - s.act_confidence * variance.clamp_min(0).sqrt()
                     safe[idx[lower > 0]] = True
         return ed.masked_fill(~safe, float("-inf"))
+
+    def _rows_of(self, X: Tensor, sequences: list[ActionSequence]) -> Tensor:
+        """Which candidate rows of ``X`` hold one of ``sequences``, a ``b`` bool tensor."""
+        codes = self.space.encode(sequences, dtype=X.dtype, device=X.device)
+        return (X[:, 0, self.state_dim :].unsqueeze(1) == codes).all(-1).any(-1)
 
     def best_known_sequence(self, state: Tensor) -> ActionSequence:
         """Of the distinct positive sequences, the one predicted best at ``state``."""

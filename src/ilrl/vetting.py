@@ -63,7 +63,10 @@ class Vetting:
     def __init__(self, context: Sequence[int], required: int) -> None:
         if isinstance(required, bool) or not isinstance(required, int) or required < 1:
             raise ValueError(f"required must be an integer >= 1, got {required!r}")
-        self.context = tuple(int(i) for i in context)
+        context = tuple(context)
+        if any(isinstance(i, bool) or not isinstance(i, int) or i < 0 for i in context):
+            raise ValueError(f"context must hold feature indices (integers >= 0), got {context}")
+        self.context = context
         self.required = required
         self.vetted: Counter[tuple[tuple[float, ...], str]] = Counter()
         self.successes: Counter[tuple[tuple[float, ...], str]] = Counter()
@@ -75,6 +78,8 @@ class Vetting:
         return self._context(state), str(sequence)
 
     def _context(self, state: Tensor) -> tuple[float, ...]:
+        if not isinstance(state, Tensor):
+            raise TypeError(f"state must be a tensor of features, got {type(state).__name__}")
         if state.dim() != 1:
             raise ValueError(f"state must be a 1-d tensor of features, got {tuple(state.shape)}")
         if self.context and max(self.context) >= state.shape[0]:
@@ -118,6 +123,11 @@ class Vetting:
         context = self._context(state)
         candidates = [ActionSequence.parse(text) for ctx, text in self.vetted if ctx == context]
         return [seq for seq in candidates if self.reaches(state, seq)]
+
+    def tainted_in(self, state: Tensor) -> list[ActionSequence]:
+        """The sequences that failed or were rejected in ``state``'s class."""
+        context = self._context(state)
+        return [ActionSequence.parse(text) for ctx, text in sorted(self.tainted) if ctx == context]
 
     def is_tainted(self, state: Tensor, sequence: ActionSequence) -> bool:
         """Whether ``sequence`` failed or was rejected in ``state``'s class."""

@@ -268,3 +268,17 @@ def test_any_valid_config_roundtrips_through_toml_and_json(tmp_path_factory, cfg
     loaded = load_config(path, cfg.name)
     assert loaded.env == cfg.env and loaded.learner == cfg.learner
     assert ExperimentConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
+
+
+def test_broad_reach_settings_are_validated_and_round_trip(write):
+    problems = problems_of(write("[learner]\nreach_vetting = 0\nreach_scale = 0\n"))
+    assert any("reach_vetting" in p for p in problems)
+    assert any("reach_scale" in p for p in problems)
+    (problem,) = problems_of(write("[learner]\ntainted_confidence = 1.0\n"))
+    assert "can only tighten" in problem
+    config = load_config(
+        write("[learner]\nbroad_reach = false\nreach_scale = 0.2\ntainted_confidence = 4.0\n"),
+        "stack",
+    )
+    assert (config.learner.broad_reach, config.learner.reach_scale) == (False, 0.2)
+    assert load_config(write(config.to_toml()), "stack") == config

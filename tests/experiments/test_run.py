@@ -282,3 +282,33 @@ def test_a_store_from_before_the_tuned_settings_resumes_with_its_own(tmp_path: P
     # Today's defaults are another run: refused.
     with pytest.raises(RunError, match="position_scale"):
         run_experiment(base, old, seed=4, episodes=8, figures=False, resume=True)
+
+
+def test_a_store_from_before_broad_reach_resumes_without_it(tmp_path: Path):
+    """A store that has the session-2 settings but not broad reach's ran without it."""
+    import dataclasses
+    import sqlite3
+
+    from ilrl.experiments.config import LearnerConfig
+
+    new_keys = ("broad_reach", "reach_scale", "reach_vetting", "tainted_confidence")
+    base = default_config("single-box")
+    narrow = dataclasses.replace(base, learner=LearnerConfig(broad_reach=False))
+    whole = run_experiment(narrow, tmp_path / "whole", seed=2, episodes=6, figures=False)
+    old = tmp_path / "old"
+    run_experiment(narrow, old, seed=2, episodes=3, figures=False)
+    with sqlite3.connect(old / STORE_FILENAME) as db:
+        (text,) = db.execute("SELECT value FROM meta WHERE key = 'config'").fetchone()
+        config = json.loads(text)
+        for key in new_keys:
+            del config["learner"][key]
+        db.execute("UPDATE meta SET value = ? WHERE key = 'config'", (json.dumps(config),))
+    resumed = run_experiment("single-box", old, seed=2, episodes=6, figures=False, resume=True)
+    assert resumed.resumed_at == 4
+    with ExperienceStore.open(whole.out / STORE_FILENAME) as a:
+        with ExperienceStore.open(old / STORE_FILENAME) as b:
+            strip = [dataclasses.replace(e, time_s=0.0) for e in a.episodes()]
+            assert [dataclasses.replace(e, time_s=0.0) for e in b.episodes()] == strip
+    # Today's defaults use broad reach: another run, refused.
+    with pytest.raises(RunError, match="broad_reach"):
+        run_experiment(base, old, seed=2, episodes=8, figures=False, resume=True)

@@ -312,8 +312,9 @@ class LearnerConfig:
         max_length: The longest action sequence the learner considers.
         position_scale: Factor from the four position features (``[0, 1]``
             workspace coordinates) to the model's state features, in the
-            kernels and in eq. (4); the box count and highlighted box keep
-            factor 1, so tasks that need different sequences stay apart.
+            kernels and, without ``broad_reach``, in eq. (4); the box count and
+            highlighted box keep factor 1, so tasks that need different
+            sequences stay apart.
         safe_exploration: Search autonomously only among the candidates whose
             lower confidence bound ``mu - act_confidence * sigma`` is above
             zero, and propose to the teacher when there is none (ours);
@@ -354,6 +355,12 @@ class LearnerConfig:
 
     def __post_init__(self) -> None:
         problems = _validate(self, "[learner] ")
+        if not problems and self.tainted_confidence < self.act_confidence:
+            problems.append(
+                f"[learner] tainted_confidence: {self.tainted_confidence} is below "
+                f"act_confidence ({self.act_confidence}); it can only tighten the safe set, "
+                f"so give a value >= act_confidence"
+            )
         if problems:
             raise ConfigError(problems)
 
