@@ -20,6 +20,7 @@ from ilrl.experiments import (
     run_experiment,
     summarize,
 )
+from ilrl.experiments.config import LEGACY_LEARNER_SETTINGS
 from ilrl.experiments.figures import FIGURES, episode_task, moving_average, task_config
 from ilrl.experiments.policy_map import classify, policy_map
 from ilrl.experiments.run import OUTPUT_FILES, make_env
@@ -254,23 +255,37 @@ def test_policy_map_of_a_short_run(short_run: Path):
         policy_map(short_run, start=(0.5, 0.5))
 
 
-def test_a_store_from_before_the_tuned_settings_resumes_with_its_own(tmp_path: Path):
+#: Stores of older versions: the [learner] keys they lack, and the one setting of
+#: today's defaults that makes them another run.
+_BROAD_REACH_KEYS = ("broad_reach", "reach_scale", "reach_vetting", "tainted_confidence")
+_OLD_STORES = {
+    # Session 1: none of the tuned settings.
+    "before the tuned settings": (tuple(LEGACY_LEARNER_SETTINGS), "position_scale"),
+    # Session 2: the tuned settings, not broad reach.
+    "before broad reach": (_BROAD_REACH_KEYS, "broad_reach"),
+}
+
+
+@pytest.mark.parametrize("era", list(_OLD_STORES))
+def test_a_store_of_an_older_version_resumes_with_its_own_settings(tmp_path: Path, era: str):
     """A stored config without the newer [learner] keys ran with their legacy values."""
     import dataclasses
     import sqlite3
 
-    from ilrl.experiments.config import LEGACY_LEARNER_SETTINGS, LearnerConfig
+    from ilrl.experiments.config import LearnerConfig
 
+    missing, refused = _OLD_STORES[era]
     base = default_config("single-box")
-    legacy = dataclasses.replace(base, learner=LearnerConfig(**LEGACY_LEARNER_SETTINGS))
-    whole = run_experiment(legacy, tmp_path / "whole", seed=4, episodes=6, figures=False)
+    legacy = {k: v for k, v in LEGACY_LEARNER_SETTINGS.items() if k in missing}
+    then = dataclasses.replace(base, learner=LearnerConfig(**legacy))
+    whole = run_experiment(then, tmp_path / "whole", seed=4, episodes=6, figures=False)
     old = tmp_path / "old"
-    run_experiment(legacy, old, seed=4, episodes=3, figures=False)
+    run_experiment(then, old, seed=4, episodes=3, figures=False)
     # Make it look like a store written before the settings existed.
     with sqlite3.connect(old / STORE_FILENAME) as db:
         (text,) = db.execute("SELECT value FROM meta WHERE key = 'config'").fetchone()
         config = json.loads(text)
-        for key in LEGACY_LEARNER_SETTINGS:
+        for key in missing:
             del config["learner"][key]
         db.execute("UPDATE meta SET value = ? WHERE key = 'config'", (json.dumps(config),))
     resumed = run_experiment("single-box", old, seed=4, episodes=6, figures=False, resume=True)
@@ -280,35 +295,5 @@ def test_a_store_from_before_the_tuned_settings_resumes_with_its_own(tmp_path: P
             strip = [dataclasses.replace(e, time_s=0.0) for e in a.episodes()]
             assert [dataclasses.replace(e, time_s=0.0) for e in b.episodes()] == strip
     # Today's defaults are another run: refused.
-    with pytest.raises(RunError, match="position_scale"):
+    with pytest.raises(RunError, match=refused):
         run_experiment(base, old, seed=4, episodes=8, figures=False, resume=True)
-
-
-def test_a_store_from_before_broad_reach_resumes_without_it(tmp_path: Path):
-    """A store that has the session-2 settings but not broad reach's ran without it."""
-    import dataclasses
-    import sqlite3
-
-    from ilrl.experiments.config import LearnerConfig
-
-    new_keys = ("broad_reach", "reach_scale", "reach_vetting", "tainted_confidence")
-    base = default_config("single-box")
-    narrow = dataclasses.replace(base, learner=LearnerConfig(broad_reach=False))
-    whole = run_experiment(narrow, tmp_path / "whole", seed=2, episodes=6, figures=False)
-    old = tmp_path / "old"
-    run_experiment(narrow, old, seed=2, episodes=3, figures=False)
-    with sqlite3.connect(old / STORE_FILENAME) as db:
-        (text,) = db.execute("SELECT value FROM meta WHERE key = 'config'").fetchone()
-        config = json.loads(text)
-        for key in new_keys:
-            del config["learner"][key]
-        db.execute("UPDATE meta SET value = ? WHERE key = 'config'", (json.dumps(config),))
-    resumed = run_experiment("single-box", old, seed=2, episodes=6, figures=False, resume=True)
-    assert resumed.resumed_at == 4
-    with ExperienceStore.open(whole.out / STORE_FILENAME) as a:
-        with ExperienceStore.open(old / STORE_FILENAME) as b:
-            strip = [dataclasses.replace(e, time_s=0.0) for e in a.episodes()]
-            assert [dataclasses.replace(e, time_s=0.0) for e in b.episodes()] == strip
-    # Today's defaults use broad reach: another run, refused.
-    with pytest.raises(RunError, match="broad_reach"):
-        run_experiment(base, old, seed=2, episodes=8, figures=False, resume=True)
