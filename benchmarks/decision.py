@@ -11,8 +11,8 @@ Prints, for n = 150, 1000, 5000: the median episode time and its breakdown.
 episode: decide + the learner's search with its safe set (``safe``) + update.
 +reach: the same episode with broad reach, the learner's default, which adds a
 second model's bounds for 3 candidates (those whose sequence reaches) and its
-update; the vetting's own bookkeeping (a few sequences per task class in
-Python sets) is left out. search: ``optimize_neighborhood`` with
+update, fitted to the successes alone; the vetting's own bookkeeping (a few
+sequences per task class in Python sets) is left out. search: ``optimize_neighborhood`` with
 ExpectedDeviation alone, broken down into kernel (time in both components'
 cross-covariance calls, memoised string-kernel values included), solve (the
 rest of the components' predictions, mostly triangular solves) and acq+rest
@@ -121,10 +121,13 @@ def bench(n: int, repeats: int, weighting: str = "precision") -> dict[str, float
     t0 = time.perf_counter()
     model = MixtureQModel(X[:n], Y[:n], state_dim=STATE_DIM, max_length=12, weighting=weighting)
     build = time.perf_counter() - t0
-    # Broad reach's second model: the same experiences, positions scaled 0.1 / 0.5.
+    # Broad reach's second model: the successes alone, positions scaled 0.1 / 0.5.
     factor = torch.tensor([0.2] * 4 + [1.0] * (X.shape[-1] - 4), dtype=X.dtype)
     XR = X * factor
-    reach = MixtureQModel(XR[:n], Y[:n], state_dim=STATE_DIM, max_length=12, weighting=weighting)
+    won = Y[:n, 0] > 0
+    reach = MixtureQModel(
+        XR[:n][won], Y[:n][won], state_dim=STATE_DIM, max_length=12, weighting=weighting
+    )
     long_seq = ActionSequence(
         [Step("grasp", "start_1"), Step("displace", "store_a_0")] * 2
         + [Step("grasp", "start_0"), Step("push", "target_0")] * 2
@@ -160,7 +163,8 @@ def bench(n: int, repeats: int, weighting: str = "precision") -> dict[str, float
         t_reach = time.perf_counter() - t0
         new = n + r
         t_update = timed(model.add_observations, X[new : new + 1], Y[new : new + 1])
-        t_reach += timed(reach.add_observations, XR[new : new + 1], Y[new : new + 1])
+        if Y[new, 0] > 0:
+            t_reach += timed(reach.add_observations, XR[new : new + 1], Y[new : new + 1])
         rows["episode"].append(t_decide + t_safe + t_update)
         rows["reach"].append(t_decide + t_reach + t_update)
         rows["safe"].append(t_safe)

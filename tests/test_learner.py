@@ -1,5 +1,7 @@
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import pytest
 import torch
@@ -141,7 +143,8 @@ def test_default_settings_of_the_experiments_are_the_tuned_ones():
     assert s.state_scale == (0.5, 0.5, 0.5, 0.5, 1.0, 1.0)
     assert s.act_confidence == 2.0 and s.weighting == "precision"
     assert s.reach_scale == s.decision_weights == (0.1, 0.1, 0.1, 0.1, 1.0, 1.0)
-    assert s.reach_vetting == 3 and s.tainted_confidence == 5.0 and s.context_features == (4, 5)
+    assert s.reach_vetting == 1 and s.tainted_confidence == 5.0 and s.context_features == (4, 5)
+    assert s.primitive_vetting == 10 and s.reach_candidates and s.reach_from_successes
     off = LearnerSettings.from_config(LearnerConfig(safe_exploration=False))
     assert off.act_confidence is None
     # Broad reach is a widening of the safe set: without the safe set there is none.
@@ -203,6 +206,12 @@ HISTORY = [
 ]
 
 
+#: Broad reach as it was first: three vetted successes and an exonerated step.
+FIRST_RULE = dict(
+    reach_vetting=3, primitive_vetting=0, reach_candidates=False, reach_from_successes=False
+)
+
+
 def test_a_vetted_sequence_reaches_states_its_local_evidence_does_not(library):
     from ilrl.actions import ActionSequence
 
@@ -211,7 +220,7 @@ def test_a_vetted_sequence_reaches_states_its_local_evidence_does_not(library):
     local = tabletop_learner(library, broad_reach=False)
     local.replay(HISTORY)
     assert local.choose_autonomously(local.features(far), lift) is None
-    broad = tabletop_learner(library)
+    broad = tabletop_learner(library, **FIRST_RULE)
     broad.replay(HISTORY)
     state = broad.features(far)
     assert broad.vetting.reaches(state, lift)
@@ -219,7 +228,7 @@ def test_a_vetted_sequence_reaches_states_its_local_evidence_does_not(library):
     # Whatever it may choose there is the lift: the push is blamed and needs local evidence.
     assert broad.plan(state).sequence == lift
     # Without the third vetted success the lift does not reach either.
-    short = tabletop_learner(library)
+    short = tabletop_learner(library, **FIRST_RULE)
     short.replay(HISTORY[:3])
     assert short.choose_autonomously(short.features(far), lift) is None
 
@@ -257,7 +266,9 @@ def test_replay_rebuilds_the_vetting_of_an_uninterrupted_run(library):
     resumed.replay(full[:6])
     rest = episodes_of(resumed, 4)
     assert [strip_time(e) for e in rest] == [strip_time(e) for e in full[6:]]
-    for name in ("vetted", "successes", "tainted", "blamed", "exonerated"):
+    names = ("vetted", "successes", "tainted", "blamed", "exonerated", "cleared")
+    names += ("step_successes", "primitive_successes")
+    for name in names:
         assert getattr(resumed.vetting, name) == getattr(full_learner.vetting, name)
     assert torch.equal(
         resumed.reach_model.train_inputs[0], full_learner.reach_model.train_inputs[0]
@@ -287,6 +298,18 @@ def test_reach_scale_must_match_the_state(library):
         (dict(tainted_confidence=1.0, act_confidence=2.0), "can only tighten"),
         (dict(reach_vetting=0), "reach_vetting must be an integer >= 1"),
         (dict(reach_vetting=2.5), "reach_vetting must be an integer"),
+        (dict(primitive_vetting=10), "primitive_vetting is part of broad reach"),
+        (dict(reach_candidates=True), "reach_candidates is part of broad reach"),
+        (dict(reach_from_successes=True), "reach_from_successes is part of broad reach"),
+        (
+            dict(
+                reach_scale=(0.1,) * 6,
+                act_confidence=2.0,
+                context_features=(4,),
+                primitive_vetting=0,
+            ),
+            "primitive_vetting must be None or an integer >= 1",
+        ),
         (dict(context_features=(-1,)), "context_features must be feature indices"),
     ],
 )
@@ -310,3 +333,89 @@ def test_the_baselines_drop_broad_reach(library):
     )
     assert confident.reach_model is None and confident.settings.max_std == 0.3
     assert InteractiveLearner(env, teacher, library, settings).reach_model is not None
+
+
+# Ten lifts shown or approved across the table: grasp, displace and retract are
+# proven, and the lift is vetted in the class.
+PROVEN = [crafted(1, (0.1, 0.1, 0.9, 0.9), LIFT, "demonstration")] + [
+    crafted(n, (0.08 * n, 0.9 - 0.07 * n, 0.5, 0.1 * n), LIFT, "proposal_accepted", proposal=LIFT)
+    for n in range(2, 11)
+]
+
+
+def test_a_sequence_of_proven_primitives_reaches_without_a_rejection(library):
+    from ilrl.actions import ActionSequence
+
+    far = torch.tensor([0.95, 0.05, 0.05, 0.95, 0.0, 0.0], dtype=torch.float64)
+    lift = ActionSequence.parse(LIFT)
+    learner = tabletop_learner(library)
+    learner.replay(PROVEN[:9])
+    assert not learner.vetting.reaches(learner.features(far), lift)
+    learner.replay(PROVEN[9:])
+    state = learner.features(far)
+    assert learner.vetting.is_proven("displace") and learner.vetting.reaches(state, lift)
+    assert learner.choose_autonomously(state, lift) == lift
+    first = tabletop_learner(library, **FIRST_RULE)
+    first.replay(PROVEN)
+    assert first.choose_autonomously(first.features(far), lift) is None
+
+
+def test_a_reaching_sequence_is_a_candidate_beyond_the_neighbourhood(library):
+    from ilrl.actions import ActionSequence
+
+    far = torch.tensor([0.95, 0.05, 0.05, 0.95, 0.0, 0.0], dtype=torch.float64)
+    # Two edits from the lift: the one-edit neighbourhood does not hold it.
+    start = ActionSequence.parse("grasp:start_0 push:store_a_0 push:store_b_0 retract:rest")
+    lift = ActionSequence.parse(LIFT)
+    assert lift not in learner_neighbours(start)
+    wide = tabletop_learner(library)
+    wide.replay(PROVEN)
+    assert wide.choose_autonomously(wide.features(far), start) == lift
+    narrow = tabletop_learner(library, reach_candidates=False)
+    narrow.replay(PROVEN)
+    assert narrow.choose_autonomously(narrow.features(far), start) is None
+
+
+def learner_neighbours(sequence):
+    from ilrl.actions import ActionSpace
+
+    return set(ActionSpace.tabletop().neighbors(sequence))
+
+
+def test_the_reach_model_learns_from_successes_alone(library):
+    # HISTORY holds a rejected push (-1) among four executed successes.
+    only = tabletop_learner(library)
+    only.replay(HISTORY)
+    assert only.model.num_train == 5 and only.reach_model.num_train == 4
+    every = tabletop_learner(library, reach_from_successes=False)
+    every.replay(HISTORY)
+    assert every.reach_model.num_train == 5
+
+
+def test_a_sequence_with_a_blamed_step_needs_the_stricter_bound_in_every_class(library):
+    from ilrl.actions import ActionSequence
+
+    here = (0.1, 0.1, 0.3, 0.1)
+    two = (0.5, 0.0)  # two boxes, the base highlighted: a class of its own
+
+    def at(n, xy, executed, decision="autonomous", proposal=None, reward=0.9, cls=two):
+        ep = crafted(n, xy, executed, decision, proposal, reward)
+        return dataclasses.replace(ep, state=(*xy, *cls))
+
+    history = [at(1, here, PUSH, "demonstration")]
+    history += [at(n, here, PUSH) for n in range(2, 6)]
+    # In the one-box class the push worked, then was rejected for a lift.
+    history += [
+        at(6, (0.2, 0.2, 0.4, 0.2), PUSH, "demonstration", cls=(0.0, 0.0)),
+        at(7, (0.1, 0.5, 0.9, 0.5), LIFT, "demonstration", proposal=PUSH, cls=(0.0, 0.0)),
+    ]
+    push = ActionSequence.parse(PUSH)
+    obs = torch.tensor([*here, *two], dtype=torch.float64)
+    strict = tabletop_learner(library, tainted_confidence=1e6)
+    strict.replay(history)
+    assert strict.vetting.blamed == {"push:target_0"}
+    assert not strict.vetting.is_tainted(strict.features(obs), push)
+    assert strict.choose_autonomously(strict.features(obs), push) is None
+    first = tabletop_learner(library, tainted_confidence=1e6, **FIRST_RULE)
+    first.replay(history)
+    assert first.choose_autonomously(first.features(obs), push) == push

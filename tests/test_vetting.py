@@ -117,3 +117,96 @@ def test_bad_arguments_are_refused():
     for context in [(-1,), (4.0,), (True,)]:
         with pytest.raises(ValueError, match="feature indices"):
             Vetting(context=context, required=1)
+
+
+# ------------------------------------------------------------- proven primitives
+SPLIT_A = ActionSequence.parse(
+    "grasp:start_1 displace:store_a_0 grasp:start_0 push:target_0 grasp:store_a_0 "
+    "displace:target_1 retract:rest"
+)
+SPLIT_B = ActionSequence.parse(
+    "grasp:start_1 displace:store_b_0 grasp:start_0 displace:target_0 grasp:store_b_0 "
+    "displace:target_1 retract:rest"
+)
+THREE_BOXES_BASE = (1.0, 0.0)
+
+
+def test_a_vetted_sequence_of_proven_primitives_reaches():
+    v = Vetting(context=(4, 5), required=1, proven=3)
+    feed(v, [episode(1, LIFT, "demonstration")])
+    feed(v, [episode(2, LIFT, "proposal_accepted", proposal=LIFT)])
+    assert not v.reaches(state(), LIFT)  # grasp, displace and retract have 2 successes
+    feed(v, [episode(3, LIFT)])  # the learner's own success proves nothing
+    assert v.primitive_successes["displace"] == 2 and not v.reaches(state(), LIFT)
+    feed(v, [episode(4, LIFT, "proposal_accepted", proposal=LIFT)])
+    assert v.is_proven("displace") and v.reaches(state(), LIFT)
+    # A proven primitive carries to sequences and classes it was never shown in,
+    # but a sequence still needs its own vetting in the class.
+    assert not v.reaches(state(TWO_BOXES_TOP), LIFT_TOP)
+    feed(v, [episode(5, LIFT_TOP, "demonstration", cls=TWO_BOXES_TOP)])
+    assert v.reaches(state(TWO_BOXES_TOP), LIFT_TOP)
+    assert not v.is_proven("push")
+
+
+def test_a_primitive_the_teacher_replaced_is_never_proven():
+    v = Vetting(context=(4, 5), required=1, proven=2)
+    feed(v, [episode(n, PUSH, "demonstration") for n in (1, 2)])
+    assert v.reaches(state(), PUSH)  # two pushes look like two lifts
+    feed(v, [episode(3, LIFT, "demonstration", proposal=PUSH)])
+    assert v.suspect == {"push"} and not v.is_proven("push")
+    assert not v.reaches(state(), PUSH)
+    feed(v, [episode(n, PUSH, "demonstration", cls=TWO_BOXES_TOP) for n in (4, 5, 6)])
+    assert not v.reaches(state(TWO_BOXES_TOP), PUSH)
+
+
+def test_a_step_replaced_by_one_of_the_same_primitive_leaves_the_primitive_proven():
+    # The teacher swapped the push for a lift and storage a for storage b: push
+    # is suspect; displace and grasp did the job in other steps.
+    v = Vetting(context=(4, 5), required=1, proven=1)
+    feed(v, [episode(1, SPLIT_A, "demonstration", cls=THREE_BOXES_BASE)])
+    feed(v, [episode(2, SPLIT_B, "demonstration", proposal=SPLIT_A, cls=THREE_BOXES_BASE)])
+    assert {"displace:store_a_0", "grasp:store_a_0", "push:target_0"} == v.blamed
+    assert v.suspect == {"push"}
+    assert v.is_proven("displace") and v.is_proven("grasp")
+    assert v.reaches(state(THREE_BOXES_BASE), SPLIT_B)
+    feed(v, [episode(3, LIFT, "demonstration")])
+    assert v.reaches(state(), LIFT)
+
+
+def test_a_failure_after_successes_blames_the_least_proven_step():
+    v = Vetting(context=(4, 5), required=1, proven=2)
+    feed(v, [episode(n, LIFT, "demonstration") for n in (1, 2, 3)])
+    feed(v, [episode(n, PUSH, "demonstration") for n in (4, 5)])
+    assert v.reaches(state(), PUSH)
+    feed(v, [episode(6, PUSH, success=False)])  # a collision where its path was blocked
+    # grasp:start_0 and retract:rest worked in five successes, push:target_0 in two.
+    assert v.blamed == {"push:target_0"} and v.suspect == {"push"}
+    assert not v.reaches(state(), PUSH) and v.reaches(state(), LIFT)
+    # A sequence that never worked in the class blames nothing when it fails.
+    feed(v, [episode(7, LIFT_TOP, success=False)])
+    assert v.blamed == {"push:target_0"}
+
+
+def test_without_proven_primitives_a_failure_blames_nothing():
+    v = Vetting(context=(4, 5), required=1)
+    feed(v, [episode(1, PUSH, "demonstration"), episode(2, PUSH, success=False)])
+    assert v.blamed == set() and v.primitive_successes["push"] == 1
+
+
+@pytest.mark.parametrize("proven", [0, -1, 2.0, True])
+def test_proven_must_be_a_positive_integer(proven):
+    with pytest.raises(ValueError, match="proven must be None or an integer >= 1"):
+        Vetting(context=(4, 5), required=1, proven=proven)
+
+
+def test_the_steps_shown_after_a_rejection_are_cleared_without_being_proven():
+    v = Vetting(context=(4, 5), required=1, proven=100)
+    feed(v, [episode(1, PUSH, "demonstration")])
+    feed(v, [episode(2, LIFT, "demonstration", proposal=PUSH)])
+    # grasp:start_0 and retract:rest are in both: not exonerated, but cleared.
+    assert v.exonerated == {"displace:target_0"}
+    assert v.cleared == {str(step) for step in LIFT}
+    assert not v.is_proven("displace") and v.reaches(state(), LIFT)
+    # The top box's lift has an uncleared step of an unproven primitive.
+    feed(v, [episode(3, LIFT_TOP, "demonstration", cls=TWO_BOXES_TOP)])
+    assert not v.reaches(state(TWO_BOXES_TOP), LIFT_TOP)

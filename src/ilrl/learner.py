@@ -113,8 +113,19 @@ class LearnerSettings:
         context_features: Indices of the state features that name a task class
             (features of a few discrete values), for :class:`~ilrl.vetting.Vetting`.
         tainted_confidence: ``kappa`` of the safe set for a sequence that failed
-            or was rejected in the current task class (ours; ``None``: the same
-            ``act_confidence`` as every other).
+            or was rejected in the current task class, and with
+            ``primitive_vetting`` for one with a blamed step in any class
+            (ours; ``None``: the same ``act_confidence`` as every other).
+        primitive_vetting: Shown or approved successes that make a primitive
+            proven, so that a vetted sequence of proven primitives reaches
+            (ours; ``None``: a sequence reaches only with an exonerated step).
+        reach_candidates: Add the sequences that reach in the current class to
+            the candidates of autonomous search, beyond the one-edit
+            neighbourhood of the start (ours).
+        reach_from_successes: Fit the reach model to the successes alone (ours).
+            A sequence that reaches never failed in its class; the failures it
+            would meet there are other sequences', which the squeezed positions
+            would otherwise spread across the whole class.
         model_kwargs: Further keyword arguments of :class:`MixtureQModel`.
     """
 
@@ -131,6 +142,9 @@ class LearnerSettings:
     reach_vetting: int = 3
     context_features: tuple[int, ...] = ()
     tainted_confidence: float | None = None
+    primitive_vetting: int | None = None
+    reach_candidates: bool = False
+    reach_from_successes: bool = False
     model_kwargs: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -148,6 +162,13 @@ class LearnerSettings:
                 problems.append(
                     f"with reach_scale, state_scale factors must be > 0, got {self.state_scale}"
                 )
+        if self.reach_scale is None:
+            for name in ("primitive_vetting", "reach_candidates", "reach_from_successes"):
+                if getattr(self, name) not in (None, False):
+                    problems.append(f"{name} is part of broad reach; it needs reach_scale")
+        p = self.primitive_vetting
+        if p is not None and (isinstance(p, bool) or not isinstance(p, int) or p < 1):
+            problems.append(f"primitive_vetting must be None or an integer >= 1, got {p!r}")
         if self.tainted_confidence is not None:
             if self.act_confidence is None:
                 problems.append("tainted_confidence tightens the safe set; it needs act_confidence")
@@ -172,14 +193,21 @@ class LearnerSettings:
     def without_broad_reach(self) -> LearnerSettings:
         """These settings with broad reach off, as the baselines use them.
 
-        Drops ``reach_scale`` and ``tainted_confidence``, and the eq. (4)
-        weights that :meth:`from_config` derives from ``reach_scale``.
+        Drops ``reach_scale``, ``tainted_confidence`` and the other settings of
+        broad reach, and the eq. (4) weights that :meth:`from_config` derives
+        from ``reach_scale``.
         """
         if self.reach_scale is None and self.tainted_confidence is None:
             return self
         weights = None if self.reach_scale is not None else self.decision_weights
         return dataclasses.replace(
-            self, reach_scale=None, tainted_confidence=None, decision_weights=weights
+            self,
+            reach_scale=None,
+            tainted_confidence=None,
+            decision_weights=weights,
+            primitive_vetting=None,
+            reach_candidates=False,
+            reach_from_successes=False,
         )
 
     @classmethod
@@ -222,6 +250,9 @@ class LearnerSettings:
             reach_vetting=config.reach_vetting,
             context_features=(4, 5),
             tainted_confidence=config.tainted_confidence if reach else None,
+            primitive_vetting=(config.primitive_vetting or None) if reach else None,
+            reach_candidates=config.reach_candidates and reach,
+            reach_from_successes=config.reach_from_successes and reach,
         )
 
 
@@ -312,7 +343,7 @@ class InteractiveLearner:
                 f"context_features {s.context_features} name features beyond the state's "
                 f"{self.state_dim}; give indices below {self.state_dim}"
             )
-        self.vetting = Vetting(s.context_features, s.reach_vetting)
+        self.vetting = Vetting(s.context_features, s.reach_vetting, s.primitive_vetting)
         self.reach_model: MixtureQModel | None = None
         self._reach_factor: Tensor | None = None
         if s.reach_scale is not None:
@@ -362,7 +393,7 @@ class InteractiveLearner:
         Y = torch.tensor([[float(reward)]], dtype=torch.float64)
         X = self._input(state, seq)
         self.model.add_observations(X, Y)
-        if self.reach_model is not None:
+        if self.reach_model is not None and (reward > 0 or not self.settings.reach_from_successes):
             self.reach_model.add_observations(self._reach_inputs(X), Y)
 
     def _reach_inputs(self, X: Tensor) -> Tensor:
@@ -443,6 +474,17 @@ class InteractiveLearner:
         t0 = time.perf_counter()
         X = neighborhood_inputs(self.space, state, start)
         s = self.settings
+        if self.reach_model is not None and s.reach_candidates:
+            # A sequence that reaches is a candidate wherever its class comes
+            # up, even when it is more than one edit from the start.
+            reaching = self.vetting.reaching(state)
+            if reaching:
+                codes = self.space.encode(reaching, dtype=X.dtype, device=X.device)
+                known = (codes.unsqueeze(1) == X[:, 0, self.state_dim :]).all(-1).any(-1)
+                extra = codes[~known]
+                if extra.shape[0]:
+                    rows = torch.cat([state.expand(extra.shape[0], -1), extra], -1)
+                    X = torch.cat([X, rows.unsqueeze(-2)])
         with torch.no_grad():
             best_f = float(self.model.posterior(X[:1]).mean)
         if s.reach_scale is None and s.tainted_confidence is None:
@@ -466,9 +508,15 @@ class InteractiveLearner:
         safe = mean - s.act_confidence * std > 0
         if s.tainted_confidence is not None:
             tainted = self.vetting.tainted_in(state)
+            suspect = torch.zeros_like(safe)
             if tainted:
+                suspect |= self._rows_of(X, tainted)
+            if s.primitive_vetting is not None and self.vetting.blamed:
+                # A blamed step is known to depend on the positions, in any class.
+                suspect |= self._rows_with_step(X, sorted(self.vetting.blamed))
+            if suspect.any():
                 strict = mean - s.tainted_confidence * std > 0
-                safe &= strict | ~self._rows_of(X, tainted)
+                safe &= strict | ~suspect
         if self.reach_model is not None:
             reaching = self.vetting.reaching(state)
             if reaching:
@@ -486,6 +534,16 @@ class InteractiveLearner:
         """Which candidate rows of ``X`` hold one of ``sequences``, a ``b`` bool tensor."""
         codes = self.space.encode(sequences, dtype=X.dtype, device=X.device)
         return (X[:, 0, self.state_dim :].unsqueeze(1) == codes).all(-1).any(-1)
+
+    def _rows_with_step(self, X: Tensor, steps: list[str]) -> Tensor:
+        """Which candidate rows of ``X`` hold one of ``steps`` anywhere, a ``b`` bool tensor."""
+        L = self.space.max_length
+        codes = self.space.encode(
+            [ActionSequence.parse(step) for step in steps], dtype=X.dtype, device=X.device
+        )
+        A = X[:, 0, self.state_dim :]
+        hit = (A[:, :L, None] == codes[:, 0]) & (A[:, L:, None] == codes[:, L])
+        return hit.any(-1).any(-1)
 
     def best_known_sequence(self, state: Tensor) -> ActionSequence:
         """Of the distinct positive sequences, the one predicted best at ``state``."""

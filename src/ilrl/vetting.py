@@ -16,13 +16,26 @@ the episodes alone:
 - when the teacher rejects a proposal that had succeeded before in the same
   context and demonstrates a sequence that succeeds instead, the rejected
   sequence's own steps are **blamed** (they work in some states, not in
-  others) and the demonstrated sequence's own steps are **exonerated** (they
-  worked where the others did not).
+  others), the demonstrated sequence's own steps are **exonerated** (they
+  worked where the others did not), and all of the demonstrated sequence's
+  steps are **cleared** (they worked in the state where a blamed step did
+  not);
+- a primitive is **proven** once it took part in ``proven`` successes that the
+  teacher showed or approved, in any class and state, and the teacher never
+  replaced it by another primitive (its blamed steps are not matched by an
+  exonerated step of the same primitive). A state-sensitive primitive is
+  found out long before that: on the 20 seeds of the stack experiment the
+  teacher rejected a push after at most 3 approved or shown pushes;
+- when a sequence that had worked in a context fails there on its own, its
+  least proven steps are blamed, so one collision stops a primitive from
+  being proven anywhere.
 
 A sequence **reaches** across its context when it was vetted at least
-``required`` times there, is not tainted there, has no blamed step and at
-least one exonerated step. The learner then judges it with a second value
-model whose state kernel is much wider in the positions
+``required`` times there, is not tainted there, has no blamed step, and each
+of its steps is cleared or has a proven primitive. With ``proven=None``
+(the first rule, kept to resume older runs) it needs one exonerated step
+instead. The learner then judges it with a second value model whose state
+kernel is much wider in the positions
 (:attr:`~ilrl.learner.LearnerSettings.reach_scale`); every other sequence
 needs the local evidence of the ordinary model.
 
@@ -52,6 +65,8 @@ class Vetting:
         context: Indices of the state features that name a task class (features
             that take a few discrete values, such as the number of boxes).
         required: How many vetted successes in a context a sequence needs.
+        proven: How many shown or approved successes make a primitive proven
+            (``None``: no primitive is, the first rule).
 
     Example:
         >>> vetting = Vetting(context=(4, 5), required=3)
@@ -60,19 +75,27 @@ class Vetting:
         >>> vetting.reaches(state, sequence)
     """
 
-    def __init__(self, context: Sequence[int], required: int) -> None:
+    def __init__(self, context: Sequence[int], required: int, proven: int | None = None) -> None:
         if isinstance(required, bool) or not isinstance(required, int) or required < 1:
             raise ValueError(f"required must be an integer >= 1, got {required!r}")
+        if proven is not None and (
+            isinstance(proven, bool) or not isinstance(proven, int) or proven < 1
+        ):
+            raise ValueError(f"proven must be None or an integer >= 1, got {proven!r}")
         context = tuple(context)
         if any(isinstance(i, bool) or not isinstance(i, int) or i < 0 for i in context):
             raise ValueError(f"context must hold feature indices (integers >= 0), got {context}")
         self.context = context
         self.required = required
+        self.proven = proven
+        self.step_successes: Counter[str] = Counter()
+        self.primitive_successes: Counter[str] = Counter()
         self.vetted: Counter[tuple[tuple[float, ...], str]] = Counter()
         self.successes: Counter[tuple[tuple[float, ...], str]] = Counter()
         self.tainted: set[tuple[tuple[float, ...], str]] = set()
         self.blamed: set[str] = set()
         self.exonerated: set[str] = set()
+        self.cleared: set[str] = set()
 
     def _key(self, state: Tensor, sequence: ActionSequence) -> tuple[tuple[float, ...], str]:
         return self._context(state), str(sequence)
@@ -102,13 +125,23 @@ class Vetting:
                 shown = {str(step) for step in episode.executed}
                 self.blamed |= failed - shown
                 self.exonerated |= shown - failed
+                self.cleared |= shown
             self.tainted.add(key)
         if not episode.success:
+            if self.proven is not None and self.successes[executed] > 0:
+                # It worked elsewhere in this class and failed here, and no
+                # alternative was shown: suspect its least proven steps.
+                steps = {str(step) for step in episode.executed} - self.exonerated
+                if steps:
+                    fewest = min(self.step_successes[step] for step in steps)
+                    self.blamed |= {s for s in steps if self.step_successes[s] == fewest}
             self.tainted.add(executed)
             return
         self.successes[executed] += 1
         if episode.decision in _TEACHER_DECISIONS:
             self.vetted[executed] += 1
+            self.step_successes.update({str(step) for step in episode.executed})
+            self.primitive_successes.update(set(episode.executed.primitives))
 
     def reaches(self, state: Tensor, sequence: ActionSequence) -> bool:
         """Whether ``sequence``'s successes may speak for every state of ``state``'s class."""
@@ -116,7 +149,25 @@ class Vetting:
         if key in self.tainted or self.vetted[key] < self.required:
             return False
         steps = {str(step) for step in sequence}
-        return not steps & self.blamed and bool(steps & self.exonerated)
+        if steps & self.blamed:
+            return False
+        if self.proven is None:
+            return bool(steps & self.exonerated)
+        return all(str(step) in self.cleared or self.is_proven(step.primitive) for step in sequence)
+
+    @property
+    def suspect(self) -> set[str]:
+        """The primitives the teacher replaced by others: those of blamed steps
+        that no exonerated step shares."""
+        blamed = {step.split(":", 1)[0] for step in self.blamed}
+        return blamed - {step.split(":", 1)[0] for step in self.exonerated}
+
+    def is_proven(self, primitive: str) -> bool:
+        """Whether ``primitive`` took part in enough shown or approved successes
+        and was never replaced by another."""
+        if self.proven is None:
+            return False
+        return self.primitive_successes[primitive] >= self.proven and primitive not in self.suspect
 
     def reaching(self, state: Tensor) -> list[ActionSequence]:
         """The sequences that reach across ``state``'s class, in the order first vetted."""

@@ -18,14 +18,16 @@ from ilrl.experiments import run_experiment
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "experiment, episodes, seed, max_demonstrations, max_requests",
-    # Measured with the tuned defaults (demonstrations/requests): 1/14, 4/28, 6/32 and
-    # 5/21. Seed 4 is one where broad reach sets in early (its first push is
-    # rejected in episode 9); without it seed 1 asked 43 times in 60 episodes.
+    # Measured with the tuned defaults (demonstrations/requests): 1/10, 4/10, 6/15 and
+    # 5/12. In seed 0 the teacher never rejects a sequence that had worked, so
+    # only proven primitives let its lifts reach (broad reach's first rule asked
+    # 28 times in its first 30 episodes); seed 4's first push is rejected in
+    # episode 9.
     [
-        ("single-box", 20, 0, 1, 16),
-        ("stack", 30, 0, 4, 29),
-        ("stack", 60, 1, 6, 34),
-        ("stack", 60, 4, 5, 23),
+        ("single-box", 20, 0, 1, 11),
+        ("stack", 30, 0, 4, 11),
+        ("stack", 60, 1, 6, 16),
+        ("stack", 60, 4, 5, 13),
     ],
 )
 def test_short_runs_stay_safe_and_cheap(

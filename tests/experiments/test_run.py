@@ -257,12 +257,21 @@ def test_policy_map_of_a_short_run(short_run: Path):
 
 #: Stores of older versions: the [learner] keys they lack, and the one setting of
 #: today's defaults that makes them another run.
-_BROAD_REACH_KEYS = ("broad_reach", "reach_scale", "reach_vetting", "tainted_confidence")
+_PROVEN_PRIMITIVE_KEYS = ("primitive_vetting", "reach_candidates", "reach_from_successes")
+_BROAD_REACH_KEYS = (
+    "broad_reach",
+    "reach_scale",
+    "reach_vetting",
+    "tainted_confidence",
+    *_PROVEN_PRIMITIVE_KEYS,
+)
 _OLD_STORES = {
     # Session 1: none of the tuned settings.
     "before the tuned settings": (tuple(LEGACY_LEARNER_SETTINGS), "position_scale"),
     # Session 2: the tuned settings, not broad reach.
     "before broad reach": (_BROAD_REACH_KEYS, "broad_reach"),
+    # Session 3: broad reach's first rule, no proven primitives.
+    "before proven primitives": (_PROVEN_PRIMITIVE_KEYS, "primitive_vetting"),
 }
 
 

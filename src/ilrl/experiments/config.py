@@ -333,6 +333,15 @@ class LearnerConfig:
             needs in a task class before it may reach across it.
         tainted_confidence: ``kappa`` of the safe set for a sequence that failed
             or was rejected in the current task class (with ``broad_reach``).
+        primitive_vetting: Shown or approved successes that prove a primitive,
+            so that a vetted sequence of proven primitives may reach across
+            its class (with ``broad_reach``; 0: none is proven, and a sequence
+            needs a step the teacher's rejections cleared).
+        reach_candidates: Let autonomous search consider the sequences that
+            reach in the current class, beyond the one-edit neighbourhood of
+            the start (with ``broad_reach``).
+        reach_from_successes: Fit the reach model to successes alone (with
+            ``broad_reach``).
 
     Raises:
         ConfigError: Listing every invalid field.
@@ -350,8 +359,11 @@ class LearnerConfig:
     weighting: str = _spec("precision", _choice("precision", "reduction"))
     broad_reach: bool = _spec(True, _boolean)
     reach_scale: float = _spec(0.1, _real(0.0, low_open=True))
-    reach_vetting: int = _spec(3, _integer(1))
+    reach_vetting: int = _spec(1, _integer(1))
     tainted_confidence: float = _spec(5.0, _real(0.0))
+    primitive_vetting: int = _spec(10, _integer(0))
+    reach_candidates: bool = _spec(True, _boolean)
+    reach_from_successes: bool = _spec(True, _boolean)
 
     def __post_init__(self) -> None:
         problems = _validate(self, "[learner] ")
@@ -367,8 +379,8 @@ class LearnerConfig:
 
 #: The ``[learner]`` settings added after the first stores were written, with the
 #: values that reproduce those runs exactly (positions unscaled, no safe set,
-#: the fraction-of-variance weighting, no broad reach); a stored config without
-#: them means these.
+#: the fraction-of-variance weighting, no broad reach, broad reach's first rule);
+#: a stored config without them means these.
 LEGACY_LEARNER_SETTINGS: dict[str, Any] = {
     "position_scale": 1.0,
     "safe_exploration": False,
@@ -378,6 +390,9 @@ LEGACY_LEARNER_SETTINGS: dict[str, Any] = {
     "reach_scale": 0.1,
     "reach_vetting": 3,
     "tainted_confidence": 5.0,
+    "primitive_vetting": 0,
+    "reach_candidates": False,
+    "reach_from_successes": False,
 }
 
 _SECTIONS: dict[str, type[EnvConfig] | type[LearnerConfig]] = {
