@@ -306,6 +306,15 @@ def test_reach_scale_must_match_the_state(library):
                 reach_scale=(0.1,) * 6,
                 act_confidence=2.0,
                 context_features=(4,),
+                reach_candidates="no",
+            ),
+            "reach_candidates must be True or False",
+        ),
+        (
+            dict(
+                reach_scale=(0.1,) * 6,
+                act_confidence=2.0,
+                context_features=(4,),
                 primitive_vetting=0,
             ),
             "primitive_vetting must be None or an integer >= 1",
@@ -409,7 +418,7 @@ def test_a_sequence_with_a_blamed_step_needs_the_stricter_bound_in_every_class(l
         at(6, (0.2, 0.2, 0.4, 0.2), PUSH, "demonstration", cls=(0.0, 0.0)),
         at(7, (0.1, 0.5, 0.9, 0.5), LIFT, "demonstration", proposal=PUSH, cls=(0.0, 0.0)),
     ]
-    push = ActionSequence.parse(PUSH)
+    push, lift = ActionSequence.parse(PUSH), ActionSequence.parse(LIFT)
     obs = torch.tensor([*here, *two], dtype=torch.float64)
     strict = tabletop_learner(library, tainted_confidence=1e6)
     strict.replay(history)
@@ -419,3 +428,8 @@ def test_a_sequence_with_a_blamed_step_needs_the_stricter_bound_in_every_class(l
     first = tabletop_learner(library, tainted_confidence=1e6, **FIRST_RULE)
     first.replay(history)
     assert first.choose_autonomously(first.features(obs), push) == push
+    # The lift, one edit from the push and with no blamed step, keeps the plain
+    # bound: with its own successes here it is chosen.
+    lifted = tabletop_learner(library, tainted_confidence=1e6)
+    lifted.replay(history + [at(n, here, LIFT, reward=0.85) for n in range(8, 13)])
+    assert lifted.choose_autonomously(lifted.features(obs), push) == lift

@@ -155,8 +155,11 @@ def test_a_primitive_the_teacher_replaced_is_never_proven():
     feed(v, [episode(3, LIFT, "demonstration", proposal=PUSH)])
     assert v.suspect == {"push"} and not v.is_proven("push")
     assert not v.reaches(state(), PUSH)
-    feed(v, [episode(n, PUSH, "demonstration", cls=TWO_BOXES_TOP) for n in (4, 5, 6)])
-    assert not v.reaches(state(TWO_BOXES_TOP), PUSH)
+    # Another push step, never blamed itself, is not proven either.
+    push_away = ActionSequence.parse("grasp:start_0 push:store_a_0 retract:rest")
+    feed(v, [episode(n, push_away, "demonstration", cls=TWO_BOXES_TOP) for n in (4, 5, 6)])
+    assert not v.blamed & {str(step) for step in push_away}
+    assert not v.reaches(state(TWO_BOXES_TOP), push_away)
 
 
 def test_a_step_replaced_by_one_of_the_same_primitive_leaves_the_primitive_proven():
@@ -210,3 +213,42 @@ def test_the_steps_shown_after_a_rejection_are_cleared_without_being_proven():
     # The top box's lift has an uncleared step of an unproven primitive.
     feed(v, [episode(3, LIFT_TOP, "demonstration", cls=TWO_BOXES_TOP)])
     assert not v.reaches(state(TWO_BOXES_TOP), LIFT_TOP)
+
+
+def test_when_no_step_of_a_failure_stands_out_all_are_blamed():
+    # Only pushes were ever shown: the collision singles out no step.
+    v = Vetting(context=(4, 5), required=1, proven=2)
+    feed(v, [episode(n, PUSH, "demonstration") for n in (1, 2)])
+    feed(v, [episode(3, PUSH, success=False)])
+    assert v.blamed == {str(step) for step in PUSH}
+    assert v.suspect == {"grasp", "push", "retract"}
+    feed(v, [episode(n, LIFT, "demonstration") for n in (4, 5, 6)])
+    assert not v.reaches(state(), LIFT)  # the cautious side of knowing nothing
+
+
+def test_ties_in_a_steps_own_successes_are_broken_by_its_primitives():
+    v = Vetting(context=(4, 5), required=1, proven=2)
+    odd = ActionSequence.parse(
+        "grasp:start_0 displace:store_a_0 grasp:store_a_0 push:target_0 retract:rest"
+    )
+    feed(v, [episode(n, LIFT, "demonstration") for n in (1, 2, 3)])
+    feed(v, [episode(n, odd, "demonstration") for n in (4, 5)])
+    feed(v, [episode(6, odd, success=False)])
+    # Three steps have 2 successes each; of their primitives push has 2, grasp
+    # and displace 5.
+    assert [v.step_successes[str(step)] for step in odd] == [5, 2, 2, 2, 5]
+    assert v.blamed == {"push:target_0"}
+
+
+def test_a_failure_makes_its_primitive_suspect_even_where_another_step_of_it_was_cleared():
+    v = Vetting(context=(4, 5), required=1, proven=2)
+    push_a = ActionSequence.parse("grasp:start_0 push:store_a_0 retract:rest")
+    push_b = ActionSequence.parse("grasp:start_0 push:store_b_0 retract:rest")
+    feed(v, [episode(1, push_a, "demonstration")])
+    feed(v, [episode(2, push_b, "demonstration", proposal=push_a)])  # exonerates push:store_b_0
+    feed(v, [episode(n, LIFT, "demonstration") for n in (3, 4, 5)])
+    feed(v, [episode(n, PUSH, "demonstration") for n in (6, 7)])
+    assert "push" not in v.suspect and v.reaches(state(), PUSH)
+    feed(v, [episode(8, PUSH, success=False)])
+    assert v.failed_steps == {"push:target_0"} and "push" in v.suspect
+    assert not v.is_proven("push")

@@ -118,7 +118,10 @@ class LearnerSettings:
             (ours; ``None``: the same ``act_confidence`` as every other).
         primitive_vetting: Shown or approved successes that make a primitive
             proven, so that a vetted sequence of proven primitives reaches
-            (ours; ``None``: a sequence reaches only with an exonerated step).
+            (ours; see :class:`~ilrl.vetting.Vetting`). ``None`` is broad
+            reach's first rule: a sequence reaches only with an exonerated
+            step, a failure blames nothing, and a blamed step tightens the
+            bound only where its sequence was tainted.
         reach_candidates: Add the sequences that reach in the current class to
             the candidates of autonomous search, beyond the one-edit
             neighbourhood of the start (ours).
@@ -166,6 +169,9 @@ class LearnerSettings:
             for name in ("primitive_vetting", "reach_candidates", "reach_from_successes"):
                 if getattr(self, name) not in (None, False):
                     problems.append(f"{name} is part of broad reach; it needs reach_scale")
+        for name in ("reach_candidates", "reach_from_successes"):
+            if not isinstance(getattr(self, name), bool):
+                problems.append(f"{name} must be True or False, got {getattr(self, name)!r}")
         p = self.primitive_vetting
         if p is not None and (isinstance(p, bool) or not isinstance(p, int) or p < 1):
             problems.append(f"primitive_vetting must be None or an integer >= 1, got {p!r}")
@@ -466,10 +472,13 @@ class InteractiveLearner:
         With ``act_confidence = kappa`` set, only the candidates whose lower
         confidence bound ``mu - kappa * sigma`` at ``state`` is above zero take
         part (a safe set, ours); ``None`` is returned when there is none. A
-        candidate that failed or was rejected in this task class needs its
-        bound with ``tainted_confidence`` instead; with ``reach_scale`` set, a
-        candidate that :class:`~ilrl.vetting.Vetting` lets reach across the
-        class also qualifies by its bound under the reach model.
+        candidate that failed or was rejected in this task class, or with
+        ``primitive_vetting`` one with a blamed step, needs its bound with
+        ``tainted_confidence`` instead; with ``reach_scale`` set, a candidate
+        that :class:`~ilrl.vetting.Vetting` lets reach across the class also
+        qualifies by its bound under the reach model, and with
+        ``reach_candidates`` the sequences that reach join the candidates even
+        when they are more than one edit from ``start``.
         """
         t0 = time.perf_counter()
         X = neighborhood_inputs(self.space, state, start)

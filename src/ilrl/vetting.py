@@ -26,9 +26,11 @@ the episodes alone:
   exonerated step of the same primitive). A state-sensitive primitive is
   found out long before that: on the 20 seeds of the stack experiment the
   teacher rejected a push after at most 3 approved or shown pushes;
-- when a sequence that had worked in a context fails there on its own, its
-  least proven steps are blamed, so one collision stops a primitive from
-  being proven anywhere.
+- when a sequence that had worked in a context fails there (a collision, say),
+  its least proven steps are blamed: those with the fewest shown or approved
+  successes, then the fewest of their primitive, and all of its steps when
+  nothing tells them apart. Their primitives are suspect from then on, so
+  one collision stops a primitive from being proven anywhere.
 
 A sequence **reaches** across its context when it was vetted at least
 ``required`` times there, is not tainted there, has no blamed step, and each
@@ -96,6 +98,7 @@ class Vetting:
         self.blamed: set[str] = set()
         self.exonerated: set[str] = set()
         self.cleared: set[str] = set()
+        self.failed_steps: set[str] = set()
 
     def _key(self, state: Tensor, sequence: ActionSequence) -> tuple[tuple[float, ...], str]:
         return self._context(state), str(sequence)
@@ -133,8 +136,9 @@ class Vetting:
                 # alternative was shown: suspect its least proven steps.
                 steps = {str(step) for step in episode.executed} - self.exonerated
                 if steps:
-                    fewest = min(self.step_successes[step] for step in steps)
-                    self.blamed |= {s for s in steps if self.step_successes[s] == fewest}
+                    fewest = min(self._proof(step) for step in steps)
+                    self.failed_steps |= {s for s in steps if self._proof(s) == fewest}
+                    self.blamed |= self.failed_steps
             self.tainted.add(executed)
             return
         self.successes[executed] += 1
@@ -142,6 +146,10 @@ class Vetting:
             self.vetted[executed] += 1
             self.step_successes.update({str(step) for step in episode.executed})
             self.primitive_successes.update(set(episode.executed.primitives))
+
+    def _proof(self, step: str) -> tuple[int, int]:
+        """How proven a step is: its shown or approved successes, then its primitive's."""
+        return self.step_successes[step], self.primitive_successes[step.split(":", 1)[0]]
 
     def reaches(self, state: Tensor, sequence: ActionSequence) -> bool:
         """Whether ``sequence``'s successes may speak for every state of ``state``'s class."""
@@ -157,10 +165,12 @@ class Vetting:
 
     @property
     def suspect(self) -> set[str]:
-        """The primitives the teacher replaced by others: those of blamed steps
-        that no exonerated step shares."""
-        blamed = {step.split(":", 1)[0] for step in self.blamed}
-        return blamed - {step.split(":", 1)[0] for step in self.exonerated}
+        """The primitives that may not be proven: those the teacher replaced by
+        others (of blamed steps that no exonerated step shares), and those of
+        steps blamed for a failure."""
+        blamed = {step.split(":", 1)[0] for step in self.blamed - self.failed_steps}
+        replaced = blamed - {step.split(":", 1)[0] for step in self.exonerated}
+        return replaced | {step.split(":", 1)[0] for step in self.failed_steps}
 
     def is_proven(self, primitive: str) -> bool:
         """Whether ``primitive`` took part in enough shown or approved successes

@@ -332,11 +332,14 @@ class LearnerConfig:
         reach_vetting: Vetted successes (demonstrated or approved) a sequence
             needs in a task class before it may reach across it.
         tainted_confidence: ``kappa`` of the safe set for a sequence that failed
-            or was rejected in the current task class (with ``broad_reach``).
+            or was rejected in the current task class, and for one with a
+            blamed step in any class when ``primitive_vetting`` is set (with
+            ``broad_reach``).
         primitive_vetting: Shown or approved successes that prove a primitive,
             so that a vetted sequence of proven primitives may reach across
-            its class (with ``broad_reach``; 0: none is proven, and a sequence
-            needs a step the teacher's rejections cleared).
+            its class (with ``broad_reach``). 0 is broad reach's first rule: a
+            sequence needs an exonerated step, and failures blame nothing; the
+            first rule also had ``reach_vetting = 3`` and the next two off.
         reach_candidates: Let autonomous search consider the sequences that
             reach in the current class, beyond the one-edit neighbourhood of
             the start (with ``broad_reach``).
