@@ -17,8 +17,10 @@ when there is none the learner proposes its best known sequence instead, so a
 proposal may carry an eq. (4) score below ``theta``.
 With ``reach_scale`` set (broad reach, ours), a sequence that the teacher has
 vetted across a task class, and whose steps the teacher's rejections have
-cleared, may also enter the safe set by its bound under a second model that
-carries its successes across the class (see :mod:`ilrl.vetting`).
+cleared or whose primitives the teacher's successes have proven, may also
+enter the safe set by its bound under a second model that carries its
+successes across the class, and joins the candidates of the search even when
+it is more than one edit away (see :mod:`ilrl.vetting`).
 
 Every executed sequence and every rejected proposal becomes an experience of
 the value model, which is updated in place by rank-one Cholesky extensions.
