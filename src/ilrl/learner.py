@@ -485,17 +485,16 @@ class InteractiveLearner:
         t0 = time.perf_counter()
         X = neighborhood_inputs(self.space, state, start)
         s = self.settings
-        if self.reach_model is not None and s.reach_candidates:
+        reaching = self.vetting.reaching(state) if self.reach_model is not None else []
+        if reaching and s.reach_candidates:
             # A sequence that reaches is a candidate wherever its class comes
             # up, even when it is more than one edit from the start.
-            reaching = self.vetting.reaching(state)
-            if reaching:
-                codes = self.space.encode(reaching, dtype=X.dtype, device=X.device)
-                known = (codes.unsqueeze(1) == X[:, 0, self.state_dim :]).all(-1).any(-1)
-                extra = codes[~known]
-                if extra.shape[0]:
-                    rows = torch.cat([state.expand(extra.shape[0], -1), extra], -1)
-                    X = torch.cat([X, rows.unsqueeze(-2)])
+            codes = self.space.encode(reaching, dtype=X.dtype, device=X.device)
+            known = (codes.unsqueeze(1) == X[:, 0, self.state_dim :]).all(-1).any(-1)
+            extra = codes[~known]
+            if extra.shape[0]:
+                rows = torch.cat([state.expand(extra.shape[0], -1), extra], -1)
+                X = torch.cat([X, rows.unsqueeze(-2)])
         with torch.no_grad():
             best_f = float(self.model.posterior(X[:1]).mean)
         if s.reach_scale is None and s.tainted_confidence is None:
@@ -503,14 +502,16 @@ class InteractiveLearner:
                 self.model, X, best_f, q_max=s.q_max, kappa=s.act_confidence
             )
         else:
-            values = self._vetted_expected_deviation(state, X, best_f)
+            values = self._vetted_expected_deviation(state, X, best_f, reaching)
         self.timings["model"] += time.perf_counter() - t0
         if not torch.isfinite(values).any():
             return None
         best = int(values.argmax())
         return self.space.decode(X[best, 0, state.shape[0] :])[0]
 
-    def _vetted_expected_deviation(self, state: Tensor, X: Tensor, best_f: float) -> Tensor:
+    def _vetted_expected_deviation(
+        self, state: Tensor, X: Tensor, best_f: float, reaching: list[ActionSequence]
+    ) -> Tensor:
         s = self.settings
         ed, mean, variance = expected_deviation_and_posterior(self.model, X, best_f, q_max=s.q_max)
         if s.act_confidence is None:
@@ -528,17 +529,15 @@ class InteractiveLearner:
             if suspect.any():
                 strict = mean - s.tainted_confidence * std > 0
                 safe &= strict | ~suspect
-        if self.reach_model is not None:
-            reaching = self.vetting.reaching(state)
-            if reaching:
-                # Few candidates reach, so only they meet the reach model.
-                idx = torch.nonzero(self._rows_of(X, reaching) & ~safe).reshape(-1)
-                if idx.numel():
-                    _, mean, variance = expected_deviation_and_posterior(
-                        self.reach_model, self._reach_inputs(X[idx]), best_f, q_max=s.q_max
-                    )
-                    lower = mean - s.act_confidence * variance.clamp_min(0).sqrt()
-                    safe[idx[lower > 0]] = True
+        if self.reach_model is not None and reaching:
+            # Few candidates reach, so only they meet the reach model.
+            idx = torch.nonzero(self._rows_of(X, reaching) & ~safe).reshape(-1)
+            if idx.numel():
+                _, mean, variance = expected_deviation_and_posterior(
+                    self.reach_model, self._reach_inputs(X[idx]), best_f, q_max=s.q_max
+                )
+                lower = mean - s.act_confidence * variance.clamp_min(0).sqrt()
+                safe[idx[lower > 0]] = True
         return ed.masked_fill(~safe, float("-inf"))
 
     def _rows_of(self, X: Tensor, sequences: list[ActionSequence]) -> Tensor:
