@@ -41,6 +41,7 @@ from ilrl.acquisition import (
 from ilrl.actions import ActionSequence, ActionSpace, Step
 from ilrl.decision import decide
 from ilrl.models import MixtureQModel
+from ilrl.tasks.tabletop.vocabulary import action_space
 
 STATE_DIM = 6
 
@@ -116,7 +117,7 @@ def timed(fn, *args, **kwargs) -> float:
 
 
 def bench(n: int, repeats: int, weighting: str = "precision") -> dict[str, float]:
-    space = ActionSpace.tabletop(max_length=12)
+    space = action_space(max_length=12)
     X, Y = experiences(space, n + repeats + 1)
     t0 = time.perf_counter()
     model = MixtureQModel(X[:n], Y[:n], state_dim=STATE_DIM, max_length=12, weighting=weighting)

@@ -32,7 +32,7 @@ from dataclasses import replace
 import numpy as np
 
 from ilrl.actions import ActionSequence, Step
-from ilrl.demonstrations import (
+from ilrl.tasks.tabletop import (
     HumanMotion,
     HumanStyle,
     PrimitiveLibrary,
@@ -44,7 +44,7 @@ from ilrl.demonstrations import (
     perform,
     plan_sequence,
 )
-from ilrl.demonstrations.library import (
+from ilrl.tasks.tabletop.library import (
     _default_library,
     _floor,
     _smoothed_velocity,

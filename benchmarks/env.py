@@ -17,7 +17,7 @@ import time
 
 import pybullet
 
-from ilrl.envs import TabletopStackEnv
+from ilrl.tasks.tabletop import TabletopStackEnv
 
 SEQUENCES = {
     3: ("grasp:start_0 displace:target_0 retract:rest", 1),

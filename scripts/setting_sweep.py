@@ -31,10 +31,10 @@ def run_one(job: tuple[str, int, int, str, float, dict]) -> dict:
     import torch
 
     torch.set_num_threads(1)
-    from ilrl.demonstrations import PrimitiveLibrary
     from ilrl.experiments.config import default_config
     from ilrl.experiments.run import make_env, make_teacher
     from ilrl.learner import InteractiveLearner, LearnerSettings
+    from ilrl.tasks.tabletop import PrimitiveLibrary
 
     config = default_config(experiment)
     env = make_env(config)

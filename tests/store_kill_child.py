@@ -27,6 +27,7 @@ from ilrl.actions import ActionSequence, ActionSpace, Step
 from ilrl.motion import Trajectory
 from ilrl.seeding import episode_rng
 from ilrl.store import DemonstrationRecord, Episode, ExperienceStore
+from ilrl.tasks.tabletop.vocabulary import action_space
 
 EXPERIMENT = "kill-test"
 
@@ -41,7 +42,7 @@ def _sequence(rng: np.random.Generator, space: ActionSpace) -> ActionSequence:
 def make_episode(seed: int, number: int) -> tuple[Episode, DemonstrationRecord | None]:
     """The episode ``number`` of a run with ``seed``: a function of the two only."""
     rng = episode_rng(seed, number)
-    space = ActionSpace.tabletop()
+    space = action_space()
     decision = str(rng.choice(["autonomous", "proposal_accepted", "demonstration"]))
     executed = _sequence(rng, space)
     proposal = None

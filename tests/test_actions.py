@@ -6,7 +6,8 @@ import random
 import pytest
 import torch
 
-from ilrl.actions import PAD, PRIMITIVES, REFERENCES, ActionSequence, ActionSpace, Step
+from ilrl.actions import PAD, ActionSequence, ActionSpace, Step
+from ilrl.tasks.tabletop.vocabulary import PRIMITIVES, REFERENCES, action_space
 
 TEXT = "grasp:start_0 displace:target_0 retract:rest"
 
@@ -81,7 +82,7 @@ class TestStepAndSequence:
 
 
 class TestSpaceValidation:
-    space = ActionSpace.tabletop(max_length=4)
+    space = action_space(max_length=4)
 
     def test_tabletop_vocabulary(self):
         assert self.space.primitives == PRIMITIVES == ("grasp", "displace", "push", "retract")
@@ -113,7 +114,7 @@ class TestSpaceValidation:
 
 
 class TestEncoding:
-    space = ActionSpace.tabletop(max_length=4)
+    space = action_space(max_length=4)
 
     def test_layout(self):
         X = self.space.encode([ActionSequence.parse("push:target_1 retract:rest")])
@@ -178,7 +179,7 @@ class TestNeighbors:
         assert set(neighbours) == self.brute_force(space, seq)
 
     def test_counts_tabletop(self):
-        space = ActionSpace.tabletop(max_length=12)
+        space = action_space(max_length=12)
         seq = ActionSequence.parse(TEXT)
         neighbours = space.neighbors(seq)
         n_steps = 4 * 13
@@ -198,14 +199,14 @@ class TestNeighbors:
         assert single and all(1 <= len(n) <= 2 for n in single)
 
     def test_deterministic(self):
-        space = ActionSpace.tabletop()
+        space = action_space()
         seq = ActionSequence.parse(TEXT)
         assert space.neighbors(seq) == space.neighbors(seq)
 
 
 @pytest.mark.parametrize("max_length", [1, 3, 12])
 def test_encode_neighbors_matches_neighbors(max_length):
-    space = ActionSpace.tabletop(max_length=max_length)
+    space = action_space(max_length=max_length)
     rng = random.Random(max_length)
     for _ in range(20):
         seq = random_sequence(space, rng)

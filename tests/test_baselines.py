@@ -13,7 +13,7 @@ import torch
 pytest.importorskip("pybullet")
 pytest.importorskip("hmmlearn")
 
-import ilrl.envs  # noqa: F401  (registers the envs)
+import ilrl.tasks.tabletop  # noqa: F401  (registers the envs)
 from ilrl.acquisition import neighborhood_inputs
 from ilrl.baselines import (
     LEARNERS,
@@ -23,11 +23,11 @@ from ilrl.baselines import (
     PureRLLearner,
     learner_class,
 )
-from ilrl.demonstrations import PrimitiveLibrary, ScriptedTeacher
 from ilrl.experiments import RunError, default_config, run_experiment
 from ilrl.experiments.run import make_env, make_learner
 from ilrl.learner import InteractiveLearner, LearnerSettings
 from ilrl.store import STORE_FILENAME, ExperienceStore
+from ilrl.tasks.tabletop import PrimitiveLibrary, ScriptedTeacher
 
 SINGLE = "ilrl/TabletopSingleBox-v0"
 STACK = "ilrl/TabletopStack-v0"

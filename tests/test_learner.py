@@ -9,10 +9,11 @@ import torch
 pytest.importorskip("pybullet")
 pytest.importorskip("hmmlearn")
 
-import ilrl.envs  # noqa: F401  (registers the envs)
-from ilrl.demonstrations import PrimitiveLibrary, ScriptedTeacher
+import ilrl.tasks.tabletop  # noqa: F401  (registers the envs)
 from ilrl.learner import InteractiveLearner, LearnerSettings
 from ilrl.store import Episode
+from ilrl.tasks.tabletop import PrimitiveLibrary, ScriptedTeacher
+from ilrl.tasks.tabletop.vocabulary import action_space
 
 
 @pytest.fixture(scope="module")
@@ -386,9 +387,8 @@ def test_a_reaching_sequence_is_a_candidate_beyond_the_neighbourhood(library):
 
 
 def learner_neighbours(sequence):
-    from ilrl.actions import ActionSpace
 
-    return set(ActionSpace.tabletop().neighbors(sequence))
+    return set(action_space().neighbors(sequence))
 
 
 def test_the_reach_model_learns_from_successes_alone(library):

@@ -21,13 +21,14 @@ from collections import Counter
 import matplotlib.pyplot as plt
 import torch
 
-from ilrl.actions import ActionSequence, ActionSpace
+from ilrl.actions import ActionSequence
 from ilrl.kernels import StateActionKernel, SubsequenceStringKernel
+from ilrl.tasks.tabletop.vocabulary import action_space
 
 SMOKE = os.environ.get("ILRL_SMOKE") == "1"
 torch.manual_seed(0)
 
-space = ActionSpace.tabletop(max_length=6)
+space = action_space(max_length=6)
 lift = ActionSequence.parse("grasp:start_0 displace:target_0 retract:rest")
 push = ActionSequence.parse("grasp:start_0 push:target_0 retract:rest")
 print(space.encode([lift, push]))

@@ -2,7 +2,7 @@
 Being the teacher yourself
 ==========================
 
-:class:`~ilrl.demonstrations.TerminalTeacher` puts a person in the scripted
+:class:`~ilrl.tasks.tabletop.TerminalTeacher` puts a person in the scripted
 teacher's place: it shows the task and the robot's proposal in the terminal,
 reads whether you approve, and takes a demonstration either as a typed
 sequence or as a recorded trajectory file, which the HMM library segments.
@@ -18,8 +18,7 @@ import io
 import tempfile
 from pathlib import Path
 
-from ilrl.demonstrations import PrimitiveLibrary, ScriptedTeacher, TerminalTeacher
-from ilrl.envs import TabletopStackEnv
+from ilrl.tasks.tabletop import PrimitiveLibrary, ScriptedTeacher, TabletopStackEnv, TerminalTeacher
 
 env = TabletopStackEnv(max_boxes=1)
 env.reset(seed=3)

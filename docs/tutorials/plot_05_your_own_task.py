@@ -75,7 +75,7 @@ class WateringEnv(gym.Env):
 # -------------------------
 # The scripted teacher plans the shortest correct sequence; its "trajectory"
 # is a token one (a real task would record motion and segment it with a
-# :class:`~ilrl.demonstrations.PrimitiveLibrary` trained on its primitives).
+# :class:`~ilrl.tasks.tabletop.PrimitiveLibrary` trained on its primitives).
 
 
 class GardenerTeacher:

@@ -6,8 +6,8 @@ own experience where it knows enough (Gräve & Behnke, IROS 2013).
 
 from __future__ import annotations
 
-from ilrl.actions import PRIMITIVES, REFERENCES, ActionSequence, ActionSpace, Step
+from ilrl.actions import ActionSequence, ActionSpace, Step
 
-__all__ = ["PRIMITIVES", "REFERENCES", "ActionSequence", "ActionSpace", "Step", "__version__"]
+__all__ = ["ActionSequence", "ActionSpace", "Step", "__version__"]
 
 __version__ = "0.1.0"

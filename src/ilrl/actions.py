@@ -20,8 +20,6 @@ from torch import Tensor
 
 __all__ = [
     "PAD",
-    "PRIMITIVES",
-    "REFERENCES",
     "ActionSequence",
     "ActionSpace",
     "Step",
@@ -29,14 +27,6 @@ __all__ = [
 
 #: The padding id of the encoding.
 PAD = -1
-
-#: The four primitives of the stacked-boxes task (SPEC section 1).
-PRIMITIVES: tuple[str, ...] = ("grasp", "displace", "push", "retract")
-
-#: The 13 reference points of the stacked-boxes task: four locations at three
-#: stack levels, plus the resting pose of the hand.
-_PLACES = ("start", "target", "store_a", "store_b")
-REFERENCES: tuple[str, ...] = (*(f"{p}_{level}" for p in _PLACES for level in range(3)), "rest")
 
 _SEPARATOR = ":"
 
@@ -201,7 +191,7 @@ class ActionSpace:
         max_length: The longest admissible sequence (SPEC section 1: 12).
 
     Example:
-        >>> space = ActionSpace.tabletop(max_length=4)
+        >>> space = ActionSpace(["grasp", "retract"], ["start_0", "rest"], max_length=4)
         >>> X = space.encode([ActionSequence.parse("grasp:start_0 retract:rest")])
         >>> X.shape
         torch.Size([1, 8])
@@ -211,8 +201,8 @@ class ActionSpace:
 
     def __init__(
         self,
-        primitives: Sequence[str] = PRIMITIVES,
-        references: Sequence[str] = REFERENCES,
+        primitives: Sequence[str],
+        references: Sequence[str],
         max_length: int = 12,
     ) -> None:
         self.primitives: tuple[str, ...] = self._check_vocabulary("primitives", primitives)
@@ -222,11 +212,6 @@ class ActionSpace:
         self.max_length = max_length
         self._primitive_id = {name: i for i, name in enumerate(self.primitives)}
         self._reference_id = {name: i for i, name in enumerate(self.references)}
-
-    @classmethod
-    def tabletop(cls, max_length: int = 12) -> ActionSpace:
-        """The space of the stacked-boxes task: 4 primitives, 13 reference points."""
-        return cls(PRIMITIVES, REFERENCES, max_length)
 
     @staticmethod
     def _check_vocabulary(name: str, symbols: Sequence[str]) -> tuple[str, ...]:

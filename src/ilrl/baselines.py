@@ -66,11 +66,11 @@ import torch
 from botorch.acquisition.analytic import LogExpectedImprovement
 from torch import Tensor
 
-import ilrl.learner
 from ilrl.acquisition import optimize_neighborhood
 from ilrl.actions import ActionSequence
 from ilrl.decision import best_known_sequence
 from ilrl.learner import InteractiveLearner, LearnerSettings, Plan
+from ilrl.teaching import Segmenter, Teacher
 
 __all__ = [
     "DEFAULT_LEARNER",
@@ -107,8 +107,8 @@ class AlwaysDemoLearner(InteractiveLearner):
     def __init__(
         self,
         env: Any,
-        teacher: ilrl.learner.Teacher,
-        segmenter: ilrl.learner.Segmenter,
+        teacher: Teacher,
+        segmenter: Segmenter,
         settings: LearnerSettings | None = None,
         **kwargs: Any,
     ) -> None:
@@ -138,8 +138,8 @@ class PureRLLearner(InteractiveLearner):
     def __init__(
         self,
         env: Any,
-        teacher: ilrl.learner.Teacher,
-        segmenter: ilrl.learner.Segmenter,
+        teacher: Teacher,
+        segmenter: Segmenter,
         settings: LearnerSettings | None = None,
         **kwargs: Any,
     ) -> None:
@@ -225,8 +225,8 @@ class ConfidenceLearner(InteractiveLearner):
     def __init__(
         self,
         env: Any,
-        teacher: ilrl.learner.Teacher,
-        segmenter: ilrl.learner.Segmenter,
+        teacher: Teacher,
+        segmenter: Segmenter,
         settings: ConfidenceSettings | None = None,
         **kwargs: Any,
     ) -> None:

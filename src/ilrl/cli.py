@@ -72,9 +72,10 @@ _LEARNERS = ("ilrl", "always-demo", "pure-rl", "confidence")
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from ilrl.actions import ActionSequence, ActionSpace
+    from ilrl.actions import ActionSequence
+    from ilrl.tasks.tabletop.vocabulary import action_space
 
-    space = ActionSpace.tabletop(max_length=args.max_length)
+    space = action_space(max_length=args.max_length)
     seq = ActionSequence.parse("grasp:start_0 displace:target_0 retract:rest")
     print(
         f"action space: {len(space.primitives)} primitives, {len(space.references)} "

@@ -40,7 +40,7 @@ import dataclasses
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Literal, Protocol
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 import torch
@@ -56,6 +56,7 @@ from ilrl.decision import ACT, DEMONSTRATE, PROPOSE, Decision, best_known_sequen
 from ilrl.models import MixtureQModel
 from ilrl.seeding import int_seed
 from ilrl.store import DemonstrationRecord, Episode
+from ilrl.teaching import Segmenter, Teacher
 from ilrl.vetting import Vetting
 
 __all__ = [
@@ -63,23 +64,7 @@ __all__ = [
     "InteractiveLearner",
     "LearnerSettings",
     "Plan",
-    "Segmenter",
-    "Teacher",
 ]
-
-
-class Teacher(Protocol):
-    """What the learner needs of a teacher."""
-
-    def judge(self, env: Any, sequence: ActionSequence) -> bool: ...
-
-    def demonstrate(self, env: Any) -> Any: ...
-
-
-class Segmenter(Protocol):
-    """Turns a demonstrated trajectory into an action sequence."""
-
-    def segment(self, trajectory: Any) -> ActionSequence: ...
 
 
 @dataclass(frozen=True)
@@ -304,7 +289,7 @@ class InteractiveLearner:
         env: A Gymnasium env with the stacked-boxes task interface.
         teacher: Judges proposals and gives demonstrations.
         segmenter: Turns a demonstration's trajectory into a sequence (e.g. a
-            :class:`~ilrl.demonstrations.PrimitiveLibrary`).
+            :class:`~ilrl.tasks.tabletop.PrimitiveLibrary`).
         settings: The learner's parameters.
         seed: The run's seed; episode ``t``'s randomness derives from
             ``(seed, t)`` alone, so a resumed run repeats an uninterrupted one.
@@ -419,7 +404,7 @@ class InteractiveLearner:
         before the executed sequence), so the model is bit-for-bit the one an
         uninterrupted run would hold, and the episodes that follow are the
         same. A teacher that counts its demonstrations (``n_demonstrations``,
-        as :class:`~ilrl.demonstrations.ScriptedTeacher` does to draw each
+        as :class:`~ilrl.tasks.tabletop.ScriptedTeacher` does to draw each
         demonstration's noise) is advanced by the replayed demonstrations.
         """
         demonstrations = 0

@@ -8,7 +8,7 @@ and labelled with nothing else (SPEC section 6).
 A :class:`MotionModel` turns one :class:`~ilrl.actions.Step` into a
 :class:`Trajectory` in a given :class:`Scene`. The environment's executor runs
 whatever motion model it is given: a scripted minimum-jerk profile
-(``ilrl.envs``) or the HMM primitive library (``ilrl.demonstrations``).
+(``ilrl.tasks.tabletop``) or the HMM primitive library (``ilrl.demonstrations``).
 """
 
 from __future__ import annotations

@@ -45,6 +45,7 @@ Schema (version 1)
 Example:
     >>> import tempfile, pathlib
     >>> from ilrl.actions import ActionSequence
+from ilrl.files import atomic_output, fsync_directory
     >>> path = pathlib.Path(tempfile.mkdtemp()) / "experience.sqlite"
     >>> with ExperienceStore.create(path, experiment="single-box", seed=0) as store:
     ...     store.append(Episode(
@@ -79,6 +80,7 @@ from typing import Any
 import numpy as np
 
 from ilrl.actions import ActionSequence
+from ilrl.files import atomic_output, fsync_directory
 from ilrl.motion import Trajectory
 
 __all__ = [
@@ -482,20 +484,6 @@ def _sibling(path: Path) -> Path:
     return path.with_name(f".{path.name}.{secrets.token_hex(6)}.tmp")
 
 
-def _fsync_directory(directory: Path) -> None:
-    """Make a new directory entry durable (against power loss; a kill needs nothing)."""
-    try:
-        fd = os.open(directory, os.O_RDONLY)
-    except OSError:  # pragma: no cover - e.g. Windows cannot open a directory
-        return
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover - some file systems refuse fsync on directories
-        pass
-    finally:
-        os.close(fd)
-
-
 def _sidecars(path: Path) -> list[Path]:
     return [path.with_name(path.name + suffix) for suffix in ("-wal", "-shm", "-journal")]
 
@@ -633,7 +621,7 @@ class ExperienceStore:
             tmp.unlink(missing_ok=True)
             for sidecar in _sidecars(tmp):
                 sidecar.unlink(missing_ok=True)
-        _fsync_directory(path.parent)
+        fsync_directory(path.parent)
         return cls.open(path)
 
     @classmethod
@@ -989,16 +977,11 @@ class ExperienceStore:
         records = self.to_records()
         dim = len(self.last_episode.state) if records else 0  # type: ignore[union-attr]
         header = ["episode", *(f"state_{i}" for i in range(dim)), *_CSV_TAIL]
-        tmp = _sibling(path)
-        try:
-            with tmp.open("x", newline="", encoding="utf-8") as f:
-                writer = csv.writer(f)
-                writer.writerow(header)
-                for record in records:
-                    writer.writerow([_csv_cell(record[k]) for k in header])
-            os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
+        with atomic_output(path) as tmp, tmp.open("w", newline="", encoding="utf-8") as f:
+            writer = csv.writer(f)
+            writer.writerow(header)
+            for record in records:
+                writer.writerow([_csv_cell(record[k]) for k in header])
         return path
 
 

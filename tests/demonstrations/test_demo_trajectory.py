@@ -15,13 +15,13 @@ from ilrl.demonstrations import (
     FORMAT_VERSION,
     Demonstration,
     TrajectoryFileError,
-    atomic_write,
     load_demonstration,
     load_trajectory,
     save_demonstration,
     save_trajectory,
 )
 from ilrl.demonstrations.trajectory import _trajectory_arrays
+from ilrl.files import atomic_write
 from ilrl.motion import Trajectory
 
 PLAN = ActionSequence.parse("grasp:start_0 displace:target_0 retract:rest")
@@ -258,7 +258,7 @@ def test_missing_hmmlearn_names_the_extra():
     code = (
         "import sys; sys.modules['hmmlearn'] = None\n"
         "try:\n"
-        "    import ilrl.demonstrations\n"
+        "    import ilrl.tasks.tabletop.library\n"
         "except ImportError as e:\n"
         "    print(e)\n"
     )

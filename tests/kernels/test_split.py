@@ -6,8 +6,9 @@ import pytest
 import torch
 from gpytorch.test.base_kernel_test_case import BaseKernelTestCase
 
-from ilrl.actions import ActionSequence, ActionSpace
+from ilrl.actions import ActionSequence
 from ilrl.kernels import SplitSequenceKernel, sequence_covariance
+from ilrl.tasks.tabletop.vocabulary import action_space
 
 from .reference import brute_matrix, random_encoding
 
@@ -32,7 +33,7 @@ def test_is_product_of_halves(normalize):
 
 
 def test_on_action_space_encoding():
-    space = ActionSpace(max_length=4)
+    space = action_space(max_length=4)
     seqs = [
         ActionSequence.parse("grasp:start_0 displace:target_0 retract:rest"),
         ActionSequence.parse("grasp:start_0 push:target_0 retract:rest"),

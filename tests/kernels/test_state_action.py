@@ -13,6 +13,7 @@ from gpytorch.test.base_kernel_test_case import BaseKernelTestCase
 
 from ilrl.actions import ActionSequence, ActionSpace
 from ilrl.kernels import SplitSequenceKernel, StateActionKernel
+from ilrl.tasks.tabletop.vocabulary import action_space
 
 from .reference import random_encoding
 
@@ -123,7 +124,7 @@ def sampled_sequences(space: ActionSpace, n: int, rng: torch.Generator):
 
 
 def test_end_to_end_fit_and_predict():
-    space = ActionSpace(max_length=12)
+    space = action_space(max_length=12)
     rng = gen(3)
     n_train, n_test = 100, 100
     states = torch.rand(n_train + n_test, 2, generator=rng, dtype=torch.float64)

@@ -8,6 +8,7 @@ import torch
 from ilrl.actions import ActionSequence, ActionSpace, Step
 from ilrl.kernels import SplitSequenceKernel
 from ilrl.models.cache import SequenceKernelCache
+from ilrl.tasks.tabletop.vocabulary import action_space
 
 
 def random_encodings(space: ActionSpace, n: int, seed: int, max_ref: int | None = None):
@@ -27,7 +28,7 @@ def random_encodings(space: ActionSpace, n: int, seed: int, max_ref: int | None 
 
 @torch.no_grad()
 def test_memo_equals_kernel_over_many_calls():
-    space = ActionSpace.tabletop(max_length=6)
+    space = action_space(max_length=6)
     kernel = SplitSequenceKernel(space.max_length).double()
     cache = SequenceKernelCache(kernel)
     train = random_encodings(space, 20, 0)
@@ -57,7 +58,7 @@ def test_ids_too_large_for_int_keys_switch_to_bytes():
 
 @torch.no_grad()
 def test_decay_change_empties_the_memo():
-    space = ActionSpace.tabletop(max_length=5)
+    space = action_space(max_length=5)
     kernel = SplitSequenceKernel(space.max_length).double()
     cache = SequenceKernelCache(kernel)
     X = random_encodings(space, 10, 3)
@@ -69,7 +70,7 @@ def test_decay_change_empties_the_memo():
 @pytest.mark.parametrize("max_rows", [5, 50])
 @torch.no_grad()
 def test_memory_bound(max_rows):
-    space = ActionSpace.tabletop(max_length=5)
+    space = action_space(max_length=5)
     kernel = SplitSequenceKernel(space.max_length).double()
     cache = SequenceKernelCache(kernel, max_rows=max_rows)
     train = random_encodings(space, 8, 4)

@@ -38,9 +38,8 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import zipfile
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -48,13 +47,13 @@ from typing import Any
 import numpy as np
 
 from ilrl.actions import ActionSequence
+from ilrl.files import atomic_write
 from ilrl.motion import Trajectory
 
 __all__ = [
     "FORMAT_VERSION",
     "Demonstration",
     "TrajectoryFileError",
-    "atomic_write",
     "load_demonstration",
     "load_trajectory",
     "save_demonstration",
@@ -126,47 +125,6 @@ class Demonstration:
     def load(cls, path: str | os.PathLike[str]) -> Demonstration:
         """Read a demonstration written by :meth:`save`."""
         return load_demonstration(path)
-
-
-# ---------------------------------------------------------------- writing
-def atomic_write(path: str | os.PathLike[str], write: Callable[[Any], None]) -> Path:
-    """Write a file atomically: ``write(fileobj)`` to a temporary file, then rename.
-
-    Args:
-        path: The destination. Its directory must exist.
-        write: Called with a binary file object open for writing.
-
-    Returns:
-        The destination as a :class:`~pathlib.Path`.
-    """
-    path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    # The temporary file lives beside the destination: os.replace is only
-    # atomic within one file system.
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
-    try:
-        # mkstemp makes the file private (0600); give it the mode a plain
-        # open() would have, so the result is an ordinary file.
-        os.chmod(tmp, 0o666 & ~_umask())
-        with os.fdopen(fd, "wb") as handle:
-            write(handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        # Never leave the temporary file behind, whatever interrupted us.
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
-
-
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
 
 
 def _trajectory_arrays(trajectory: Trajectory, kind: str) -> dict[str, np.ndarray]:

@@ -28,14 +28,15 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ilrl.files import atomic_output
 from ilrl.store import Decision, Episode
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
 
-    from ilrl.envs.task import TaskConfig, TaskParams
     from ilrl.experiments.config import ExperimentConfig
     from ilrl.experiments.policy_map import PolicyMap
+    from ilrl.tasks.tabletop.task import TaskConfig, TaskParams
 
 __all__ = [
     "DECISION_COLORS",
@@ -75,7 +76,7 @@ _DECISION_LABELS = {
     Decision.PROPOSAL_ACCEPTED: "proposal accepted",
     Decision.AUTONOMOUS: "autonomous",
 }
-#: Arrow colour per moving primitive, as :data:`ilrl.envs.drawing.MOVE_COLORS`.
+#: Arrow colour per moving primitive, as :data:`ilrl.tasks.tabletop.drawing.MOVE_COLORS`.
 _MOVE_COLORS = {"displace": "#d62728", "push": "#1f4e9c"}
 #: Colour per strategy of Fig. 3 (lift and push as in Fig. 2).
 STRATEGY_COLORS = {
@@ -106,15 +107,14 @@ def _figure(figsize: tuple[float, float]) -> Figure:
 def save_figure(fig: Figure, path: str | Path) -> Path:
     """Save ``fig`` as a PNG at ``path`` (written beside it and moved into place)."""
     path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=150, bbox_inches="tight", pad_inches=0.08)
-    tmp.replace(path)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=150, bbox_inches="tight", pad_inches=0.08)
     return path
 
 
 def task_config(config: ExperimentConfig) -> TaskConfig:
     """The environment geometry of an experiment's ``[env]`` settings."""
-    from ilrl.envs.task import TaskConfig
+    from ilrl.tasks.tabletop.task import TaskConfig
 
     env = config.env
     return dataclasses.replace(
@@ -129,7 +129,7 @@ def task_config(config: ExperimentConfig) -> TaskConfig:
 
 def episode_task(episode: Episode, config: TaskConfig) -> TaskParams:
     """The task an episode was run in, rebuilt from its state (SPEC section 1)."""
-    from ilrl.envs.task import TaskParams
+    from ilrl.tasks.tabletop.task import TaskParams
 
     s = np.asarray(episode.state, dtype=float)
     span = max(config.max_boxes - 1, 1)
@@ -147,7 +147,7 @@ def episode_task(episode: Episode, config: TaskConfig) -> TaskParams:
 # ------------------------------------------------------------------- Fig. 2
 def plot_demonstrations(episodes: Iterable[Episode], config: TaskConfig) -> Figure:
     """Fig. 2: where demonstrations were asked, and whether the box was lifted or pushed."""
-    from ilrl.envs.drawing import MOVE_COLORS, draw_workspace, move_segments
+    from ilrl.tasks.tabletop.drawing import MOVE_COLORS, draw_workspace, move_segments
 
     demos = [e for e in episodes if e.decision is Decision.DEMONSTRATION]
     fig = _figure((5.2, 5.9))
@@ -287,8 +287,8 @@ def plot_policy_map(pmap: PolicyMap, config: TaskConfig) -> Figure:
     from matplotlib.lines import Line2D
     from matplotlib.patches import Rectangle
 
-    from ilrl.envs.drawing import draw_workspace
     from ilrl.experiments.policy_map import classify
+    from ilrl.tasks.tabletop.drawing import draw_workspace
 
     k = len(pmap.after)
     cols = min(k, 4)

@@ -11,7 +11,7 @@ demonstration). The learner is rebuilt by replaying the episodes exactly as
 nothing is written to the store.
 
 Targets that ``reset`` would refuse (on or next to the obstacle, on a storage
-location or on the start; :meth:`~ilrl.envs.task.StackTask.inadmissible`)
+location or on the start; :meth:`~ilrl.tasks.tabletop.task.StackTask.inadmissible`)
 are left out of the grid.
 
 Example:
@@ -201,7 +201,7 @@ def policy_map(
             )
             for t in targets
         ]
-        from ilrl.demonstrations import PrimitiveLibrary
+        from ilrl.tasks.tabletop import PrimitiveLibrary
 
         library = PrimitiveLibrary.default()
         out = PolicyMap(

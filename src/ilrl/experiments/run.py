@@ -68,6 +68,7 @@ from ilrl.experiments.config import (
 )
 from ilrl.experiments.figures import FIGURES, POLICY_MAP, POLICY_MAP_DATA
 from ilrl.experiments.summary import summarize
+from ilrl.files import atomic_write_text
 from ilrl.store import STORE_FILENAME, Decision, ExperienceStore, StoreError
 
 __all__ = [
@@ -136,13 +137,13 @@ class RunResult:
 
 # ------------------------------------------------------------------ building
 def make_env(config: ExperimentConfig, **kwargs: Any) -> Any:
-    """The :class:`~ilrl.envs.TabletopStackEnv` of a configuration's ``[env]`` settings.
+    """The :class:`~ilrl.tasks.tabletop.TabletopStackEnv` of a configuration's ``[env]`` settings.
 
     Args:
         config: The experiment's configuration.
         kwargs: Further arguments of the env (e.g. ``render_mode``).
     """
-    from ilrl.envs import TabletopStackEnv
+    from ilrl.tasks.tabletop import TabletopStackEnv
 
     env = config.env
     return TabletopStackEnv(
@@ -164,12 +165,12 @@ def make_teacher(
     input: IO[str] | None = None,
     output: IO[str] | None = None,
 ) -> Any:
-    """A ``scripted`` (:class:`~ilrl.demonstrations.ScriptedTeacher`) or ``terminal`` teacher.
+    """A ``scripted`` (:class:`~ilrl.tasks.tabletop.ScriptedTeacher`) or ``terminal`` teacher.
 
     Raises:
         RunError: For another kind.
     """
-    from ilrl.demonstrations import ScriptedTeacher, TerminalTeacher
+    from ilrl.tasks.tabletop import ScriptedTeacher, TerminalTeacher
 
     if kind == "scripted":
         return ScriptedTeacher(library, seed=seed)
@@ -403,10 +404,7 @@ def _create(
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> Path:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
-    return path
+    return atomic_write_text(path, json.dumps(data, indent=2) + "\n")
 
 
 def write_outputs(
@@ -494,9 +492,9 @@ def run_experiment(
     """
     t_start = time.perf_counter()
     # The heavy imports (PyBullet, the learner) count as setup.
-    from ilrl.demonstrations import PrimitiveLibrary, TeacherQuit
-    from ilrl.envs import TabletopStackEnv  # noqa: F401
     from ilrl.learner import InteractiveLearner  # noqa: F401
+    from ilrl.tasks.tabletop import PrimitiveLibrary, TabletopStackEnv  # noqa: F401
+    from ilrl.teaching import TeacherQuit
 
     t_imports = time.perf_counter() - t_start
 

@@ -75,6 +75,7 @@ from typing import IO, TYPE_CHECKING, Any
 import numpy as np
 
 from ilrl.experiments.config import ConfigError, ExperimentConfig, default_config
+from ilrl.files import atomic_write_text
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -820,11 +821,7 @@ def run_sweep(
     return result
 
 
-def _write_text(path: Path, text: str) -> Path:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-    return path
+_write_text = atomic_write_text
 
 
 # ------------------------------------------------------------------- table

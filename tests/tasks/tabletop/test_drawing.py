@@ -3,8 +3,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ilrl.envs import StackTask
-from ilrl.envs.drawing import draw_workspace, move_segments
+from ilrl.tasks.tabletop import StackTask
+from ilrl.tasks.tabletop.drawing import draw_workspace, move_segments
 
 SPLIT = (
     "grasp:start_1 displace:store_a_0 grasp:start_0 push:target_0 "

@@ -12,7 +12,8 @@ import numpy as np
 import pytest
 
 from ilrl.actions import ActionSequence
-from ilrl.demonstrations import (
+from ilrl.motion import Trajectory
+from ilrl.tasks.tabletop import (
     HumanMotion,
     HumanStyle,
     ScriptedTeacher,
@@ -22,7 +23,6 @@ from ilrl.demonstrations import (
     perform,
     plan_sequence,
 )
-from ilrl.motion import Trajectory
 
 
 def confusions(pairs: list[tuple[ActionSequence, ActionSequence]]) -> collections.Counter:
@@ -143,7 +143,7 @@ def test_gripper_glitches_are_not_primitives(library, geometry):
 
 
 def test_debounce():
-    from ilrl.demonstrations.library import debounce
+    from ilrl.tasks.tabletop.library import debounce
 
     g = np.array([0, 0, 1, 0, 0, 0, 1, 1, 1, 1, 0, 1], dtype=bool)
     # The one-frame blips at 2 and 10 go; the long run and the final switch stay.

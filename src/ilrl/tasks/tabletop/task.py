@@ -33,12 +33,11 @@ from typing import Any
 
 import numpy as np
 
-from ilrl.actions import REFERENCES
+from ilrl.tasks.tabletop.vocabulary import LEVELS as _LEVELS
+from ilrl.tasks.tabletop.vocabulary import PLACES as _PLACES
+from ilrl.tasks.tabletop.vocabulary import REFERENCES
 
 __all__ = ["Outcome", "StackTask", "TaskConfig", "TaskParams"]
-
-_PLACES = ("start", "target", "store_a", "store_b")
-_LEVELS = 3  # the reference vocabulary names three levels per place
 
 
 @dataclass(frozen=True)

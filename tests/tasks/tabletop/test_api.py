@@ -8,10 +8,11 @@ import pytest
 from _env_helpers import LIFT, PUSH, SPLIT
 from gymnasium.utils.env_checker import check_env, data_equivalence
 
-import ilrl.envs
-from ilrl.actions import REFERENCES, ActionSequence, ActionSpace
-from ilrl.envs import SequenceSpace, TabletopStackEnv
+import ilrl.tasks.tabletop
+from ilrl.actions import ActionSequence, ActionSpace
 from ilrl.motion import MotionModel, Trajectory
+from ilrl.tasks.tabletop import SequenceSpace, TabletopStackEnv
+from ilrl.tasks.tabletop.vocabulary import REFERENCES
 
 
 def test_check_env_passes_for_both_registered_envs():
@@ -30,7 +31,7 @@ def test_registration_and_single_box_variant():
     assert info["task"].n_boxes == 1 and obs[4] == 0.0 and obs[5] == 0.0
     assert isinstance(env.unwrapped.action_sequence_space, ActionSpace)
     env.close()
-    assert ilrl.envs.TabletopStackEnv is TabletopStackEnv
+    assert ilrl.tasks.tabletop.TabletopStackEnv is TabletopStackEnv
 
 
 def test_same_seed_same_episode_to_the_last_float(env):

@@ -6,7 +6,7 @@ Three things the demonstrations package needs without a physics simulator:
   0.6 m workspace, 5 cm boxes, an obstacle in the centre, two storage places
   and a rest pose), the 13 reference points of a task in it, and task
   sampling. It is used to synthesise training examples for the
-  :class:`~ilrl.demonstrations.library.PrimitiveLibrary` and in tests.
+  :class:`~ilrl.tasks.tabletop.library.PrimitiveLibrary` and in tests.
 - :class:`HumanMotion`: a :class:`~ilrl.motion.MotionModel` that moves like a
   person rather than a robot: curved via-point paths with rounded corners, an
   asymmetric and sometimes hesitating speed profile, physiological tremor and
@@ -34,8 +34,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from ilrl.actions import ActionSequence, ActionSpace, Step
+from ilrl.actions import ActionSequence, Step
 from ilrl.motion import Scene, Trajectory
+from ilrl.tasks.tabletop.vocabulary import action_space
 
 __all__ = [
     "Footprint",
@@ -627,7 +628,7 @@ class SymbolicTabletop:
         self._rng = np.random.default_rng(seed)
         self.task = task if task is not None else self.geometry.sample_task(self._rng)
         self.lift_cost = lift_cost
-        self.action_sequence_space = ActionSpace.tabletop(max_length)
+        self.action_sequence_space = action_space(max_length)
 
     @property
     def unwrapped(self) -> SymbolicTabletop:

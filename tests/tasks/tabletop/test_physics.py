@@ -70,7 +70,7 @@ def test_upper_boxes_only_leave_the_stub(env):
 
 
 def test_carrying_below_the_obstacle_height_collides():
-    from ilrl.envs import ScriptedMotion, TabletopStackEnv
+    from ilrl.tasks.tabletop import ScriptedMotion, TabletopStackEnv
 
     low = TabletopStackEnv(motion_model=ScriptedMotion(travel_margin=-0.1))
     for _ in tasks(low, N // 2, n_boxes=1, where=blocked_path(low), first_seed=600):

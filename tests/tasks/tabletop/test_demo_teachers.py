@@ -6,20 +6,19 @@ import numpy as np
 import pytest
 
 from ilrl.actions import ActionSequence
-from ilrl.demonstrations import (
-    Demonstration,
+from ilrl.demonstrations import Demonstration, save_demonstration
+from ilrl.tasks.tabletop import (
     Footprint,
     ScriptedTeacher,
     SymbolicTabletop,
     TabletopGeometry,
     TaskState,
-    Teacher,
-    TeacherQuit,
     TerminalTeacher,
     plan_sequence,
-    save_demonstration,
     workspace_map,
 )
+from ilrl.tasks.tabletop.vocabulary import action_space
+from ilrl.teaching import Teacher, TeacherQuit
 
 S = ActionSequence.parse
 
@@ -199,7 +198,7 @@ def test_the_human_style_differs_from_the_robot(library, geometry):
     env = SymbolicTabletop(geometry, seed=6)
     env.reset(n_boxes=1)
     demo = ScriptedTeacher(seed=1).demonstrate(env)
-    from ilrl.demonstrations import perform
+    from ilrl.tasks.tabletop import perform
 
     robot, _ = perform(demo.intended, geometry.scene(env.task), library, np.random.default_rng(0))
 
@@ -295,9 +294,8 @@ def test_terminal_end_of_input_and_quit():
 
 def test_terminal_validates_against_the_env_action_space(library):
     env = env_with(*CLEAR, 1, 0)
-    from ilrl.actions import ActionSpace
 
-    env.action_sequence_space = ActionSpace.tabletop(max_length=2)
+    env.action_sequence_space = action_space(max_length=2)
     teacher, out = terminal(
         "grasp:start_0 push:target_0 retract:rest\ngrasp:start_0 push:target_0\n", library=library
     )

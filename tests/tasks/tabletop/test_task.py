@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ilrl.envs import StackTask, TaskConfig
+from ilrl.tasks.tabletop import StackTask, TaskConfig
 
 
 def test_world_and_normalised_coordinates_invert():
@@ -91,7 +91,7 @@ def test_path_gap_detects_crossings():
 
 
 def test_bullet_sim_bodies_state_and_close():
-    from ilrl.envs import BulletSim
+    from ilrl.tasks.tabletop import BulletSim
 
     sim = BulletSim()
     sim.add_box("floor", (1, 1, 0.01), (0, 0, -0.01))

@@ -1,4 +1,4 @@
-"""Teachers and the library against the real PyBullet environment (``ilrl.envs``).
+"""Teachers and the library against the real PyBullet environment (``ilrl.tasks.tabletop``).
 
 Skipped where the environment is not installed (it needs the ``sim`` extra).
 """
@@ -12,10 +12,10 @@ import pytest
 
 pytest.importorskip("pybullet")
 pytest.importorskip("gymnasium")
-envs = pytest.importorskip("ilrl.envs")
+envs = pytest.importorskip("ilrl.tasks.tabletop")
 
 from ilrl.actions import ActionSequence  # noqa: E402
-from ilrl.demonstrations import PrimitiveLibrary, ScriptedTeacher, TerminalTeacher  # noqa: E402
+from ilrl.tasks.tabletop import PrimitiveLibrary, ScriptedTeacher, TerminalTeacher  # noqa: E402
 
 KINDS = [(1, 0), (2, 0), (2, 1), (3, 0), (3, 1), (3, 2)]
 S = ActionSequence.parse

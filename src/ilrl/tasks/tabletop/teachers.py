@@ -1,6 +1,6 @@
 """Teachers: who the learner asks for demonstrations and approvals.
 
-The teacher protocol (:class:`Teacher`) has two calls, both about the task
+The teacher protocol (:class:`ilrl.teaching.Teacher`) has two calls, both about the task
 the environment was last reset to:
 
 - ``demonstrate(env) -> Demonstration``: show how to do it;
@@ -19,8 +19,8 @@ positions where ``start``/``target`` are normalised), ``obstacle`` (a
 footprint with ``center`` and ``half_extents``) or ``config.obstacle_bounds``
 (its lower and upper corner), ``box_size``, ``table_height``,
 ``clearance_height`` and ``keep_out`` (the gap a pushed box keeps from the
-obstacle). ``ilrl.envs.TabletopStackEnv`` and
-:class:`~ilrl.demonstrations.synthetic.SymbolicTabletop` both provide it.
+obstacle). ``ilrl.tasks.tabletop.TabletopStackEnv`` and
+:class:`~ilrl.tasks.tabletop.synthetic.SymbolicTabletop` both provide it.
 
 :class:`ScriptedTeacher` plays the human of the paper with a symbolic plan
 and a human-like performance; :class:`TerminalTeacher` asks a real person.
@@ -37,25 +37,21 @@ from typing import IO, Any, Protocol, runtime_checkable
 import numpy as np
 
 from ilrl.actions import ActionSequence, ActionSpace, Step
-from ilrl.demonstrations.library import PrimitiveLibrary
-from ilrl.demonstrations.synthetic import Footprint, HumanMotion, HumanStyle, perform
 from ilrl.demonstrations.trajectory import Demonstration, TrajectoryFileError, load_demonstration
 from ilrl.motion import Scene
+from ilrl.tasks.tabletop.library import PrimitiveLibrary
+from ilrl.tasks.tabletop.synthetic import Footprint, HumanMotion, HumanStyle, perform
+from ilrl.tasks.tabletop.vocabulary import action_space
+from ilrl.teaching import TeacherQuit
 
 __all__ = [
     "ScriptedTeacher",
-    "Teacher",
-    "TeacherQuit",
     "TeachingEnv",
     "TerminalTeacher",
     "describe_task",
     "plan_sequence",
     "workspace_map",
 ]
-
-
-class TeacherQuit(EOFError):
-    """The teacher is gone: end of input, or the person typed ``quit``."""
 
 
 @runtime_checkable
@@ -71,19 +67,6 @@ class TeachingEnv(Protocol):
 
     def simulate(self, sequence: ActionSequence) -> Mapping[str, Any]:
         """Run ``sequence`` on a copy of the current scene."""
-        ...
-
-
-@runtime_checkable
-class Teacher(Protocol):
-    """The teacher protocol: demonstrations and approvals for the env's current task."""
-
-    def demonstrate(self, env: Any) -> Demonstration:
-        """A demonstration of the env's current task."""
-        ...
-
-    def judge(self, env: Any, sequence: ActionSequence) -> bool:
-        """Whether the teacher approves ``sequence`` for the env's current task."""
         ...
 
 
@@ -162,7 +145,7 @@ def _scene(env: Any, references: Mapping[str, np.ndarray]) -> Scene:
 
 def _space(env: Any) -> ActionSpace:
     space = getattr(env, "action_sequence_space", None)
-    return space if isinstance(space, ActionSpace) else ActionSpace.tabletop()
+    return space if isinstance(space, ActionSpace) else action_space()
 
 
 def describe_task(env: Any) -> str:

@@ -61,15 +61,16 @@ from pathlib import Path
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from ilrl.actions import PRIMITIVES, ActionSequence, Step
-from ilrl.demonstrations.trajectory import atomic_write
+from ilrl.actions import ActionSequence, Step
+from ilrl.files import atomic_write
 from ilrl.motion import Scene, Trajectory
+from ilrl.tasks.tabletop.vocabulary import PRIMITIVES
 
 try:  # hmmlearn is an optional dependency: the `demos` extra.
     from hmmlearn.hmm import GaussianHMM
 except ImportError as _error:  # pragma: no cover - exercised only without the extra
     raise ImportError(
-        "ilrl.demonstrations needs hmmlearn: install it with `pip install ilrl[demos]`"
+        "the tabletop primitive library needs hmmlearn: install it with `pip install ilrl[demos]`"
     ) from _error
 
 __all__ = [
@@ -587,14 +588,14 @@ class PrimitiveLibrary:
         """Train the default library from scratch on synthetic human demonstrations.
 
         The examples are the scripted teacher's plans for ``n_tasks`` random
-        tasks of :class:`~ilrl.demonstrations.synthetic.TabletopGeometry` at
+        tasks of :class:`~ilrl.tasks.tabletop.synthetic.TabletopGeometry` at
         random table heights (some lifting where pushing would do, both
         storage places); three in four are performed by a random
-        :class:`~ilrl.demonstrations.synthetic.HumanStyle`, one in four by a
-        :class:`~ilrl.demonstrations.synthetic.ViaPointMotion` robot (so that
+        :class:`~ilrl.tasks.tabletop.synthetic.HumanStyle`, one in four by a
+        :class:`~ilrl.tasks.tabletop.synthetic.ViaPointMotion` robot (so that
         stop-and-go executions segment too). Deterministic in ``seed``.
         """
-        from ilrl.demonstrations.synthetic import (
+        from ilrl.tasks.tabletop.synthetic import (
             HumanMotion,
             HumanStyle,
             SymbolicTabletop,
@@ -602,7 +603,7 @@ class PrimitiveLibrary:
             ViaPointMotion,
             perform,
         )
-        from ilrl.demonstrations.teachers import plan_sequence
+        from ilrl.tasks.tabletop.teachers import plan_sequence
 
         rng = np.random.default_rng(seed)
         examples = []

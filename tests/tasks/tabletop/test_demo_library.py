@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from ilrl.actions import Step
-from ilrl.demonstrations import (
+from ilrl.motion import MotionModel, Scene
+from ilrl.tasks.tabletop import (
     FEATURES,
     LibraryFileError,
     PrimitiveLibrary,
@@ -12,7 +13,6 @@ from ilrl.demonstrations import (
     cut_examples,
     segment_features,
 )
-from ilrl.motion import MotionModel, Scene
 
 JERK_BOUND = 40.0  # m/s^3; a person's point-to-point reach peaks at tens of m/s^3
 
@@ -127,7 +127,7 @@ def test_generate_rejects_unknown_names(library, geometry):
 
 
 def test_classify_single_primitives(library, geometry):
-    from ilrl.demonstrations import HumanMotion, HumanStyle
+    from ilrl.tasks.tabletop import HumanMotion, HumanStyle
 
     rng = np.random.default_rng(20)
     for primitive in ("grasp", "displace", "push", "retract"):
@@ -200,7 +200,7 @@ def test_load_refuses_bad_files(library, tmp_path):
 def test_default_is_cached_and_loads_fast():
     import time
 
-    from ilrl.demonstrations.library import _default_library
+    from ilrl.tasks.tabletop.library import _default_library
 
     _default_library.cache_clear()
     start = time.perf_counter()
@@ -246,7 +246,7 @@ def test_features_are_invariant_to_where_the_task_is(library, geometry):
 
 def test_cut_examples_follow_the_step_ends(library, geometry):
     from ilrl.actions import ActionSequence
-    from ilrl.demonstrations import perform
+    from ilrl.tasks.tabletop import perform
 
     seq = ActionSequence.parse("grasp:start_0 displace:target_0 retract:rest")
     task = geometry.sample_task(np.random.default_rng(18), n_boxes=1)

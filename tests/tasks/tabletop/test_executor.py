@@ -3,8 +3,8 @@ from __future__ import annotations
 import numpy as np
 from _env_helpers import LIFT, tasks
 
-from ilrl.envs import ScriptedMotion, TabletopStackEnv
 from ilrl.motion import Trajectory
+from ilrl.tasks.tabletop import ScriptedMotion, TabletopStackEnv
 
 
 class NoisyMotion:

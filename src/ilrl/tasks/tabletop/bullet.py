@@ -12,8 +12,15 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import pybullet
-from pybullet_utils import bullet_client
+
+try:
+    import pybullet
+    from pybullet_utils import bullet_client
+except ImportError as error:  # pragma: no cover - depends on the installation
+    raise ImportError(
+        "the tabletop task needs pybullet, which is missing; install it with "
+        "`pip install ilrl[sim]`"
+    ) from error
 
 __all__ = ["BulletSim"]
 

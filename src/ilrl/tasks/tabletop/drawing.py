@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ilrl.actions import ActionSequence
-from ilrl.envs.task import TaskConfig, TaskParams
+from ilrl.tasks.tabletop.task import TaskConfig, TaskParams
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes

@@ -14,7 +14,7 @@ after the last step (where the ilrl encoding has -1). :class:`SequenceSpace`
 converts both ways and samples only valid sequences. ``step`` also takes an
 :class:`~ilrl.actions.ActionSequence` (or its text form) directly.
 
-Reward: SPEC eq. (7), see :mod:`ilrl.envs.task`.
+Reward: SPEC eq. (7), see :mod:`ilrl.tasks.tabletop.task`.
 """
 
 from __future__ import annotations
@@ -23,17 +23,25 @@ import dataclasses
 from collections.abc import Sequence
 from typing import Any, ClassVar, SupportsFloat
 
-import gymnasium as gym
 import numpy as np
 import torch
-from gymnasium import spaces
+
+try:
+    import gymnasium as gym
+    from gymnasium import spaces
+except ImportError as error:  # pragma: no cover - depends on the installation
+    raise ImportError(
+        "the tabletop task needs gymnasium, which is missing; install it with "
+        "`pip install ilrl[sim]`"
+    ) from error
 
 from ilrl.actions import ActionSequence, ActionSpace
-from ilrl.envs.bullet import BulletSim
-from ilrl.envs.executor import Executor, set_filter
-from ilrl.envs.motion_profiles import ScriptedMotion
-from ilrl.envs.task import StackTask, TaskConfig, TaskParams
 from ilrl.motion import MotionModel, Scene
+from ilrl.tasks.tabletop.bullet import BulletSim
+from ilrl.tasks.tabletop.executor import Executor, set_filter
+from ilrl.tasks.tabletop.motion_profiles import ScriptedMotion
+from ilrl.tasks.tabletop.task import StackTask, TaskConfig, TaskParams
+from ilrl.tasks.tabletop.vocabulary import action_space
 
 __all__ = ["SequenceSpace", "TabletopStackEnv"]
 
@@ -179,7 +187,7 @@ class TabletopStackEnv(gym.Env):
                 f"rng) method), got {type(motion_model).__name__}"
             )
         self.motion_model = motion_model
-        self.action_sequence_space = ActionSpace.tabletop(max_length=max_length)
+        self.action_sequence_space = action_space(max_length=max_length)
         self.action_space = SequenceSpace(self.action_sequence_space)
         self.observation_space = spaces.Box(0.0, 1.0, shape=(6,), dtype=np.float64)
         self.render_size = (int(render_size[0]), int(render_size[1]))

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from ilrl.actions import Step
-from ilrl.envs import ScriptedMotion, StackTask
-from ilrl.envs.executor import resample
 from ilrl.motion import MotionModel, Scene
+from ilrl.tasks.tabletop import ScriptedMotion, StackTask
+from ilrl.tasks.tabletop.executor import resample
 
 
 def scene(holding=0, hand=None):

@@ -42,9 +42,9 @@ import numpy as np
 import pybullet
 
 from ilrl.actions import ActionSequence, Step
-from ilrl.envs.bullet import BulletSim
-from ilrl.envs.task import TaskConfig
 from ilrl.motion import MotionModel, Scene, Trajectory
+from ilrl.tasks.tabletop.bullet import BulletSim
+from ilrl.tasks.tabletop.task import TaskConfig
 
 __all__ = ["COLLISION_GROUPS", "ExecutionResult", "Executor", "resample"]
 

@@ -1,0 +1,119 @@
+"""Writing files so that a crash or a kill never leaves a half-written one.
+
+Every file ilrl writes goes through :func:`atomic_output`: the content is
+written to a fresh temporary file beside the destination (a unique name from
+``tempfile.mkstemp``, so a symlink planted under a predictable name is
+never followed), flushed to disk, and moved over the destination with
+:func:`os.replace`. Readers see the old file or the new one, never a mixture.
+:func:`remove_stale_temporaries` clears what a kill left behind.
+
+Example:
+    >>> from ilrl.files import atomic_write_text
+    >>> path = atomic_write_text(tmp_path / "summary.json", "{}\\n")  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import IO, Any
+
+__all__ = [
+    "TEMPORARY_SUFFIX",
+    "atomic_output",
+    "atomic_write",
+    "atomic_write_text",
+    "fsync_directory",
+    "remove_stale_temporaries",
+]
+
+#: Every temporary file ends so, and starts with a dot and the destination's name.
+TEMPORARY_SUFFIX = ".tmp"
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+@contextmanager
+def atomic_output(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """A temporary path to build ``path`` at; moved into place when the block succeeds.
+
+    Args:
+        path: The destination. Its directory must exist.
+
+    Yields:
+        The temporary file's path (created empty, with the umask's mode). If
+        the block raises, the temporary file is removed and the destination
+        is left as it was.
+    """
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    # Beside the destination: os.replace is atomic only within one file system.
+    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=TEMPORARY_SUFFIX, dir=directory)
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        # mkstemp makes the file private (0600); give it the mode a plain
+        # open() would have, so the result is an ordinary file.
+        os.chmod(tmp, 0o666 & ~_umask())
+        yield tmp
+        with open(tmp, "rb+") as handle:
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    finally:
+        # Never leave the temporary file behind, whatever interrupted us.
+        tmp.unlink(missing_ok=True)
+
+
+def atomic_write(path: str | os.PathLike[str], write: Callable[[IO[bytes]], Any]) -> Path:
+    """Write a file atomically: ``write(fileobj)`` into a temporary file, then rename.
+
+    Args:
+        path: The destination. Its directory must exist.
+        write: Called with a binary file object open for writing.
+
+    Returns:
+        The destination as a :class:`~pathlib.Path`.
+    """
+    with atomic_output(path) as tmp, open(tmp, "wb") as handle:
+        write(handle)
+    return Path(path)
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically; returns the path."""
+    return atomic_write(path, lambda handle: handle.write(text.encode("utf-8")))
+
+
+def fsync_directory(directory: str | os.PathLike[str]) -> None:
+    """Make a new directory entry durable (against power loss; a kill needs nothing)."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:  # pragma: no cover - e.g. Windows cannot open a directory
+        return
+    try:
+        os.fsync(fd)
+    except OSError:  # pragma: no cover - some file systems refuse fsync on directories
+        pass
+    finally:
+        os.close(fd)
+
+
+def remove_stale_temporaries(directory: str | os.PathLike[str]) -> list[Path]:
+    """Delete the temporary files a killed writer left in ``directory``; returns them.
+
+    Only names of :func:`atomic_output`'s form (``.NAME.XXXXXXXX.tmp``)
+    are touched, and only regular files, never links.
+    """
+    removed = []
+    for entry in Path(directory).glob(".*" + TEMPORARY_SUFFIX):
+        if entry.is_file() and not entry.is_symlink():
+            entry.unlink(missing_ok=True)
+            removed.append(entry)
+    return removed
