@@ -36,7 +36,6 @@ from ilrl.acquisition import (
     expected_deviation_and_posterior,
     neighborhood_inputs,
     optimize_neighborhood,
-    safe_expected_deviation,
 )
 from ilrl.actions import ActionSequence, ActionSpace, Step
 from ilrl.decision import decide
@@ -154,7 +153,8 @@ def bench(n: int, repeats: int, weighting: str = "precision") -> dict[str, float
         # The learner's own search: the same posterior also gives the safe set.
         t0 = time.perf_counter()
         candidates = neighborhood_inputs(space, state, long_seq)
-        safe_expected_deviation(model, candidates, best_f, kappa=2.0)
+        _, mean, variance = expected_deviation_and_posterior(model, candidates, best_f)
+        _ = mean - 2.0 * variance.clamp_min(0).sqrt() > 0
         t_safe = time.perf_counter() - t0
         # Broad reach: ED and the bounds from one posterior, then the reach model on
         # the few candidates whose sequence reaches (here 3), and a second update.

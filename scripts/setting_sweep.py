@@ -1,13 +1,13 @@
 """How the teacher's burden and the safety change with one learner setting.
 
 Runs the learner with the scripted teacher on an experiment for each value of
-one ``[learner]`` setting (``theta``, ``position_scale``, ``act_confidence``,
+one ``[learner]`` setting (``theta``, ``state_scale``, ``act_confidence``,
 ...) and each seed, in a process pool; prints a table of medians and ranges,
 and writes the per-run counts as JSON and a figure (teacher requests and
 collisions against the setting, one point per seed). ``ilrl sweep`` compares
 learners; this script traces one learner's trade-off.
 
-    python scripts/setting_sweep.py --experiment stack --setting position_scale \\
+    python scripts/setting_sweep.py --experiment stack --setting state_scale \\
         --values 0.25 0.3 0.4 0.5 --seeds 20 --fix broad_reach=false \\
         --out docs/_static/position_scale_sweep_stack
 
@@ -33,7 +33,7 @@ def run_one(job: tuple[str, int, int, str, float, dict]) -> dict:
     torch.set_num_threads(1)
     from ilrl.experiments.config import default_config
     from ilrl.experiments.run import make_env, make_teacher
-    from ilrl.learner import InteractiveLearner, LearnerSettings
+    from ilrl.learner import InteractiveLearner
     from ilrl.tasks.tabletop import PrimitiveLibrary
 
     config = default_config(experiment)
@@ -41,7 +41,7 @@ def run_one(job: tuple[str, int, int, str, float, dict]) -> dict:
     library = PrimitiveLibrary.default()
     teacher = make_teacher("scripted", library, seed=seed)
     learner_config = dataclasses.replace(config.learner, **{**fixed, setting: value})
-    settings = LearnerSettings.from_config(learner_config)
+    settings = learner_config.settings()
     learner = InteractiveLearner(env, teacher, library, settings, seed=seed)
     counts = {
         "value": value,

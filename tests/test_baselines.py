@@ -14,18 +14,12 @@ pytest.importorskip("pybullet")
 pytest.importorskip("hmmlearn")
 
 import ilrl.tasks.tabletop  # noqa: F401  (registers the envs)
+from ilrl import baselines
 from ilrl.acquisition import neighborhood_inputs
-from ilrl.baselines import (
-    LEARNERS,
-    AlwaysDemoLearner,
-    ConfidenceLearner,
-    ConfidenceSettings,
-    PureRLLearner,
-    learner_class,
-)
+from ilrl.baselines import LEARNERS, AlwaysDemo, Confidence, PureRL, make_policy
 from ilrl.experiments import RunError, default_config, run_experiment
 from ilrl.experiments.run import make_env, make_learner
-from ilrl.learner import InteractiveLearner, LearnerSettings
+from ilrl.learner import Eq4Policy, LearnerSettings
 from ilrl.store import STORE_FILENAME, ExperienceStore
 from ilrl.tasks.tabletop import PrimitiveLibrary, ScriptedTeacher
 
@@ -63,9 +57,10 @@ class CountingTeacher:
         return self.inner.demonstrate(env)
 
 
-def make(cls, library, seed=0, env_id=SINGLE, settings=None):
+def make(name, library, seed=0, env_id=SINGLE, **options):
     env = gym.make(env_id)
-    return cls(env, CountingTeacher(library, seed), library, settings, seed=seed)
+    teacher = CountingTeacher(library, seed)
+    return baselines.make_learner(name, env, teacher, library, options=options, seed=seed)
 
 
 def strip_time(ep):
@@ -78,7 +73,7 @@ def run(learner, n):
 
 
 def test_always_demo_asks_for_a_demonstration_in_every_episode(library):
-    learner = make(AlwaysDemoLearner, library)
+    learner = make("always-demo", library)
     eps = run(learner, 4)
     assert [e.decision for e in eps] == ["demonstration"] * 4
     assert all(e.proposal is None for e in eps)
@@ -88,7 +83,7 @@ def test_always_demo_asks_for_a_demonstration_in_every_episode(library):
 
 
 def test_pure_rl_never_asks_after_the_first_episode(library):
-    learner = make(PureRLLearner, library, seed=1, env_id=STACK)
+    learner = make("pure-rl", library, seed=1, env_id=STACK)
     eps = run(learner, 8)
     assert eps[0].decision == "demonstration"
     assert [e.decision for e in eps[1:]] == ["autonomous"] * 7
@@ -97,11 +92,11 @@ def test_pure_rl_never_asks_after_the_first_episode(library):
 
 
 def test_pure_rl_executes_the_expected_improvement_argmax(library):
-    learner = make(PureRLLearner, library, seed=2)
+    learner = make("pure-rl", library, seed=2)
     first = run(learner, 1)
     # A fresh learner at episode 2's state: its choice maximises plain EI over
     # the one-edit neighbourhood of the eq. (4) example.
-    check = make(PureRLLearner, library, seed=2)
+    check = make("pure-rl", library, seed=2)
     check.replay(first)
     obs, _ = check.env.reset(seed=_env_seed(2, 2))
     state = check.features(obs)
@@ -127,13 +122,13 @@ def _env_seed(seed, episode):
 
 def test_confidence_never_proposes(library):
     # A threshold above any posterior deviation: it acts whenever it knows a good sequence.
-    bold = make(ConfidenceLearner, library, seed=3, settings=ConfidenceSettings(max_std=10.0))
+    bold = make("confidence", library, seed=3, max_std=10.0)
     eps = run(bold, 5)
     assert eps[0].decision == "demonstration"
     assert [e.decision for e in eps[1:]] == ["autonomous"] * 4
     assert bold.teacher.judged == 0
     # Below any deviation: it asks for a demonstration every time, never proposing.
-    shy = make(ConfidenceLearner, library, seed=3, settings=ConfidenceSettings(max_std=1e-9))
+    shy = make("confidence", library, seed=3, max_std=1e-9)
     eps = run(shy, 4)
     assert [e.decision for e in eps] == ["demonstration"] * 4
     assert shy.teacher.judged == 0 and all(e.proposal is None for e in eps)
@@ -142,33 +137,27 @@ def test_confidence_never_proposes(library):
 
 
 def test_confidence_acts_exactly_when_the_deviation_is_below_the_threshold(library):
-    settings = ConfidenceSettings()
-    learner = make(ConfidenceLearner, library, seed=4, env_id=STACK, settings=settings)
+    learner = make("confidence", library, seed=4, env_id=STACK)
     eps = run(learner, 10)
     assert learner.teacher.judged == 0
     for e in eps[1:]:
         assert e.decision in ("autonomous", "demonstration")
-        assert (e.decision == "autonomous") == (e.decision_score < settings.max_std)
+        assert (e.decision == "autonomous") == (e.decision_score < Confidence().max_std)
 
 
-def test_confidence_settings_are_checked(library):
+def test_confidence_settings_are_checked():
     with pytest.raises(ValueError, match="max_std must be a positive"):
-        ConfidenceSettings(max_std=0.0)
-    with pytest.raises(TypeError, match="needs ConfidenceSettings"):
-        make(ConfidenceLearner, library, settings=LearnerSettings())
-    config = default_config("stack").learner
-    settings = ConfidenceSettings.from_config(config, max_std=0.3)
-    assert settings.max_std == 0.3 and settings.theta == config.theta
-    assert settings.success_lengthscale == config.success_lengthscale
+        Confidence(max_std=0.0)
+    assert make_policy("confidence", max_std=0.3) == Confidence(max_std=0.3)
 
 
-@pytest.mark.parametrize("cls", [PureRLLearner, ConfidenceLearner])
-def test_baselines_are_deterministic_and_replay_exactly(library, cls):
-    settings = ConfidenceSettings(max_std=0.9) if cls is ConfidenceLearner else None
-    full = run(make(cls, library, seed=5, env_id=STACK, settings=settings), 8)
-    again = run(make(cls, library, seed=5, env_id=STACK, settings=settings), 8)
+@pytest.mark.parametrize("name", ["pure-rl", "confidence"])
+def test_baselines_are_deterministic_and_replay_exactly(library, name):
+    options = {"max_std": 0.9} if name == "confidence" else {}
+    full = run(make(name, library, seed=5, env_id=STACK, **options), 8)
+    again = run(make(name, library, seed=5, env_id=STACK, **options), 8)
     assert [strip_time(e) for e in full] == [strip_time(e) for e in again]
-    resumed = make(cls, library, seed=5, env_id=STACK, settings=settings)
+    resumed = make(name, library, seed=5, env_id=STACK, **options)
     resumed.replay(full[:4])
     assert [strip_time(e) for e in run(resumed, 4)] == [strip_time(e) for e in full[4:]]
 
@@ -179,15 +168,21 @@ def test_learner_names(library):
 
     assert tuple(LEARNERS) == _LEARNERS
     with pytest.raises(ValueError, match="unknown learner 'greedy'; choose one of ilrl"):
-        learner_class("greedy")
+        make_policy("greedy")
     config = default_config("single-box")
     env = make_env(config)
     try:
         teacher = ScriptedTeacher(library, seed=0)
-        for name, (cls, settings_cls) in LEARNERS.items():
+        policies = {"ilrl": Eq4Policy, "always-demo": AlwaysDemo, "pure-rl": PureRL}
+        policies["confidence"] = Confidence
+        for name in LEARNERS:
             learner = make_learner(env, teacher, library, config, 0, learner=name)
-            assert type(learner) is cls and type(learner.settings) is settings_cls
-        assert type(make_learner(env, teacher, library, config, 0)) is InteractiveLearner
+            assert type(learner.policy) is policies[name]
+            extensions = (
+                LearnerSettings() if name == "ilrl" else LearnerSettings().without_extensions()
+            )
+            assert learner.settings == extensions
+        assert type(make_learner(env, teacher, library, config, 0).policy) is Eq4Policy
         with pytest.raises(RunError, match="unknown learner"):
             make_learner(env, teacher, library, config, 0, learner="greedy")
     finally:
@@ -236,7 +231,7 @@ def test_a_store_without_a_learner_holds_an_ilrl_run(tmp_path: Path):
 def test_a_baselines_own_settings_are_stored_and_checked_on_resume(tmp_path: Path):
     from ilrl.baselines import learner_options
 
-    assert learner_options("confidence") == {"max_std": ConfidenceSettings().max_std}
+    assert learner_options("confidence") == {"max_std": Confidence().max_std}
     assert learner_options("ilrl") == {} == learner_options("pure-rl")
     out = tmp_path / "c"
     result = run_experiment("single-box", out, episodes=1, learner="confidence", figures=False)

@@ -10,6 +10,7 @@ pytest.importorskip("pybullet")
 pytest.importorskip("hmmlearn")
 
 import ilrl.tasks.tabletop  # noqa: F401  (registers the envs)
+from ilrl.extensions import BroadReachSettings, SafeSetSettings
 from ilrl.learner import InteractiveLearner, LearnerSettings
 from ilrl.store import Episode
 from ilrl.tasks.tabletop import PrimitiveLibrary, ScriptedTeacher
@@ -21,10 +22,14 @@ def library():
     return PrimitiveLibrary.default()
 
 
-def make(library, seed=0, env_id="ilrl/TabletopSingleBox-v0", **settings):
+def make(library, seed=0, env_id="ilrl/TabletopSingleBox-v0", act_confidence=None, **fields):
+    """A learner of the paper's method with ``fields`` changed (``act_confidence``: a safe set)."""
     env = gym.make(env_id)
     teacher = ScriptedTeacher(library, seed=seed)
-    return InteractiveLearner(env, teacher, library, LearnerSettings(**settings), seed=seed)
+    if act_confidence is not None:
+        fields["safe_set"] = SafeSetSettings(act_confidence)
+    settings = dataclasses.replace(LearnerSettings.paper(), **fields)
+    return InteractiveLearner(env, teacher, library, settings, seed=seed)
 
 
 def episodes_of(learner, n):
@@ -136,22 +141,37 @@ def test_the_safe_set_keeps_only_confident_candidates(library):
     assert plan.sequence in known
 
 
-def test_default_settings_of_the_experiments_are_the_tuned_ones():
+def test_the_recommended_settings_are_the_default_and_name_no_feature():
     from ilrl.experiments.config import LearnerConfig
 
-    s = LearnerSettings.tabletop()
-    assert s == LearnerSettings.from_config(LearnerConfig())
-    assert s.state_scale == (0.5, 0.5, 0.5, 0.5, 1.0, 1.0)
-    assert s.act_confidence == 2.0 and s.weighting == "precision"
-    assert s.reach_scale == s.decision_weights == (0.1, 0.1, 0.1, 0.1, 1.0, 1.0)
-    assert s.reach_vetting == 1 and s.tainted_confidence == 5.0 and s.context_features == (4, 5)
-    assert s.primitive_vetting == 10 and s.reach_candidates and s.reach_from_successes
-    off = LearnerSettings.from_config(LearnerConfig(safe_exploration=False))
-    assert off.act_confidence is None
-    # Broad reach is a widening of the safe set: without the safe set there is none.
-    assert off.reach_scale is None and off.decision_weights is None
-    narrow = LearnerSettings.from_config(LearnerConfig(broad_reach=False))
-    assert narrow.reach_scale is None and narrow.tainted_confidence is None
+    s = LearnerSettings()
+    assert s == LearnerConfig().settings()
+    assert s.state_scale == 0.5 and s.alpha == 0.25 and s.weighting == "precision"
+    assert s.safe_set == SafeSetSettings(confidence=2.0)
+    assert s.broad_reach == BroadReachSettings(
+        scale=0.1, vetting=1, tainted_confidence=5.0, proven=10
+    )
+    # No setting holds a feature index or a per-feature tuple.
+    values = [getattr(s, f.name) for f in dataclasses.fields(s)]
+    values += [getattr(s.broad_reach, f.name) for f in dataclasses.fields(s.broad_reach)]
+    assert not any(isinstance(v, (tuple, list)) for v in values)
+    assert LearnerConfig(safe_exploration=False, broad_reach=False).settings().safe_set is None
+    assert LearnerConfig(broad_reach=False).settings().broad_reach is None
+    paper = LearnerSettings.paper()
+    assert paper.state_scale is None and paper.safe_set is None and paper.broad_reach is None
+    assert (paper.alpha, paper.failure_lengthscale, paper.weighting) == (1.0, 0.055, "reduction")
+
+
+def test_the_learner_reads_the_layout_and_scales_the_continuous_group(library):
+    env = gym.make("ilrl/TabletopStack-v0")
+    learner = InteractiveLearner(env, ScriptedTeacher(library), library)
+    assert learner.layout is env.unwrapped.state_layout
+    obs = [0.2, 0.4, 0.6, 0.8, 0.5, 1.0]
+    expected = torch.tensor([0.1, 0.2, 0.3, 0.4, 0.5, 1.0], dtype=torch.float64)
+    assert torch.equal(learner.features(obs), expected)
+    # The reach model squeezes the continuous group to 0.1 / 0.5 of the model's scale.
+    reach = learner.parts[1]
+    assert torch.allclose(reach.factor, torch.tensor([0.2] * 4 + [1.0, 1.0], dtype=torch.float64))
 
 
 def test_a_plan_names_a_known_kind_and_carries_its_sequence():
@@ -192,7 +212,7 @@ def crafted(n, xy, executed, decision="autonomous", proposal=None, reward=0.8):
 def tabletop_learner(library, **config):
     from ilrl.experiments.config import LearnerConfig
 
-    settings = LearnerSettings.from_config(LearnerConfig(**config))
+    settings = LearnerConfig(**config).settings()
     env = gym.make("ilrl/TabletopSingleBox-v0")
     return InteractiveLearner(env, ScriptedTeacher(library, seed=0), library, settings, seed=0)
 
@@ -207,10 +227,13 @@ HISTORY = [
 ]
 
 
-#: Broad reach as it was first: three vetted successes and an exonerated step.
-FIRST_RULE = dict(
-    reach_vetting=3, primitive_vetting=0, reach_candidates=False, reach_from_successes=False
-)
+def reach_part(learner):
+    (part,) = [p for p in learner.parts if p.name == "broad_reach"]
+    return part
+
+
+def vetting_of(learner):
+    return reach_part(learner).vetting
 
 
 def test_a_vetted_sequence_reaches_states_its_local_evidence_does_not(library):
@@ -221,15 +244,15 @@ def test_a_vetted_sequence_reaches_states_its_local_evidence_does_not(library):
     local = tabletop_learner(library, broad_reach=False)
     local.replay(HISTORY)
     assert local.choose_autonomously(local.features(far), lift) is None
-    broad = tabletop_learner(library, **FIRST_RULE)
+    broad = tabletop_learner(library, reach_vetting=3)
     broad.replay(HISTORY)
     state = broad.features(far)
-    assert broad.vetting.reaches(state, lift)
+    assert vetting_of(broad).reaches(state, lift)
     assert broad.choose_autonomously(state, lift) == lift
     # Whatever it may choose there is the lift: the push is blamed and needs local evidence.
     assert broad.plan(state).sequence == lift
-    # Without the third vetted success the lift does not reach either.
-    short = tabletop_learner(library, **FIRST_RULE)
+    # Without the third vetted success the lift does not reach.
+    short = tabletop_learner(library, reach_vetting=3)
     short.replay(HISTORY[:3])
     assert short.choose_autonomously(short.features(far), lift) is None
 
@@ -248,14 +271,14 @@ def test_a_sequence_that_failed_in_the_class_needs_the_stricter_bound(library):
     assert lenient.choose_autonomously(lenient.features(state_obs), push) == push
     strict = tabletop_learner(library, tainted_confidence=1e6)
     strict.replay(history)
-    assert strict.vetting.is_tainted(strict.features(state_obs), push)
+    assert vetting_of(strict).is_tainted(strict.features(state_obs), push)
     assert strict.choose_autonomously(strict.features(state_obs), push) is None
 
 
 def test_replay_rebuilds_the_vetting_of_an_uninterrupted_run(library):
     from ilrl.experiments.config import LearnerConfig
 
-    settings = LearnerSettings.from_config(LearnerConfig())
+    settings = LearnerConfig().settings()
 
     def build():
         env = gym.make("ilrl/TabletopStack-v0")
@@ -270,57 +293,40 @@ def test_replay_rebuilds_the_vetting_of_an_uninterrupted_run(library):
     names = ("vetted", "successes", "tainted", "blamed", "exonerated", "cleared")
     names += ("step_successes", "primitive_successes")
     for name in names:
-        assert getattr(resumed.vetting, name) == getattr(full_learner.vetting, name)
+        assert getattr(vetting_of(resumed), name) == getattr(vetting_of(full_learner), name)
     assert torch.equal(
-        resumed.reach_model.train_inputs[0], full_learner.reach_model.train_inputs[0]
+        reach_part(resumed).model.train_inputs[0], reach_part(full_learner).model.train_inputs[0]
     )
 
 
-def test_reach_scale_must_match_the_state(library):
+def test_an_env_without_a_layout_gets_an_error_that_shows_how_to_declare_one(library):
     env = gym.make("ilrl/TabletopSingleBox-v0")
-    settings = LearnerSettings(reach_scale=(0.1, 0.1), act_confidence=2.0, context_features=(0,))
-    with pytest.raises(ValueError, match="reach_scale has 2 factors"):
-        InteractiveLearner(env, ScriptedTeacher(library), library, settings)
-    wide = LearnerSettings(act_confidence=2.0, context_features=(4, 6))
-    with pytest.raises(ValueError, match="beyond the state's 6"):
-        InteractiveLearner(env, ScriptedTeacher(library), library, wide)
+    del env.unwrapped.state_layout
+    with pytest.raises(TypeError, match=r"declares no state_layout.*StateLayout\(continuous="):
+        InteractiveLearner(env, ScriptedTeacher(library), library)
+    # The paper's method as written needs none.
+    InteractiveLearner(env, ScriptedTeacher(library), library, LearnerSettings.paper())
+
+
+def test_a_layout_that_does_not_fit_the_observation_is_refused(library):
+    from ilrl.tasks import StateLayout
+
+    env = gym.make("ilrl/TabletopSingleBox-v0")
+    env.unwrapped.state_layout = StateLayout(continuous=(0, 1), context=(2,))
+    with pytest.raises(ValueError, match="describes 3 features but the env's observation has 6"):
+        InteractiveLearner(env, ScriptedTeacher(library), library)
 
 
 @pytest.mark.parametrize(
     "fields, message",
     [
-        (dict(reach_scale=(0.1,) * 6, context_features=(4, 5)), "needs act_confidence"),
-        (dict(reach_scale=(0.1,) * 6, act_confidence=2.0), "needs context_features"),
-        (
-            dict(reach_scale=(0.0,) * 6, act_confidence=2.0, context_features=(4,)),
-            "reach_scale factors must be > 0",
-        ),
-        (dict(tainted_confidence=5.0), "it needs act_confidence"),
-        (dict(tainted_confidence=1.0, act_confidence=2.0), "can only tighten"),
-        (dict(reach_vetting=0), "reach_vetting must be an integer >= 1"),
-        (dict(reach_vetting=2.5), "reach_vetting must be an integer"),
-        (dict(primitive_vetting=10), "primitive_vetting is part of broad reach"),
-        (dict(reach_candidates=True), "reach_candidates is part of broad reach"),
-        (dict(reach_from_successes=True), "reach_from_successes is part of broad reach"),
-        (
-            dict(
-                reach_scale=(0.1,) * 6,
-                act_confidence=2.0,
-                context_features=(4,),
-                reach_candidates="no",
-            ),
-            "reach_candidates must be True or False",
-        ),
-        (
-            dict(
-                reach_scale=(0.1,) * 6,
-                act_confidence=2.0,
-                context_features=(4,),
-                primitive_vetting=0,
-            ),
-            "primitive_vetting must be None or an integer >= 1",
-        ),
-        (dict(context_features=(-1,)), "context_features must be feature indices"),
+        (dict(safe_set=None), "needs safe_set"),
+        (dict(state_scale=None), "needs state_scale"),
+        (dict(safe_set=SafeSetSettings(6.0)), "can only tighten"),
+        (dict(theta=0.0), "theta must be > 0"),
+        (dict(alpha=float("nan")), "alpha must be a finite number"),
+        (dict(weighting="mean"), "weighting must be one of"),
+        (dict(broad_reach=None, safe_set="yes"), "safe_set must be SafeSetSettings"),
     ],
 )
 def test_settings_that_would_do_nothing_or_harm_are_refused(fields, message):
@@ -328,21 +334,36 @@ def test_settings_that_would_do_nothing_or_harm_are_refused(fields, message):
         LearnerSettings(**fields)
 
 
-def test_the_baselines_drop_broad_reach(library):
-    from ilrl.baselines import ConfidenceLearner, ConfidenceSettings, PureRLLearner
-    from ilrl.experiments.config import LearnerConfig
+@pytest.mark.parametrize(
+    "fields, message",
+    [
+        (dict(vetting=0), "vetting must be an integer >= 1"),
+        (dict(vetting=2.5), "vetting must be an integer"),
+        (dict(proven=True), "proven must be an integer"),
+        (dict(scale=0.0), "scale must be a number > 0"),
+    ],
+)
+def test_broad_reach_settings_are_checked(fields, message):
+    with pytest.raises(ValueError, match=message):
+        BroadReachSettings(**fields)
+
+
+def test_the_baselines_run_without_ilrls_parts(library):
+    from ilrl.baselines import Confidence, PureRL, make_learner
 
     env = gym.make("ilrl/TabletopSingleBox-v0")
     teacher = ScriptedTeacher(library)
-    settings = LearnerSettings.from_config(LearnerConfig())
-    pure = PureRLLearner(env, teacher, library, settings)
-    assert pure.reach_model is None and pure.settings.decision_weights is None
-    assert pure.settings == LearnerSettings.from_config(LearnerConfig(broad_reach=False))
-    confident = ConfidenceLearner(
-        env, teacher, library, ConfidenceSettings.from_config(LearnerConfig(), max_std=0.3)
-    )
-    assert confident.reach_model is None and confident.settings.max_std == 0.3
-    assert InteractiveLearner(env, teacher, library, settings).reach_model is not None
+    pure = make_learner("pure-rl", env, teacher, library)
+    assert isinstance(pure.policy, PureRL) and pure.parts == []
+    assert pure.settings == LearnerSettings().without_extensions()
+    confident = make_learner("confidence", env, teacher, library, options={"max_std": 0.3})
+    assert confident.parts == [] and confident.policy == Confidence(max_std=0.3)
+    assert [p.name for p in make_learner("ilrl", env, teacher, library).parts] == [
+        "safe_set",
+        "broad_reach",
+    ]
+    with pytest.raises(ValueError, match="has no option 'max_sd'"):
+        make_learner("confidence", env, teacher, library, options={"max_sd": 0.3})
 
 
 # Ten lifts shown or approved across the table: grasp, displace and retract are
@@ -360,14 +381,11 @@ def test_a_sequence_of_proven_primitives_reaches_without_a_rejection(library):
     lift = ActionSequence.parse(LIFT)
     learner = tabletop_learner(library)
     learner.replay(PROVEN[:9])
-    assert not learner.vetting.reaches(learner.features(far), lift)
+    assert not vetting_of(learner).reaches(learner.features(far), lift)
     learner.replay(PROVEN[9:])
     state = learner.features(far)
-    assert learner.vetting.is_proven("displace") and learner.vetting.reaches(state, lift)
+    assert vetting_of(learner).is_proven("displace") and vetting_of(learner).reaches(state, lift)
     assert learner.choose_autonomously(state, lift) == lift
-    first = tabletop_learner(library, **FIRST_RULE)
-    first.replay(PROVEN)
-    assert first.choose_autonomously(first.features(far), lift) is None
 
 
 def test_a_reaching_sequence_is_a_candidate_beyond_the_neighbourhood(library):
@@ -381,7 +399,7 @@ def test_a_reaching_sequence_is_a_candidate_beyond_the_neighbourhood(library):
     wide = tabletop_learner(library)
     wide.replay(PROVEN)
     assert wide.choose_autonomously(wide.features(far), start) == lift
-    narrow = tabletop_learner(library, reach_candidates=False)
+    narrow = tabletop_learner(library, broad_reach=False)
     narrow.replay(PROVEN)
     assert narrow.choose_autonomously(narrow.features(far), start) is None
 
@@ -395,10 +413,8 @@ def test_the_reach_model_learns_from_successes_alone(library):
     # HISTORY holds a rejected push (-1) among four executed successes.
     only = tabletop_learner(library)
     only.replay(HISTORY)
-    assert only.model.num_train == 5 and only.reach_model.num_train == 4
-    every = tabletop_learner(library, reach_from_successes=False)
-    every.replay(HISTORY)
-    assert every.reach_model.num_train == 5
+    assert only.model.num_train == 5 and reach_part(only).model.num_train == 4
+    assert bool((reach_part(only).model.train_targets > 0).all())
 
 
 def test_a_sequence_with_a_blamed_step_needs_the_stricter_bound_in_every_class(library):
@@ -422,12 +438,12 @@ def test_a_sequence_with_a_blamed_step_needs_the_stricter_bound_in_every_class(l
     obs = torch.tensor([*here, *two], dtype=torch.float64)
     strict = tabletop_learner(library, tainted_confidence=1e6)
     strict.replay(history)
-    assert strict.vetting.blamed == {"push:target_0"}
-    assert not strict.vetting.is_tainted(strict.features(obs), push)
+    assert vetting_of(strict).blamed == {"push:target_0"}
+    assert not vetting_of(strict).is_tainted(strict.features(obs), push)
     assert strict.choose_autonomously(strict.features(obs), push) is None
-    first = tabletop_learner(library, tainted_confidence=1e6, **FIRST_RULE)
-    first.replay(history)
-    assert first.choose_autonomously(first.features(obs), push) == push
+    lenient = tabletop_learner(library, tainted_confidence=2.0)
+    lenient.replay(history)
+    assert lenient.choose_autonomously(lenient.features(obs), push) == push
     # The lift, one edit from the push and with no blamed step, keeps the plain
     # bound: with its own successes here it is chosen.
     lifted = tabletop_learner(library, tainted_confidence=1e6)

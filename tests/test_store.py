@@ -33,6 +33,7 @@ from ilrl.store import (
     ExperienceStore,
     NewerSchemaError,
     NotAStoreError,
+    OlderSchemaError,
     StoreError,
 )
 
@@ -234,7 +235,7 @@ class TestRefusals:
         p = tmp_path / "odd.sqlite"
         conn = sqlite3.connect(p)
         conn.execute(f"PRAGMA application_id={APPLICATION_ID}")
-        conn.execute("PRAGMA user_version=1")
+        conn.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
         conn.execute("CREATE TABLE x (y)")
         conn.commit()
         conn.close()
@@ -248,6 +249,19 @@ class TestRefusals:
         conn.commit()
         conn.close()
         with pytest.raises(NewerSchemaError, match=r"newer ilrl.*upgrade"):
+            ExperienceStore.open(path)
+
+    def test_older_schema(self, store: ExperienceStore, path: Path):
+        store.close()
+        conn = sqlite3.connect(path)
+        conn.execute(f"PRAGMA user_version={SCHEMA_VERSION - 1}")
+        conn.commit()
+        conn.close()
+        message = (
+            rf"older ilrl \(store schema {SCHEMA_VERSION - 1}; this ilrl reads schema "
+            rf"{SCHEMA_VERSION}\).*the ilrl that wrote it, version {__version__}"
+        )
+        with pytest.raises(OlderSchemaError, match=message):
             ExperienceStore.open(path)
 
     def test_damaged_file(self, store: ExperienceStore, path: Path):

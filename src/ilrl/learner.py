@@ -1,252 +1,195 @@
-r"""The interactive learner: one episode at a time (SPEC sections 4 and 5).
+r"""The interactive learner: one episode at a time (docs: the method, eqs. 4 and 5).
 
-In every episode the learner observes the task, decides with eq. (4) whether
-it knows enough to act alone, and then
+In every episode the learner observes the task, and its *planning policy*
+chooses what to do. ilrl's policy (:class:`Eq4Policy`) decides with eq. (4)
+whether it knows enough to act alone, and then
 
-- **acts** (``autonomous``): maximises expected deviation over the one-edit
-  neighbourhood of the chosen good sequence and executes the winner;
+- **acts** (``autonomous``): maximises expected deviation (eq. 5) over the
+  one-edit neighbourhood of the chosen good sequence and executes the winner;
 - **proposes** its best known sequence to the teacher: approved
   (``proposal_accepted``), it is executed; rejected, the learner records
   ``(state, proposal, -1)``, asks for a demonstration, segments it into a
   sequence and executes that (``demonstration``);
 - **asks for a demonstration** directly when it has no positive experience.
 
-With the safe set on (``act_confidence``, ours), acting considers only the
-candidates whose lower confidence bound at the current state is above zero;
-when there is none the learner proposes its best known sequence instead, so a
-proposal may carry an eq. (4) score below ``theta``.
-With ``reach_scale`` set (broad reach, ours), a sequence that the teacher has
-vetted across a task class, and whose steps the teacher's rejections have
-cleared or whose primitives the teacher's successes have proven, may also
-enter the safe set by its bound under a second model that carries its
-successes across the class, and joins the candidates of the search even when
-it is more than one edit away (see :mod:`ilrl.vetting`).
+Parts (:mod:`ilrl.extensions`) add to this loop: candidate sources and
+candidate filters of the autonomous search, weights of eq. (4), observers of
+the experience. :class:`LearnerSettings` holds ilrl's recommended method: the
+safe set and broad reach, with the state's continuous features scaled as
+their group says. :meth:`LearnerSettings.paper` is the paper's method as
+written; with no parts the loop is exactly that. The baselines of
+:mod:`ilrl.baselines` are other planning policies in the same loop.
 
 Every executed sequence and every rejected proposal becomes an experience of
 the value model, which is updated in place by rank-one Cholesky extensions.
 
-The env must follow the stacked-boxes task interface: ``reset`` returns the
-state vector, ``step`` accepts an :class:`~ilrl.actions.ActionSequence` and
-returns ``info`` with ``success``, ``collision`` and ``work``, and
-``env.unwrapped.action_sequence_space`` is the :class:`~ilrl.actions.ActionSpace`.
-The teacher has ``judge(env, sequence) -> bool`` and ``demonstrate(env)``
-returning an object with ``trajectory`` and ``intended``; the segmenter has
-``segment(trajectory) -> ActionSequence``.
+The env follows Gymnasium: ``reset(seed=...)`` returns the state vector,
+``step`` accepts an :class:`~ilrl.actions.ActionSequence` and returns
+``info`` with ``success``; ``env.unwrapped.action_sequence_space`` is the
+:class:`~ilrl.actions.ActionSpace`, and ``env.unwrapped.state_layout`` the
+:class:`~ilrl.tasks.StateLayout`. The teacher and the segmenter follow
+:mod:`ilrl.teaching`.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Literal
+from typing import Any, Literal, Protocol
 
 import numpy as np
 import torch
 from torch import Tensor
 
-from ilrl.acquisition import (
-    expected_deviation_and_posterior,
-    neighborhood_inputs,
-    safe_expected_deviation,
-)
+from ilrl.acquisition import expected_deviation_and_posterior, neighborhood_inputs
 from ilrl.actions import ActionSequence, ActionSpace
 from ilrl.decision import ACT, DEMONSTRATE, PROPOSE, Decision, best_known_sequence, decide
+from ilrl.extensions import BroadReachSettings, LearnerPart, SafeSetSettings
 from ilrl.models import MixtureQModel
 from ilrl.seeding import int_seed
 from ilrl.store import DemonstrationRecord, Episode
+from ilrl.tasks.layout import StateLayout, state_layout_of
 from ilrl.teaching import Segmenter, Teacher
-from ilrl.vetting import Vetting
 
 __all__ = [
     "EpisodeOutcome",
+    "Eq4Policy",
     "InteractiveLearner",
     "LearnerSettings",
     "Plan",
+    "PlanningPolicy",
 ]
+
+_WEIGHTINGS = ("precision", "reduction")
+
+
+def _number(name: str, value: object, *, low: float, low_open: bool = True) -> str | None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        return f"{name} must be a finite number, got {value!r}"
+    if value < low or (low_open and value == low):
+        return f"{name} must be {'>' if low_open else '>='} {low:g}, got {value!r}"
+    return None
 
 
 @dataclass(frozen=True)
 class LearnerSettings:
-    """The learner's parameters (SPEC sections 3 to 5).
+    """The learner's parameters; the defaults are ilrl's recommended method.
 
-    The defaults are the paper's method as written; :meth:`tabletop` gives
-    ilrl's tuned settings for the stacked-boxes task.
+    Every setting is expressed per feature group of the env's
+    :class:`~ilrl.tasks.StateLayout`, so none names a feature index: the same
+    defaults serve any task that declares its layout. They were tuned on the
+    tabletop's seeds 0–39 and judged on other seeds and tasks (docs: results).
+    :meth:`paper` gives the paper's method as written.
 
     Attributes:
         theta: Act alone when the eq. (4) score is below this.
         alpha: Weight of the value gap against the state distance in eq. (4).
+            The paper does not give it; 0.25 (ours) keeps a task whose best
+            reward is near 0.5 from being always asked.
         q_max: The best possible reward.
         success_lengthscale: RBF width of the success GP's state kernel.
-        failure_lengthscale: RBF width of the failure GP's state kernel.
-        state_scale: Per-feature factors from the observation to the model's
-            state features (``None``: the observation as it is).
-        decision_weights: Per-feature weights of the observation's distance
-            in eq. (4) (``None``: the model's state features, unweighted).
-        act_confidence: If set to ``kappa``, autonomous search considers only
-            the candidates with ``mu - kappa * sigma > 0`` at the current state
-            (a safe set); when none qualifies, the learner proposes its best
-            known sequence to the teacher instead (ours; ``None``: the paper's
-            rule, every candidate).
-        weighting: The mixture's weighting rule (see :class:`MixtureQModel`).
-        reach_scale: Per-feature factors from the observation to the state
-            features of a second value model, for the sequences that
-            :class:`~ilrl.vetting.Vetting` says reach across their task class
-            (ours; ``None``: no such model, every sequence needs the local
-            evidence of the first). The safe set admits such a sequence when
-            its bound under this model is above zero.
-        reach_vetting: Vetted successes a sequence needs in a task class to reach.
-        context_features: Indices of the state features that name a task class
-            (features of a few discrete values), for :class:`~ilrl.vetting.Vetting`.
-        tainted_confidence: ``kappa`` of the safe set for a sequence that failed
-            or was rejected in the current task class, and with
-            ``primitive_vetting`` for one with a blamed step in any class
-            (ours; ``None``: the same ``act_confidence`` as every other).
-        primitive_vetting: Shown or approved successes that make a primitive
-            proven, so that a vetted sequence of proven primitives reaches
-            (ours; see :class:`~ilrl.vetting.Vetting`). ``None`` is broad
-            reach's first rule: a sequence reaches only with an exonerated
-            step, a failure blames nothing, and a blamed step tightens the
-            bound only where its sequence was tainted.
-        reach_candidates: Add the sequences that reach in the current class to
-            the candidates of autonomous search, beyond the one-edit
-            neighbourhood of the start (ours).
-        reach_from_successes: Fit the reach model to the successes alone (ours).
-            A sequence that reaches never failed in its class; the failures it
-            would meet there are other sequences', which the squeezed positions
-            would otherwise spread across the whole class.
+        failure_lengthscale: RBF width of the failure GP's state kernel. The
+            paper's 0.055 makes a failure speak only for its close
+            neighbourhood; the successes' 0.25 (ours) lets one collision warn
+            across the states where the same path is blocked.
+        state_scale: Factor of the continuous features in the model, after
+            each is mapped to ``[0, 1]`` by the observation space's bounds
+            (where they are finite); context features keep factor 1, so task
+            classes stay apart. ``None``: the observation as it is, as in the
+            paper (no state layout needed).
+        weighting: The mixture's per-query weighting rule (see
+            :class:`~ilrl.models.MixtureQModel`): ``"precision"`` (ours) or
+            ``"reduction"``.
+        safe_set: The safe set's settings (ours; ``None``: every candidate
+            may be executed, as in the paper).
+        broad_reach: Broad reach's settings (ours; needs ``safe_set`` and a
+            layout with context features; ``None``: off).
         model_kwargs: Further keyword arguments of :class:`MixtureQModel`.
     """
 
     theta: float = 0.25
-    alpha: float = 1.0
+    alpha: float = 0.25
     q_max: float = 1.0
     success_lengthscale: float = 0.25
-    failure_lengthscale: float = 0.055
-    state_scale: tuple[float, ...] | None = None
-    decision_weights: tuple[float, ...] | None = None
-    act_confidence: float | None = None
-    weighting: str = "reduction"
-    reach_scale: tuple[float, ...] | None = None
-    reach_vetting: int = 3
-    context_features: tuple[int, ...] = ()
-    tainted_confidence: float | None = None
-    primitive_vetting: int | None = None
-    reach_candidates: bool = False
-    reach_from_successes: bool = False
+    failure_lengthscale: float = 0.25
+    state_scale: float | None = 0.5
+    weighting: str = "precision"
+    safe_set: SafeSetSettings | None = field(default_factory=SafeSetSettings)
+    broad_reach: BroadReachSettings | None = field(default_factory=BroadReachSettings)
     model_kwargs: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        problems = []
-        if self.reach_scale is not None:
-            if self.act_confidence is None:
-                problems.append("reach_scale widens the safe set, so it needs act_confidence")
-            if not self.context_features:
+        problems = [
+            _number("theta", self.theta, low=0),
+            _number("alpha", self.alpha, low=0, low_open=False),
+            _number("q_max", self.q_max, low=0),
+            _number("success_lengthscale", self.success_lengthscale, low=0),
+            _number("failure_lengthscale", self.failure_lengthscale, low=0),
+        ]
+        if self.state_scale is not None:
+            problems.append(_number("state_scale", self.state_scale, low=0))
+        if self.weighting not in _WEIGHTINGS:
+            problems.append(f"weighting must be one of {_WEIGHTINGS}, got {self.weighting!r}")
+        if self.safe_set is not None and not isinstance(self.safe_set, SafeSetSettings):
+            problems.append(f"safe_set must be SafeSetSettings or None, got {self.safe_set!r}")
+        if self.broad_reach is not None:
+            if not isinstance(self.broad_reach, BroadReachSettings):
                 problems.append(
-                    "reach_scale needs context_features, the state features that name a task class"
+                    f"broad_reach must be BroadReachSettings or None, got {self.broad_reach!r}"
                 )
-            if not all(f > 0 for f in self.reach_scale):
-                problems.append(f"reach_scale factors must be > 0, got {self.reach_scale}")
-            if self.state_scale is not None and not all(f > 0 for f in self.state_scale):
+            if self.safe_set is None:
+                problems.append("broad_reach widens the safe set, so it needs safe_set")
+            elif self.broad_reach.tainted_confidence < self.safe_set.confidence:
                 problems.append(
-                    f"with reach_scale, state_scale factors must be > 0, got {self.state_scale}"
+                    f"broad_reach.tainted_confidence ({self.broad_reach.tainted_confidence}) "
+                    f"can only tighten the safe set: give a value >= safe_set.confidence "
+                    f"({self.safe_set.confidence})"
                 )
-        if self.reach_scale is None:
-            for name in ("primitive_vetting", "reach_candidates", "reach_from_successes"):
-                if getattr(self, name) not in (None, False):
-                    problems.append(f"{name} is part of broad reach; it needs reach_scale")
-        for name in ("reach_candidates", "reach_from_successes"):
-            if not isinstance(getattr(self, name), bool):
-                problems.append(f"{name} must be True or False, got {getattr(self, name)!r}")
-        p = self.primitive_vetting
-        if p is not None and (isinstance(p, bool) or not isinstance(p, int) or p < 1):
-            problems.append(f"primitive_vetting must be None or an integer >= 1, got {p!r}")
-        if self.tainted_confidence is not None:
-            if self.act_confidence is None:
-                problems.append("tainted_confidence tightens the safe set; it needs act_confidence")
-            elif not self.tainted_confidence >= self.act_confidence:
+            if self.state_scale is None:
                 problems.append(
-                    f"tainted_confidence ({self.tainted_confidence}) can only tighten the safe "
-                    f"set: give a value >= act_confidence ({self.act_confidence})"
+                    "broad_reach scales the continuous features, so it needs state_scale "
+                    "(and a state layout)"
                 )
-        if isinstance(self.reach_vetting, bool) or not isinstance(self.reach_vetting, int):
-            problems.append(f"reach_vetting must be an integer >= 1, got {self.reach_vetting!r}")
-        elif self.reach_vetting < 1:
-            problems.append(f"reach_vetting must be an integer >= 1, got {self.reach_vetting}")
-        indices = self.context_features
-        if any(isinstance(i, bool) or not isinstance(i, int) or i < 0 for i in indices):
-            problems.append(
-                f"context_features must be feature indices (integers >= 0), got "
-                f"{self.context_features}"
-            )
+        problems = [p for p in problems if p]
         if problems:
             raise ValueError("invalid LearnerSettings: " + "; ".join(problems))
 
-    def without_broad_reach(self) -> LearnerSettings:
-        """These settings with broad reach off, as the baselines use them.
-
-        Drops ``reach_scale``, ``tainted_confidence`` and the other settings of
-        broad reach, and the eq. (4) weights that :meth:`from_config` derives
-        from ``reach_scale``.
-        """
-        if self.reach_scale is None and self.tainted_confidence is None:
-            return self
-        weights = None if self.reach_scale is not None else self.decision_weights
-        return dataclasses.replace(
-            self,
-            reach_scale=None,
-            tainted_confidence=None,
-            decision_weights=weights,
-            primitive_vetting=None,
-            reach_candidates=False,
-            reach_from_successes=False,
-        )
-
     @classmethod
-    def tabletop(cls) -> LearnerSettings:
-        """ilrl's tuned settings for the stacked-boxes task (what ``ilrl run`` uses).
+    def paper(cls) -> LearnerSettings:
+        """The paper's method as written: no state scaling, no safe set, no broad reach.
 
-        ``LearnerSettings()`` is the paper's method as written (no state
-        scaling, no safe set); these are the defaults of
-        :class:`~ilrl.experiments.config.LearnerConfig`, tuned on seeds of
-        our own (docs: results).
+        The paper's ``theta = 0.25`` and failure width 0.055; ``alpha = 1``
+        (the paper gives none) and the fraction-of-variance weighting.
         """
-        from ilrl.experiments.config import LearnerConfig
-
-        return cls.from_config(LearnerConfig())
-
-    @classmethod
-    def from_config(cls, config: Any) -> LearnerSettings:
-        """From an :class:`ilrl.experiments.config.LearnerConfig`.
-
-        Its ``position_scale`` and ``reach_scale`` apply to the first four
-        observation features, the stacked-boxes task's start and target
-        positions; the last two (box count, highlighted box) name the task class.
-        With ``broad_reach`` on, eq. (4) measures positions with
-        ``reach_scale`` too, so the safe set, not the distance, decides whether
-        a known task class needs the teacher.
-        """
-        p, r = config.position_scale, config.reach_scale
-        reach = config.broad_reach and config.safe_exploration
         return cls(
-            theta=config.theta,
-            alpha=config.alpha,
-            q_max=config.q_max,
-            success_lengthscale=config.success_lengthscale,
-            failure_lengthscale=config.failure_lengthscale,
-            state_scale=(p, p, p, p, 1.0, 1.0),
-            decision_weights=(r, r, r, r, 1.0, 1.0) if reach else None,
-            act_confidence=config.act_confidence if config.safe_exploration else None,
-            weighting=config.weighting,
-            reach_scale=(r, r, r, r, 1.0, 1.0) if reach else None,
-            reach_vetting=config.reach_vetting,
-            context_features=(4, 5),
-            tainted_confidence=config.tainted_confidence if reach else None,
-            primitive_vetting=(config.primitive_vetting or None) if reach else None,
-            reach_candidates=config.reach_candidates and reach,
-            reach_from_successes=config.reach_from_successes and reach,
+            alpha=1.0,
+            failure_lengthscale=0.055,
+            state_scale=None,
+            weighting="reduction",
+            safe_set=None,
+            broad_reach=None,
         )
+
+    def without_extensions(self) -> LearnerSettings:
+        """These settings with every part of :mod:`ilrl.extensions` off."""
+        return dataclasses.replace(self, safe_set=None, broad_reach=None)
+
+    def parts(self) -> list[LearnerPart]:
+        """The learner parts these settings ask for, in the order they run."""
+        parts: list[LearnerPart] = []
+        if self.safe_set is not None:
+            parts.append(self.safe_set.build())
+            if self.broad_reach is not None:
+                parts.append(self.broad_reach.build(self.safe_set.confidence))
+        return parts
+
+    @property
+    def needs_layout(self) -> bool:
+        """Whether these settings need the env's :class:`~ilrl.tasks.StateLayout`."""
+        return self.state_scale is not None or self.broad_reach is not None
 
 
 @dataclass(frozen=True)
@@ -282,29 +225,70 @@ class EpisodeOutcome:
     info: dict[str, Any]
 
 
+class PlanningPolicy(Protocol):
+    """Chooses what to do in an episode; the rest of the loop is the learner's.
+
+    ``plan(learner, state)`` returns a :class:`Plan`: act on a sequence,
+    propose one to the teacher, or ask for a demonstration. It may use the
+    learner's model, its eq. (4) (:meth:`InteractiveLearner.decide`) and its
+    search (:meth:`InteractiveLearner.choose_autonomously`).
+    """
+
+    def plan(self, learner: InteractiveLearner, state: Tensor) -> Plan: ...
+
+
+class Eq4Policy:
+    """ilrl's policy: eq. (4) decides; acting searches by expected deviation.
+
+    When eq. (4) says act but the search admits no candidate (the safe set
+    found none confidently good), the learner proposes its best known
+    sequence instead (ours), so a proposal may carry a score below ``theta``.
+    """
+
+    name = "ilrl"
+
+    def plan(self, learner: InteractiveLearner, state: Tensor) -> Plan:
+        """Eq. (4), then the search or a proposal (see the class docs)."""
+        decision = learner.decide(state)
+        if decision.kind == ACT:
+            choice = learner.choose_autonomously(state, decision.proposal)
+            if choice is not None:
+                return Plan(ACT, choice, decision.score)
+            t0 = time.perf_counter()
+            proposal = learner.best_known_sequence(state)
+            learner.timings["model"] += time.perf_counter() - t0
+            return Plan(PROPOSE, proposal, decision.score)
+        return Plan(decision.kind, decision.proposal, decision.score)
+
+
 class InteractiveLearner:
     """Learns a task from a teacher and its own experience, episode by episode.
 
     Args:
-        env: A Gymnasium env with the stacked-boxes task interface.
+        env: A Gymnasium env whose ``step`` takes an action sequence (see the
+            module docs); with the recommended settings it declares a
+            :class:`~ilrl.tasks.StateLayout` as ``state_layout``.
         teacher: Judges proposals and gives demonstrations.
         segmenter: Turns a demonstration's trajectory into a sequence (e.g. a
             :class:`~ilrl.tasks.tabletop.PrimitiveLibrary`).
-        settings: The learner's parameters.
+        settings: The learner's parameters (default: ilrl's recommended ones).
+        policy: The planning policy (default: :class:`Eq4Policy`; the
+            baselines of :mod:`ilrl.baselines` are others).
+        parts: The loop's parts (default: those ``settings`` asks for).
         seed: The run's seed; episode ``t``'s randomness derives from
             ``(seed, t)`` alone, so a resumed run repeats an uninterrupted one.
         on_episode: Called with each :class:`EpisodeOutcome` once it is
             complete (e.g. to commit it to an experience store).
+
+    Raises:
+        TypeError: If the settings need a state layout and the env declares none.
+        ValueError: If the layout does not fit the env's observation.
 
     Example:
         >>> learner = InteractiveLearner(env, ScriptedTeacher(library, seed=0), library)
         >>> for outcome in learner.run(150):
         ...     print(outcome.episode.decision, outcome.episode.reward)
     """
-
-    #: Whether this learner uses broad reach when its settings ask for it; the
-    #: baselines of :mod:`ilrl.baselines` do not (their settings drop it).
-    broad_reach: ClassVar[bool] = True
 
     def __init__(
         self,
@@ -313,50 +297,64 @@ class InteractiveLearner:
         segmenter: Segmenter,
         settings: LearnerSettings | None = None,
         *,
+        policy: PlanningPolicy | None = None,
+        parts: Sequence[LearnerPart] | None = None,
         seed: int = 0,
         on_episode: Callable[[EpisodeOutcome], None] | None = None,
     ) -> None:
         self.env = env
         self.teacher = teacher
         self.segmenter = segmenter
-        self.settings = settings or LearnerSettings()
-        if not self.broad_reach:
-            self.settings = self.settings.without_broad_reach()
+        self.settings = settings if settings is not None else LearnerSettings()
+        self.policy: PlanningPolicy = policy if policy is not None else Eq4Policy()
         self.seed = int(seed)
         self.on_episode = on_episode
         self.space: ActionSpace = env.unwrapped.action_sequence_space
         self.state_dim = int(np.prod(env.observation_space.shape))
         self.next_episode = 1
         self.timings = {"simulation": 0.0, "model": 0.0, "teacher": 0.0}
-        empty = torch.empty(0, self.state_dim + self.space.dim, dtype=torch.float64)
-        self.model = self._new_model(empty, empty[:, :1])
         s = self.settings
-        if any(i >= self.state_dim for i in s.context_features):
-            raise ValueError(
-                f"context_features {s.context_features} name features beyond the state's "
-                f"{self.state_dim}; give indices below {self.state_dim}"
-            )
-        self.vetting = Vetting(s.context_features, s.reach_vetting, s.primitive_vetting)
-        self.reach_model: MixtureQModel | None = None
-        self._reach_factor: Tensor | None = None
-        if s.reach_scale is not None:
-            if len(s.reach_scale) != self.state_dim:
-                raise ValueError(
-                    f"reach_scale has {len(s.reach_scale)} factors for a state of "
-                    f"{self.state_dim} features; give one per feature"
-                )
-            base = torch.ones(self.state_dim, dtype=torch.float64)
-            if s.state_scale is not None:
-                base = torch.as_tensor(s.state_scale, dtype=torch.float64)
-            # From the model's state features to the reach model's.
-            self._reach_factor = torch.as_tensor(s.reach_scale, dtype=torch.float64) / base
-            self.reach_model = self._new_model(empty, empty[:, :1])
+        self.layout: StateLayout | None = None
+        if s.needs_layout:
+            self.layout = state_layout_of(env)
+            self.layout.check_size(self.state_dim)
+        else:
+            self.layout = getattr(env.unwrapped, "state_layout", None)
+        self._offset, factors = self._feature_map(env.observation_space)
+        self.state_factors = torch.as_tensor(factors, dtype=torch.float64)
+        self._scaled = s.state_scale is not None
+        empty = torch.empty(0, self.state_dim + self.space.dim, dtype=torch.float64)
+        self._empty = empty
+        self.model = self.new_model()
+        self.parts: list[LearnerPart] = list(parts) if parts is not None else s.parts()
+        for part in self.parts:
+            part.attach(self)
 
-    def _new_model(self, X: Tensor, Y: Tensor) -> MixtureQModel:
+    def _feature_map(self, space: Any) -> tuple[Tensor | None, tuple[float, ...]]:
+        """The offset and per-feature factors from an observation to model features."""
+        s = self.settings
+        if s.state_scale is None:
+            return None, (1.0,) * self.state_dim
+        assert self.layout is not None
+        factors = list(self.layout.factors(s.state_scale))
+        low = np.asarray(getattr(space, "low", np.full(self.state_dim, -np.inf)), dtype=np.float64)
+        high = np.asarray(getattr(space, "high", np.full(self.state_dim, np.inf)), dtype=np.float64)
+        low, high = low.reshape(-1), high.reshape(-1)
+        offset = np.zeros(self.state_dim)
+        for i in self.layout.continuous:
+            # Continuous features are measured in units of their declared range.
+            if np.isfinite(low[i]) and np.isfinite(high[i]) and high[i] > low[i]:
+                offset[i] = low[i]
+                factors[i] /= high[i] - low[i]
+        offset_tensor = torch.as_tensor(offset) if offset.any() else None
+        return offset_tensor, tuple(factors)
+
+    def new_model(self) -> MixtureQModel:
+        """An empty value model with the learner's settings (parts build theirs with it)."""
         s = self.settings
         return MixtureQModel(
-            X,
-            Y,
+            self._empty,
+            self._empty[:, :1],
             state_dim=self.state_dim,
             max_length=self.space.max_length,
             success_lengthscale=s.success_lengthscale,
@@ -367,10 +365,12 @@ class InteractiveLearner:
 
     # ------------------------------------------------------------ experience
     def features(self, obs: Any) -> Tensor:
-        """The model's state features of an observation: scaled by ``state_scale``."""
+        """The model's state features of an observation, a ``d_s`` tensor."""
         state = torch.as_tensor(np.asarray(obs, dtype=np.float64)).reshape(-1)
-        if self.settings.state_scale is not None:
-            state = state * torch.as_tensor(self.settings.state_scale, dtype=torch.float64)
+        if self._offset is not None:
+            state = state - self._offset
+        if self._scaled:
+            state = state * self.state_factors
         return state
 
     def _input(self, state: Tensor, seq: ActionSequence) -> Tensor:
@@ -386,14 +386,8 @@ class InteractiveLearner:
         Y = torch.tensor([[float(reward)]], dtype=torch.float64)
         X = self._input(state, seq)
         self.model.add_observations(X, Y)
-        if self.reach_model is not None and (reward > 0 or not self.settings.reach_from_successes):
-            self.reach_model.add_observations(self._reach_inputs(X), Y)
-
-    def _reach_inputs(self, X: Tensor) -> Tensor:
-        assert self._reach_factor is not None
-        return torch.cat(
-            [X[..., : self.state_dim] * self._reach_factor, X[..., self.state_dim :]], -1
-        )
+        for part in self.parts:
+            part.observe(X, Y)
 
     def replay(self, episodes: Iterable[Episode]) -> None:
         """Rebuild the model from stored episodes (for ``--resume``).
@@ -418,7 +412,8 @@ class InteractiveLearner:
             if ep.rejected_proposal is not None:
                 self._add(state, ep.rejected_proposal, -1.0)
             self._add(state, ep.executed, ep.reward)
-            self.vetting.observe(ep, state)
+            for part in self.parts:
+                part.record(ep, state)
             demonstrations += ep.decision == "demonstration"
             self.next_episode += 1
         if demonstrations and hasattr(self.teacher, "n_demonstrations"):
@@ -431,15 +426,14 @@ class InteractiveLearner:
 
     # ---------------------------------------------------------------- choice
     def decide(self, state: Tensor) -> Decision:
-        """Eq. (4) for ``state``."""
+        """Eq. (4) for ``state`` (model features), with the parts' distance weights."""
         s = self.settings
         t0 = time.perf_counter()
         weights = None
-        if s.decision_weights is not None:
-            # The distance is taken on model features; undo their scaling.
-            weights = torch.as_tensor(s.decision_weights, dtype=torch.float64)
-            if s.state_scale is not None:
-                weights = weights / torch.as_tensor(s.state_scale, dtype=torch.float64)
+        for part in self.parts:
+            w = part.decision_weights()
+            if w is not None:
+                weights = w if weights is None else weights * w
         decision = decide(
             self.model,
             self.space,
@@ -454,83 +448,44 @@ class InteractiveLearner:
         return decision
 
     def choose_autonomously(self, state: Tensor, start: ActionSequence) -> ActionSequence | None:
-        """Maximise expected deviation over the neighbourhood of ``start`` (SPEC section 5).
+        """Maximise expected deviation (eq. 5) over the neighbourhood of ``start``.
 
-        With ``act_confidence = kappa`` set, only the candidates whose lower
-        confidence bound ``mu - kappa * sigma`` at ``state`` is above zero take
-        part (a safe set, ours); ``None`` is returned when there is none. A
-        candidate that failed or was rejected in this task class, or with
-        ``primitive_vetting`` one with a blamed step, needs its bound with
-        ``tainted_confidence`` instead; with ``reach_scale`` set, a candidate
-        that :class:`~ilrl.vetting.Vetting` lets reach across the class also
-        qualifies by its bound under the reach model, and with
-        ``reach_candidates`` the sequences that reach join the candidates even
-        when they are more than one edit from ``start``.
+        The candidates are ``start`` and its one-edit neighbourhood, plus what
+        the parts' candidate sources add; the parts' filters say which may be
+        executed. ``None`` is returned when they admit none.
         """
         t0 = time.perf_counter()
         X = neighborhood_inputs(self.space, state, start)
-        s = self.settings
-        reaching = self.vetting.reaching(state) if self.reach_model is not None else []
-        if reaching and s.reach_candidates:
-            # A sequence that reaches is a candidate wherever its class comes
-            # up, even when it is more than one edit from the start.
-            codes = self.space.encode(reaching, dtype=X.dtype, device=X.device)
+        extra = [seq for part in self.parts for seq in part.candidates(state)]
+        if extra:
+            codes = self.space.encode(extra, dtype=X.dtype, device=X.device)
             known = (codes.unsqueeze(1) == X[:, 0, self.state_dim :]).all(-1).any(-1)
-            extra = codes[~known]
-            if extra.shape[0]:
-                rows = torch.cat([state.expand(extra.shape[0], -1), extra], -1)
+            codes = codes[~known]
+            if codes.shape[0]:
+                rows = torch.cat([state.expand(codes.shape[0], -1), codes], -1)
                 X = torch.cat([X, rows.unsqueeze(-2)])
         with torch.no_grad():
             best_f = float(self.model.posterior(X[:1]).mean)
-        if s.reach_scale is None and s.tainted_confidence is None:
-            values = safe_expected_deviation(
-                self.model, X, best_f, q_max=s.q_max, kappa=s.act_confidence
-            )
-        else:
-            values = self._vetted_expected_deviation(state, X, best_f, reaching)
+        values, mean, variance = expected_deviation_and_posterior(
+            self.model, X, best_f, q_max=self.settings.q_max
+        )
+        if self.parts:
+            admitted = torch.ones_like(values, dtype=torch.bool)
+            for part in self.parts:
+                admitted = part.admit(state, X, mean, variance, admitted)
+            values = values.masked_fill(~admitted, float("-inf"))
         self.timings["model"] += time.perf_counter() - t0
         if not torch.isfinite(values).any():
             return None
         best = int(values.argmax())
         return self.space.decode(X[best, 0, state.shape[0] :])[0]
 
-    def _vetted_expected_deviation(
-        self, state: Tensor, X: Tensor, best_f: float, reaching: list[ActionSequence]
-    ) -> Tensor:
-        s = self.settings
-        ed, mean, variance = expected_deviation_and_posterior(self.model, X, best_f, q_max=s.q_max)
-        if s.act_confidence is None:
-            return ed
-        std = variance.clamp_min(0).sqrt()
-        safe = mean - s.act_confidence * std > 0
-        if s.tainted_confidence is not None:
-            tainted = self.vetting.tainted_in(state)
-            suspect = torch.zeros_like(safe)
-            if tainted:
-                suspect |= self._rows_of(X, tainted)
-            if s.primitive_vetting is not None and self.vetting.blamed:
-                # A blamed step is known to depend on the positions, in any class.
-                suspect |= self._rows_with_step(X, sorted(self.vetting.blamed))
-            if suspect.any():
-                strict = mean - s.tainted_confidence * std > 0
-                safe &= strict | ~suspect
-        if self.reach_model is not None and reaching:
-            # Few candidates reach, so only they meet the reach model.
-            idx = torch.nonzero(self._rows_of(X, reaching) & ~safe).reshape(-1)
-            if idx.numel():
-                _, mean, variance = expected_deviation_and_posterior(
-                    self.reach_model, self._reach_inputs(X[idx]), best_f, q_max=s.q_max
-                )
-                lower = mean - s.act_confidence * variance.clamp_min(0).sqrt()
-                safe[idx[lower > 0]] = True
-        return ed.masked_fill(~safe, float("-inf"))
-
-    def _rows_of(self, X: Tensor, sequences: list[ActionSequence]) -> Tensor:
+    def rows_of(self, X: Tensor, sequences: list[ActionSequence]) -> Tensor:
         """Which candidate rows of ``X`` hold one of ``sequences``, a ``b`` bool tensor."""
         codes = self.space.encode(sequences, dtype=X.dtype, device=X.device)
         return (X[:, 0, self.state_dim :].unsqueeze(1) == codes).all(-1).any(-1)
 
-    def _rows_with_step(self, X: Tensor, steps: list[str]) -> Tensor:
+    def rows_with_step(self, X: Tensor, steps: list[str]) -> Tensor:
         """Which candidate rows of ``X`` hold one of ``steps`` anywhere, a ``b`` bool tensor."""
         L = self.space.max_length
         codes = self.space.encode(
@@ -559,23 +514,8 @@ class InteractiveLearner:
         return segmented, DemonstrationRecord.from_demonstration(demo, segmented)
 
     def plan(self, state: Tensor) -> Plan:
-        """What to do in an episode at ``state``: act, propose, or ask (eq. 4, section 5).
-
-        Subclasses (the baselines of :mod:`ilrl.baselines`) override this; the
-        rest of the episode (asking the teacher, executing, recording) is shared.
-        """
-        decision = self.decide(state)
-        if decision.kind == ACT:
-            choice = self.choose_autonomously(state, decision.proposal)
-            if choice is not None:
-                return Plan(ACT, choice, decision.score)
-            # The safety net (ours): no candidate is confidently good, so the
-            # learner proposes its best known sequence instead of acting.
-            t0 = time.perf_counter()
-            proposal = self.best_known_sequence(state)
-            self.timings["model"] += time.perf_counter() - t0
-            return Plan(PROPOSE, proposal, decision.score)
-        return Plan(decision.kind, decision.proposal, decision.score)
+        """What to do in an episode at ``state``: the planning policy's choice."""
+        return self.policy.plan(self, state)
 
     def run_episode(self) -> EpisodeOutcome:
         """Run the next episode: observe, decide, act or ask, execute, record."""
@@ -621,7 +561,8 @@ class InteractiveLearner:
             time_s=time.perf_counter() - t_start,
             extras={"collapsed": bool(info.get("collapsed", False))},
         )
-        self.vetting.observe(record, state)
+        for part in self.parts:
+            part.record(record, state)
         outcome = EpisodeOutcome(record, demonstration, info)
         self.next_episode += 1
         if self.on_episode is not None:

@@ -94,12 +94,13 @@ __all__ = [
     "ExperienceStore",
     "NewerSchemaError",
     "NotAStoreError",
+    "OlderSchemaError",
     "StoreError",
     "StoreMeta",
 ]
 
 #: The schema version this ilrl writes and the newest it reads.
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 #: SQLite's application id for ilrl stores: the bytes "ILRL".
 APPLICATION_ID = 0x494C524C
 #: The ``application`` value of the ``meta`` table.
@@ -153,6 +154,11 @@ class NotAStoreError(StoreError):
 
 class NewerSchemaError(StoreError):
     """The store was written by a newer ilrl, with a schema this one cannot read."""
+
+
+class OlderSchemaError(StoreError):
+    """The store was written by an older ilrl, whose episodes and settings this one does
+    not read (there are no legacy modes: start a new run)."""
 
 
 class Decision(str, Enum):
@@ -484,6 +490,14 @@ def _sibling(path: Path) -> Path:
     return path.with_name(f".{path.name}.{secrets.token_hex(6)}.tmp")
 
 
+def _written_by(conn: sqlite3.Connection) -> str:
+    try:
+        row = conn.execute("SELECT value FROM meta WHERE key = 'ilrl_version'").fetchone()
+    except sqlite3.Error:
+        row = None
+    return f"version {row[0]}" if row else "an unknown version"
+
+
 def _sidecars(path: Path) -> list[Path]:
     return [path.with_name(path.name + suffix) for suffix in ("-wal", "-shm", "-journal")]
 
@@ -672,6 +686,13 @@ class ExperienceStore:
                 )
             if version < 1:
                 raise NotAStoreError(f"{path} has no ilrl schema (user_version {version})")
+            if version < SCHEMA_VERSION:
+                raise OlderSchemaError(
+                    f"{path} was written by an older ilrl (store schema {version}; this ilrl "
+                    f"reads schema {SCHEMA_VERSION}), whose settings meant other things; "
+                    f"start a new run (or read it with the ilrl that wrote it, "
+                    f"{_written_by(conn)})"
+                )
             check = conn.execute("PRAGMA quick_check").fetchall()
             if check != [("ok",)]:
                 problems = "; ".join(str(row[0]) for row in check[:5])

@@ -15,7 +15,6 @@ from ilrl.acquisition import (
     expected_deviation_and_posterior,
     expected_deviation_terms,
     optimize_neighborhood,
-    safe_expected_deviation,
 )
 from ilrl.actions import ActionSequence, ActionSpace
 
@@ -148,27 +147,6 @@ def test_optimize_neighborhood_tie_keeps_start():
     assert best == start
 
 
-@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
-def test_safe_expected_deviation_is_expected_deviation_on_the_safe_set(dtype):
-    mean = torch.tensor([0.8, 0.5, 0.1, -0.3, 0.9], dtype=dtype).reshape(5, 1, 1)
-    variance = torch.tensor([0.01, 0.04, 0.09, 0.01, 0.5], dtype=dtype).reshape(5, 1, 1)
-    model = mock(mean, variance)
-    X = torch.zeros(5, 1, 3, dtype=dtype)
-    ed = ExpectedDeviation(model, best_f=0.7, q_max=1.0)(X)
-    free = safe_expected_deviation(model, X, 0.7, q_max=1.0)
-    # ExpectedDeviation keeps best_f as a (float32) buffer, as BoTorch's EI does.
-    tol = dict(rtol=1e-6, atol=1e-7)
-    assert torch.allclose(free, ed, **tol)
-    safe = safe_expected_deviation(model, X, 0.7, q_max=1.0, kappa=2.0)
-    # mu - 2 sigma: 0.6, 0.1, -0.5, -0.5, 0.9 - 2 * 0.707 < 0
-    inside = torch.tensor([True, True, False, False, False])
-    assert torch.allclose(safe[inside], ed[inside], **tol)
-    assert torch.isneginf(safe[~inside]).all()
-    nan = mock(torch.full_like(mean, float("nan")), variance)
-    with pytest.raises(RuntimeError, match="NaN"):
-        safe_expected_deviation(nan, X, 0.7)
-
-
 @pytest.mark.parametrize("dtype", DTYPES)
 def test_expected_deviation_and_posterior_returns_what_the_value_came_from(dtype):
     mean = torch.tensor([0.8, 0.5, 0.1, -0.3, 0.9], dtype=dtype).reshape(5, 1, 1)
@@ -176,6 +154,17 @@ def test_expected_deviation_and_posterior_returns_what_the_value_came_from(dtype
     model = mock(mean, variance)
     X = torch.zeros(5, 1, 3, dtype=dtype)
     ed, mu, var = expected_deviation_and_posterior(model, X, 0.7, q_max=1.0)
-    assert torch.equal(ed, safe_expected_deviation(model, X, 0.7, q_max=1.0))
+    # The closed form of eq. (5), written out independently.
+    normal = torch.distributions.Normal(0.0, 1.0)
+    m, sd = mean.reshape(-1).double(), variance.reshape(-1).double().sqrt()
+    z = (m - 0.7) / sd
+    ei = sd * (normal.log_prob(z).exp() + z * normal.cdf(z))
+    edeg = sd * (normal.log_prob(z).exp() - z * normal.cdf(-z))
+    reference = ei - (1.0 - (0.7 - edeg)) ** 2
+    tol = dict(rtol=1e-5, atol=1e-6) if dtype == torch.float32 else dict(rtol=1e-12, atol=1e-12)
+    assert torch.allclose(ed.double(), reference, **tol)
+    nan = mock(torch.full_like(mean, float("nan")), variance)
+    with pytest.raises(RuntimeError, match="NaN"):
+        expected_deviation_and_posterior(nan, X, 0.7)
     assert torch.equal(mu, mean.reshape(-1)) and torch.equal(var, variance.reshape(-1))
     assert ed.dtype == dtype

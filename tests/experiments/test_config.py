@@ -51,7 +51,7 @@ class TestDefaults:
             assert (env.store_a, env.store_b) == ((0.1, 0.9), (0.9, 0.9))
             assert (learner.theta, learner.alpha, learner.q_max) == (0.25, 0.25, 1.0)
             assert (learner.success_lengthscale, learner.failure_lengthscale) == (0.25, 0.25)
-            assert (learner.position_scale, learner.act_confidence) == (0.5, 2.0)
+            assert (learner.state_scale, learner.act_confidence) == (0.5, 2.0)
             assert learner.safe_exploration and learner.weighting == "precision"
         assert set(EXPERIMENTS) == {"single-box", "stack"}
 
@@ -129,7 +129,7 @@ class TestErrors:
                 '[learner]\nweighting = "mean"',
                 "weighting: expected one of 'precision', 'reduction'",
             ),
-            ("[learner]\nposition_scale = 0", "position_scale: must be > 0, got 0"),
+            ("[learner]\nstate_scale = 0", "state_scale: must be > 0, got 0"),
             ("[env]\nobstacle_height = 0.0", "obstacle_height: must be > 0, got 0"),
             ("[env]\nobstacle_center = 0.5", "obstacle_center: expected (x, y), two numbers like"),
             ("[env]\nobstacle_center = [0.5]", "expected (x, y), two numbers, got 1: [0.5]"),

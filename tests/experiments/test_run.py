@@ -20,7 +20,6 @@ from ilrl.experiments import (
     run_experiment,
     summarize,
 )
-from ilrl.experiments.config import LEGACY_LEARNER_SETTINGS
 from ilrl.experiments.figures import FIGURES, episode_task, moving_average, task_config
 from ilrl.experiments.policy_map import classify, policy_map
 from ilrl.experiments.run import OUTPUT_FILES, make_env
@@ -255,54 +254,13 @@ def test_policy_map_of_a_short_run(short_run: Path):
         policy_map(short_run, start=(0.5, 0.5))
 
 
-#: Stores of older versions: the [learner] keys they lack, and the one setting of
-#: today's defaults that makes them another run.
-_PROVEN_PRIMITIVE_KEYS = ("primitive_vetting", "reach_candidates", "reach_from_successes")
-_BROAD_REACH_KEYS = (
-    "broad_reach",
-    "reach_scale",
-    "reach_vetting",
-    "tainted_confidence",
-    *_PROVEN_PRIMITIVE_KEYS,
-)
-_OLD_STORES = {
-    # Session 1: none of the tuned settings.
-    "before the tuned settings": (tuple(LEGACY_LEARNER_SETTINGS), "position_scale"),
-    # Session 2: the tuned settings, not broad reach.
-    "before broad reach": (_BROAD_REACH_KEYS, "broad_reach"),
-    # Session 3: broad reach's first rule, no proven primitives.
-    "before proven primitives": (_PROVEN_PRIMITIVE_KEYS, "primitive_vetting"),
-}
-
-
-@pytest.mark.parametrize("era", list(_OLD_STORES))
-def test_a_store_of_an_older_version_resumes_with_its_own_settings(tmp_path: Path, era: str):
-    """A stored config without the newer [learner] keys ran with their legacy values."""
-    import dataclasses
+def test_a_store_of_an_older_version_is_refused_naming_both_versions(tmp_path: Path):
     import sqlite3
 
-    from ilrl.experiments.config import LearnerConfig
-
-    missing, refused = _OLD_STORES[era]
-    base = default_config("single-box")
-    legacy = {k: v for k, v in LEGACY_LEARNER_SETTINGS.items() if k in missing}
-    then = dataclasses.replace(base, learner=LearnerConfig(**legacy))
-    whole = run_experiment(then, tmp_path / "whole", seed=4, episodes=6, figures=False)
-    old = tmp_path / "old"
-    run_experiment(then, old, seed=4, episodes=3, figures=False)
-    # Make it look like a store written before the settings existed.
-    with sqlite3.connect(old / STORE_FILENAME) as db:
-        (text,) = db.execute("SELECT value FROM meta WHERE key = 'config'").fetchone()
-        config = json.loads(text)
-        for key in missing:
-            del config["learner"][key]
-        db.execute("UPDATE meta SET value = ? WHERE key = 'config'", (json.dumps(config),))
-    resumed = run_experiment("single-box", old, seed=4, episodes=6, figures=False, resume=True)
-    assert resumed.resumed_at == 4
-    with ExperienceStore.open(whole.out / STORE_FILENAME) as a:
-        with ExperienceStore.open(old / STORE_FILENAME) as b:
-            strip = [dataclasses.replace(e, time_s=0.0) for e in a.episodes()]
-            assert [dataclasses.replace(e, time_s=0.0) for e in b.episodes()] == strip
-    # Today's defaults are another run: refused.
-    with pytest.raises(RunError, match=refused):
-        run_experiment(base, old, seed=4, episodes=8, figures=False, resume=True)
+    out = tmp_path / "old"
+    run_experiment("single-box", out, seed=4, episodes=2, figures=False)
+    with sqlite3.connect(out / STORE_FILENAME) as db:
+        db.execute("PRAGMA user_version=1")
+        db.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")
+    with pytest.raises(RunError, match=r"older ilrl \(store schema 1; this ilrl reads schema 2\)"):
+        run_experiment("single-box", out, seed=4, episodes=4, figures=False, resume=True)

@@ -5,18 +5,18 @@ from __future__ import annotations
 from ilrl.acquisition.expected_deviation import (
     ExpectedDegradation,
     ExpectedDeviation,
+    expected_deviation,
     expected_deviation_and_posterior,
     expected_deviation_terms,
-    safe_expected_deviation,
 )
 from ilrl.acquisition.neighborhood import neighborhood_inputs, optimize_neighborhood
 
 __all__ = [
     "ExpectedDegradation",
     "ExpectedDeviation",
+    "expected_deviation",
     "expected_deviation_and_posterior",
     "expected_deviation_terms",
     "neighborhood_inputs",
     "optimize_neighborhood",
-    "safe_expected_deviation",
 ]

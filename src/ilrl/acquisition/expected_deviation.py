@@ -1,4 +1,4 @@
-r"""Expected deviation and expected degradation (paper eq. 5, SPEC section 5).
+r"""Expected deviation and expected degradation (paper eq. 5).
 
 With the posterior ``N(mu, sigma^2)`` of the value ``Q`` at ``x`` and
 ``z = (mu - Q_best) / sigma``:
@@ -26,9 +26,9 @@ from torch import Tensor
 __all__ = [
     "ExpectedDegradation",
     "ExpectedDeviation",
+    "expected_deviation",
     "expected_deviation_and_posterior",
     "expected_deviation_terms",
-    "safe_expected_deviation",
 ]
 
 
@@ -52,6 +52,27 @@ def expected_deviation_terms(
     """
     u = (mean - best_f) / sigma
     return sigma * _h(u), sigma * _h(-u)
+
+
+def expected_deviation(
+    mean: Tensor, sigma: Tensor, best_f: Tensor | float, q_max: Tensor | float = 1.0
+) -> Tensor:
+    r"""Expected deviation of ``N(mean, sigma^2)``: ``EI - (q_max - (best_f - EDeg))^2``.
+
+    The one implementation behind :class:`ExpectedDeviation` and
+    :func:`expected_deviation_and_posterior`.
+
+    Args:
+        mean: Posterior means, any shape.
+        sigma: Posterior standard deviations, broadcastable to ``mean``; positive.
+        best_f: The reference value ``Q_best``, broadcastable to ``mean``.
+        q_max: The best possible value.
+
+    Returns:
+        Expected deviation, of the broadcast shape.
+    """
+    ei, edeg = expected_deviation_terms(mean, sigma, best_f)
+    return ei - (q_max - (best_f - edeg)).square()
 
 
 class _ReferenceValueAcquisition(AnalyticAcquisitionFunction):
@@ -109,8 +130,8 @@ class ExpectedDeviation(_ReferenceValueAcquisition):
     @t_batch_mode_transform(expected_q=1)
     def forward(self, X: Tensor) -> Tensor:
         """Evaluate on a ``b x 1 x d`` tensor; returns a ``b`` tensor."""
-        ei, edeg = self._terms(X)
-        return ei - (self.q_max - (self.best_f - edeg)).square()
+        mean, sigma = self._mean_and_sigma(X)
+        return expected_deviation(mean.squeeze(-1), sigma.squeeze(-1), self.best_f, self.q_max)
 
 
 def expected_deviation_and_posterior(
@@ -146,50 +167,11 @@ def expected_deviation_and_posterior(
             post = model.posterior(chunk)
             mean = post.mean.reshape(-1)
             variance = post.variance.reshape(-1)
-            ei, edeg = expected_deviation_terms(mean, variance.clamp_min(1e-12).sqrt(), best_f)
-            eds.append(ei - (q_max - (best_f - edeg)).square())
+            sigma = variance.clamp_min(1e-12).sqrt()
+            eds.append(expected_deviation(mean, sigma, best_f, q_max))
             means.append(mean)
             variances.append(variance)
     ed = torch.cat(eds)
     if torch.isnan(ed).any():
         raise RuntimeError("expected deviation is NaN for some candidates")
     return ed, torch.cat(means), torch.cat(variances)
-
-
-def safe_expected_deviation(
-    model: Model,
-    X: Tensor,
-    best_f: float,
-    *,
-    q_max: float = 1.0,
-    kappa: float | None = None,
-    max_batch_size: int = 4096,
-) -> Tensor:
-    r"""Expected deviation of candidates, ``-inf`` outside the safe set.
-
-    One posterior per batch gives both :class:`ExpectedDeviation`'s value (the
-    same arithmetic, with BoTorch's variance floor of ``1e-12``) and the lower
-    confidence bound ``mu - kappa * sigma``; candidates whose bound is not above
-    zero get ``-inf`` (ours: the learner's safe set).
-
-    Args:
-        model: A single-output model.
-        X: A ``b x 1 x d`` tensor of candidates.
-        best_f: The reference value ``Q_best``.
-        q_max: The best possible value.
-        kappa: The safe set's ``kappa``; ``None`` keeps every candidate.
-        max_batch_size: Candidates per posterior call, to bound memory.
-
-    Returns:
-        A ``b`` tensor.
-
-    Raises:
-        RuntimeError: If the model's predictions make a value NaN.
-    """
-    ed, mean, variance = expected_deviation_and_posterior(
-        model, X, best_f, q_max=q_max, max_batch_size=max_batch_size
-    )
-    if kappa is None:
-        return ed
-    lower = mean - kappa * variance.clamp_min(0).sqrt()
-    return ed.masked_fill(lower <= 0.0, float("-inf"))

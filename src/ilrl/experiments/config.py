@@ -3,7 +3,7 @@ r"""Experiment configurations: the named experiments' defaults and ``--config`` 
 An :class:`ExperimentConfig` is an experiment's name and episode count, its
 environment settings (:class:`EnvConfig`) and its learner settings
 (:class:`LearnerConfig`). :data:`EXPERIMENTS` holds the defaults of the
-paper's two experiments (SPEC section 7): ``single-box`` and ``stack``.
+paper's two experiments (docs: the method): ``single-box`` and ``stack``.
 
 ``ilrl run EXPERIMENT --config FILE.toml`` overrides any of the settings with a
 TOML file of at most two tables; every key is optional::
@@ -17,16 +17,17 @@ TOML file of at most two tables; every key is optional::
     store_b = [0.9, 0.9]
 
     [learner]
-    theta = 0.25                   # SPEC eq. (4): ask the teacher above this score
+    theta = 0.25                   # eq. (4): ask the teacher above this score
     alpha = 0.25                   # weight of the value gap in eq. (4)
     q_max = 1.0
     success_lengthscale = 0.25     # RBF width of the success GP (state part)
     failure_lengthscale = 0.25     # ... and of the failure GP (the paper: 0.055)
     max_length = 12                # longest action sequence
-    position_scale = 0.5           # positions' factor in the kernels and eq. (4)
+    state_scale = 0.5              # continuous features' factor in the kernels and eq. (4)
+    weighting = "precision"        # the mixture's per-query weights
     safe_exploration = true        # act only on candidates with mu - kappa sigma > 0
     act_confidence = 2.0           # ... kappa
-    weighting = "precision"        # the mixture's per-query weights
+    broad_reach = true             # vetted sequences reach across their task class
 
 :func:`load_config` validates strictly and names the file, table and key of
 every problem: unknown tables and keys (with the closest valid name), wrong
@@ -66,7 +67,6 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 
 __all__ = [
     "EXPERIMENTS",
-    "LEGACY_LEARNER_SETTINGS",
     "ConfigError",
     "EnvConfig",
     "ExperimentConfig",
@@ -292,59 +292,38 @@ class EnvConfig:
 
 @dataclass(frozen=True)
 class LearnerConfig:
-    """Learner settings (SPEC sections 3 to 5); the defaults are ilrl's tuned ones.
+    """The ``[learner]`` table: :class:`~ilrl.learner.LearnerSettings` as a file holds them.
+
+    The defaults are ilrl's recommended method, the same as
+    ``LearnerSettings()``; :meth:`settings` builds those. Every setting is per
+    feature group of the env's state layout, none names a feature index.
 
     Args:
         theta: Threshold of the decision score (eq. 4): above it the learner
             asks its teacher. The paper's 0.25.
-        alpha: Weight of the value term in the decision score (eq. 4). The
-            paper does not give it; 0.25 (ours, tuned with ``position_scale``
-            on seeds of our own, see the results page), so that the split of a
-            stack of three, whose best reward is near 0.5, is not always asked.
+        alpha: Weight of the value term in the decision score (eq. 4); 0.25 (ours).
         q_max: The best possible reward ``Q_max`` (eqs. 4 and 5).
         success_lengthscale: RBF width over the state for the success GP.
-        failure_lengthscale: RBF width over the state for the failure GP. The
-            paper's 0.055 makes a failure speak only for its close
-            neighbourhood; with the precision weighting the closer evidence
-            decides anyway, and a width equal to the successes' (0.25, ours)
-            lets one collision of a push warn the learner across the states
-            where the same path is blocked (see the results page).
+        failure_lengthscale: RBF width over the state for the failure GP
+            (the paper: 0.055; ours: 0.25, see the results page).
         max_length: The longest action sequence the learner considers.
-        position_scale: Factor from the four position features (``[0, 1]``
-            workspace coordinates) to the model's state features, in the
-            kernels and, without ``broad_reach``, in eq. (4); the box count and
-            highlighted box keep factor 1, so tasks that need different
-            sequences stay apart.
-        safe_exploration: Search autonomously only among the candidates whose
-            lower confidence bound ``mu - act_confidence * sigma`` is above
-            zero, and propose to the teacher when there is none (ours);
-            ``false`` is the paper's search over every candidate.
-        act_confidence: ``kappa`` of ``safe_exploration``.
+        state_scale: Factor of the continuous features (mapped to ``[0, 1]``
+            by the observation space's bounds) in the kernels and eq. (4);
+            context features keep factor 1.
         weighting: The mixture's per-query weighting rule,
-            ``"precision"`` (ours, the default) or ``"reduction"``
-            (see :class:`~ilrl.models.MixtureQModel`).
-        broad_reach: Let the sequences the teacher has vetted across a task
-            class be judged by a second model whose positions are scaled by
-            ``reach_scale``, and measure eq. (4)'s positions with it too (ours;
-            needs ``safe_exploration``; see :mod:`ilrl.vetting`).
-        reach_scale: Factor from the four position features to the reach
-            model's state features (and eq. (4)'s, with ``broad_reach``).
-        reach_vetting: Vetted successes (demonstrated or approved) a sequence
-            needs in a task class before it may reach across it.
-        tainted_confidence: ``kappa`` of the safe set for a sequence that failed
-            or was rejected in the current task class, and for one with a
-            blamed step in any class when ``primitive_vetting`` is set (with
-            ``broad_reach``).
-        primitive_vetting: Shown or approved successes that prove a primitive,
-            so that a vetted sequence of proven primitives may reach across
-            its class (with ``broad_reach``). 0 is broad reach's first rule: a
-            sequence needs an exonerated step, and failures blame nothing; the
-            first rule also had ``reach_vetting = 3`` and the next two off.
-        reach_candidates: Let autonomous search consider the sequences that
-            reach in the current class, beyond the one-edit neighbourhood of
-            the start (with ``broad_reach``).
-        reach_from_successes: Fit the reach model to successes alone (with
-            ``broad_reach``).
+            ``"precision"`` (ours) or ``"reduction"``.
+        safe_exploration: The safe set: act only on candidates with
+            ``mu - act_confidence * sigma > 0`` (ours; ``false``: the paper's search).
+        act_confidence: ``kappa`` of the safe set.
+        broad_reach: Broad reach (ours; needs ``safe_exploration``; see
+            :mod:`ilrl.extensions.broad_reach`).
+        reach_scale: Factor of the continuous features in the reach model and
+            in eq. (4), with ``broad_reach``.
+        reach_vetting: Vetted successes a sequence needs in a task class
+            before it may reach across it.
+        tainted_confidence: ``kappa`` of the strict bound for a sequence that
+            failed or was rejected in the current class, or holds a blamed step.
+        primitive_vetting: Shown or approved successes that prove a primitive.
 
     Raises:
         ConfigError: Listing every invalid field.
@@ -356,17 +335,15 @@ class LearnerConfig:
     success_lengthscale: float = _spec(0.25, _real(0.0, low_open=True))
     failure_lengthscale: float = _spec(0.25, _real(0.0, low_open=True))
     max_length: int = _spec(12, _integer(1, 32))
-    position_scale: float = _spec(0.5, _real(0.0, low_open=True))
+    state_scale: float = _spec(0.5, _real(0.0, low_open=True))
+    weighting: str = _spec("precision", _choice("precision", "reduction"))
     safe_exploration: bool = _spec(True, _boolean)
     act_confidence: float = _spec(2.0, _real(0.0))
-    weighting: str = _spec("precision", _choice("precision", "reduction"))
     broad_reach: bool = _spec(True, _boolean)
     reach_scale: float = _spec(0.1, _real(0.0, low_open=True))
     reach_vetting: int = _spec(1, _integer(1))
     tainted_confidence: float = _spec(5.0, _real(0.0))
-    primitive_vetting: int = _spec(10, _integer(0))
-    reach_candidates: bool = _spec(True, _boolean)
-    reach_from_successes: bool = _spec(True, _boolean)
+    primitive_vetting: int = _spec(10, _integer(1))
 
     def __post_init__(self) -> None:
         problems = _validate(self, "[learner] ")
@@ -376,27 +353,40 @@ class LearnerConfig:
                 f"act_confidence ({self.act_confidence}); it can only tighten the safe set, "
                 f"so give a value >= act_confidence"
             )
+        if not problems and self.broad_reach and not self.safe_exploration:
+            problems.append(
+                "[learner] broad_reach: it widens the safe set, so it needs "
+                "safe_exploration = true; set broad_reach = false too"
+            )
         if problems:
             raise ConfigError(problems)
 
+    def settings(self) -> Any:
+        """The :class:`~ilrl.learner.LearnerSettings` of this table."""
+        from ilrl.extensions import BroadReachSettings, SafeSetSettings
+        from ilrl.learner import LearnerSettings
 
-#: The ``[learner]`` settings added after the first stores were written, with the
-#: values that reproduce those runs exactly (positions unscaled, no safe set,
-#: the fraction-of-variance weighting, no broad reach, broad reach's first rule);
-#: a stored config without them means these.
-LEGACY_LEARNER_SETTINGS: dict[str, Any] = {
-    "position_scale": 1.0,
-    "safe_exploration": False,
-    "act_confidence": 2.0,
-    "weighting": "reduction",
-    "broad_reach": False,
-    "reach_scale": 0.1,
-    "reach_vetting": 3,
-    "tainted_confidence": 5.0,
-    "primitive_vetting": 0,
-    "reach_candidates": False,
-    "reach_from_successes": False,
-}
+        safe = SafeSetSettings(self.act_confidence) if self.safe_exploration else None
+        reach = None
+        if self.broad_reach and safe is not None:
+            reach = BroadReachSettings(
+                scale=self.reach_scale,
+                vetting=self.reach_vetting,
+                tainted_confidence=self.tainted_confidence,
+                proven=self.primitive_vetting,
+            )
+        return LearnerSettings(
+            theta=self.theta,
+            alpha=self.alpha,
+            q_max=self.q_max,
+            success_lengthscale=self.success_lengthscale,
+            failure_lengthscale=self.failure_lengthscale,
+            state_scale=self.state_scale,
+            weighting=self.weighting,
+            safe_set=safe,
+            broad_reach=reach,
+        )
+
 
 _SECTIONS: dict[str, type[EnvConfig] | type[LearnerConfig]] = {
     "env": EnvConfig,
@@ -548,7 +538,7 @@ def _experiments() -> dict[str, ExperimentConfig]:
     }
 
 
-#: The named experiments' default configurations (SPEC section 7).
+#: The named experiments' default configurations.
 EXPERIMENTS: Mapping[str, ExperimentConfig] = _experiments()
 
 

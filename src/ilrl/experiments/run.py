@@ -61,7 +61,6 @@ from pathlib import Path
 from typing import IO, Any
 
 from ilrl.experiments.config import (
-    LEGACY_LEARNER_SETTINGS,
     ConfigError,
     ExperimentConfig,
     default_config,
@@ -197,20 +196,26 @@ def make_learner(
         config: The experiment's configuration.
         seed: The run's seed.
         on_episode: Called with each episode's outcome.
-        learner: A name of :data:`ilrl.baselines.LEARNERS`: ``ilrl`` builds an
-            :class:`~ilrl.learner.InteractiveLearner`, the others a baseline.
+        learner: A name of :data:`ilrl.baselines.LEARNERS`: ``ilrl`` runs
+            :class:`~ilrl.learner.Eq4Policy` with its parts, the others a baseline.
 
     Raises:
         RunError: For an unknown learner.
     """
-    from ilrl.baselines import learner_class
+    from ilrl import baselines
 
     try:
-        cls, settings_cls = learner_class(learner)
+        return baselines.make_learner(
+            learner,
+            env,
+            teacher,
+            library,
+            config.learner.settings(),
+            seed=seed,
+            on_episode=on_episode,
+        )
     except ValueError as exc:
         raise RunError(str(exc)) from None
-    settings = settings_cls.from_config(config.learner)
-    return cls(env, teacher, library, settings, seed=seed, on_episode=on_episode)
 
 
 def stored_config(store: ExperienceStore) -> tuple[ExperimentConfig, str]:
@@ -223,10 +228,6 @@ def stored_config(store: ExperienceStore) -> tuple[ExperimentConfig, str]:
     teacher = data.pop("teacher", "scripted")
     data.pop(LEARNER_KEY, None)
     data.pop(OPTIONS_KEY, None)
-    # A store written before a setting existed ran with its legacy value, not
-    # with today's default.
-    if isinstance(data.get("learner"), dict):
-        data["learner"] = {**LEGACY_LEARNER_SETTINGS, **data["learner"]}
     try:
         return ExperimentConfig.from_dict(data, source=f"{store.path} (stored config)"), teacher
     except ConfigError as exc:
@@ -344,15 +345,6 @@ def _open_for_resume(
         del requested[LEARNER_KEY]
         if LEARNER_KEY in store.meta.config:
             requested[LEARNER_KEY] = store.meta.config[LEARNER_KEY]
-        stored_table = store.meta.config.get("learner", {})
-        requested["learner"] = {
-            k: v
-            for k, v in requested["learner"].items()
-            # A legacy store's missing setting matches its legacy value.
-            if k in stored_table
-            or k not in LEGACY_LEARNER_SETTINGS
-            or v != LEGACY_LEARNER_SETTINGS[k]
-        }
         diffs = store.meta.differences(experiment=config.name, seed=seed, config=requested)
         if learner != stored_learner(store):
             diffs.append(f"learner: stored {stored_learner(store)!r}, requested {learner!r}")

@@ -37,13 +37,22 @@ except ImportError as error:  # pragma: no cover - depends on the installation
 
 from ilrl.actions import ActionSequence, ActionSpace
 from ilrl.motion import MotionModel, Scene
+from ilrl.tasks.layout import StateLayout
 from ilrl.tasks.tabletop.bullet import BulletSim
 from ilrl.tasks.tabletop.executor import Executor, set_filter
 from ilrl.tasks.tabletop.motion_profiles import ScriptedMotion
 from ilrl.tasks.tabletop.task import StackTask, TaskConfig, TaskParams
 from ilrl.tasks.tabletop.vocabulary import action_space
 
-__all__ = ["SequenceSpace", "TabletopStackEnv"]
+__all__ = ["STATE_LAYOUT", "SequenceSpace", "TabletopStackEnv"]
+
+#: The tabletop's state: the start and target positions are continuous; the box
+#: count and the highlighted box name the task class.
+STATE_LAYOUT = StateLayout(
+    continuous=(0, 1, 2, 3),
+    context=(4, 5),
+    names=("start_x", "start_y", "target_x", "target_y", "n_boxes", "box"),
+)
 
 _BOX_COLOR = (0.2, 0.4, 0.85, 1.0)
 _HIGHLIGHT_COLOR = (0.9, 0.15, 0.1, 1.0)
@@ -190,6 +199,7 @@ class TabletopStackEnv(gym.Env):
         self.action_sequence_space = action_space(max_length=max_length)
         self.action_space = SequenceSpace(self.action_sequence_space)
         self.observation_space = spaces.Box(0.0, 1.0, shape=(6,), dtype=np.float64)
+        self.state_layout = STATE_LAYOUT
         self.render_size = (int(render_size[0]), int(render_size[1]))
         self.box_friction = float(box_friction)
         self.table_friction = float(table_friction)

@@ -4,8 +4,8 @@ import pytest
 import torch
 
 from ilrl.actions import ActionSequence
+from ilrl.extensions.vetting import Vetting
 from ilrl.store import Episode
-from ilrl.vetting import Vetting
 
 LIFT = ActionSequence.parse("grasp:start_0 displace:target_0 retract:rest")
 PUSH = ActionSequence.parse("grasp:start_0 push:target_0 retract:rest")

@@ -1,0 +1,73 @@
+"""The interface of a learner part: hooks into one episode loop.
+
+The learner's loop is the paper's method (docs: the method, eqs. 4 and 5). A
+:class:`LearnerPart` adds to it without a flag inside it; every hook does
+nothing by default:
+
+- :meth:`~LearnerPart.attach` is called once, with the learner;
+- :meth:`~LearnerPart.decision_weights` may reweigh eq. (4)'s state distance;
+- :meth:`~LearnerPart.candidates` may add sequences to the autonomous search
+  (a *candidate source*);
+- :meth:`~LearnerPart.admit` may narrow, or widen, which candidates the
+  search may execute (a *candidate filter*);
+- :meth:`~LearnerPart.observe` sees every experience added to the value model;
+- :meth:`~LearnerPart.record` sees every finished (or replayed) episode.
+
+Parts run in the order given, each seeing what the ones before it decided.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from torch import Tensor
+
+from ilrl.actions import ActionSequence
+
+if TYPE_CHECKING:
+    from ilrl.learner import InteractiveLearner
+    from ilrl.store import Episode
+
+__all__ = ["LearnerPart"]
+
+
+class LearnerPart:
+    """A part of the learner's loop (see the module docs); subclass and override hooks."""
+
+    #: The name of the part's settings table, e.g. ``"safe_set"`` for ``[learner.safe_set]``.
+    name: str = ""
+
+    def attach(self, learner: InteractiveLearner) -> None:
+        """Called once when the learner is built, before any experience."""
+        self.learner = learner
+
+    def decision_weights(self) -> Tensor | None:
+        """Weights, a ``d_s`` tensor, of eq. (4)'s distance between model features."""
+        return None
+
+    def candidates(self, state: Tensor) -> list[ActionSequence]:
+        """Sequences to add to the autonomous search at ``state`` (model features)."""
+        return []
+
+    def admit(
+        self, state: Tensor, X: Tensor, mean: Tensor, variance: Tensor, admitted: Tensor
+    ) -> Tensor:
+        """Which candidates may be executed.
+
+        Args:
+            state: The current state's model features, ``d_s``.
+            X: The candidates, ``b x 1 x d``.
+            mean: Their posterior means, ``b``.
+            variance: Their posterior variances, ``b``.
+            admitted: What the parts before this one admitted, a ``b`` bool tensor.
+
+        Returns:
+            A ``b`` bool tensor.
+        """
+        return admitted
+
+    def observe(self, X: Tensor, Y: Tensor) -> None:
+        """An experience ``X`` (``1 x d``) with reward ``Y`` (``1 x 1``) joined the value model."""
+
+    def record(self, episode: Episode, state: Tensor) -> None:
+        """A finished or replayed episode, with its state's model features."""

@@ -1,0 +1,166 @@
+"""Broad reach (ours): let the teacher's vetting carry a success across its task class.
+
+One state-kernel width serves every sequence, but a lift works anywhere in
+its task class and a push only where its path is clear. :class:`Vetting`
+keeps the teacher's evidence that tells them apart; this part uses it:
+
+- a sequence that *reaches* in the current class (vetted there, never failed
+  or rejected there, each step cleared or of a proven primitive) may enter the
+  safe set by its bound under a second value model, the *reach model*, whose
+  continuous features are scaled by ``scale`` instead of the learner's
+  ``state_scale``, so its successes speak for the whole class;
+- the reach model learns from successes alone: the failures a reaching
+  sequence would meet are other sequences', which the squeezed positions
+  would spread across the class;
+- sequences that reach join the autonomous search's candidates even when they
+  are more than one edit from its start (a candidate source);
+- a candidate that failed or was rejected in this class, or that holds a
+  blamed step in any class, needs the strict bound
+  ``mu - tainted_confidence * sigma > 0`` (a candidate filter);
+- eq. (4) measures the continuous features with ``scale`` too, so the safe
+  set, not the distance, decides when a known class needs the teacher.
+
+It needs the safe set, and a :class:`~ilrl.tasks.StateLayout` whose context
+group names the task class (docs: concepts, "Broad reach").
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import torch
+from torch import Tensor
+
+from ilrl.acquisition import expected_deviation_and_posterior
+from ilrl.actions import ActionSequence
+from ilrl.extensions.base import LearnerPart
+from ilrl.extensions.vetting import Vetting
+
+if TYPE_CHECKING:
+    from ilrl.learner import InteractiveLearner
+    from ilrl.models import MixtureQModel
+    from ilrl.store import Episode
+
+__all__ = ["BroadReach", "BroadReachSettings"]
+
+
+def _positive_int(name: str, value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"broad_reach.{name} must be an integer >= 1, got {value!r}")
+
+
+@dataclass(frozen=True)
+class BroadReachSettings:
+    """Settings of broad reach (``[learner.broad_reach]``).
+
+    Attributes:
+        scale: Factor of the continuous features in the reach model and in
+            eq. (4) (the learner's ``state_scale`` is the factor elsewhere).
+        vetting: Shown or approved successes a sequence needs in a task class
+            before it may reach across it.
+        tainted_confidence: ``kappa`` of the strict bound for a sequence that
+            failed or was rejected in the current class, or holds a blamed step.
+        proven: Shown or approved successes that prove a primitive, so that
+            a vetted sequence of proven primitives reaches (see :class:`Vetting`).
+    """
+
+    scale: float = 0.1
+    vetting: int = 1
+    tainted_confidence: float = 5.0
+    proven: int = 10
+
+    def __post_init__(self) -> None:
+        for name in ("scale", "tainted_confidence"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+                raise ValueError(f"broad_reach.{name} must be a number > 0, got {v!r}")
+        _positive_int("vetting", self.vetting)
+        _positive_int("proven", self.proven)
+
+    def build(self, confidence: float) -> BroadReach:
+        """The learner part, with the safe set's ``confidence`` for the reach model's bound."""
+        return BroadReach(self, confidence)
+
+
+class BroadReach(LearnerPart):
+    """The broad-reach part (see the module docs).
+
+    Args:
+        settings: Its settings.
+        confidence: The safe set's ``kappa``, the reach model's bound.
+    """
+
+    name = "broad_reach"
+
+    def __init__(self, settings: BroadReachSettings, confidence: float) -> None:
+        self.settings = settings
+        self.confidence = float(confidence)
+        self._reaching: list[ActionSequence] = []
+
+    def attach(self, learner: InteractiveLearner) -> None:
+        """Build the vetting record and the empty reach model from the learner's layout."""
+        super().attach(learner)
+        s = self.settings
+        layout = learner.layout
+        if layout is None or not layout.context:
+            raise ValueError(
+                "broad reach keeps its evidence per task class, so it needs a state layout "
+                "with context features; declare them in the env's state_layout, or turn "
+                "broad reach off (broad_reach=None)"
+            )
+        self.vetting = Vetting(layout.context, s.vetting, s.proven)
+        reach = torch.as_tensor(layout.factors(s.scale), dtype=torch.float64)
+        # From the model's state features to the reach model's (and eq. 4's).
+        self.factor = reach / learner.state_factors
+        self.model: MixtureQModel = learner.new_model()
+
+    def decision_weights(self) -> Tensor:
+        """Eq. (4) measures the continuous features with ``scale``."""
+        return self.factor
+
+    def _inputs(self, X: Tensor) -> Tensor:
+        d = self.learner.state_dim
+        return torch.cat([X[..., :d] * self.factor, X[..., d:]], -1)
+
+    def candidates(self, state: Tensor) -> list[ActionSequence]:
+        """The sequences that reach across the current class."""
+        self._reaching = self.vetting.reaching(state)
+        return self._reaching
+
+    def admit(
+        self, state: Tensor, X: Tensor, mean: Tensor, variance: Tensor, admitted: Tensor
+    ) -> Tensor:
+        """The strict bound for suspect candidates; the reach model's for reaching ones."""
+        learner, vetting = self.learner, self.vetting
+        std = variance.clamp_min(0).sqrt()
+        suspect = torch.zeros_like(admitted)
+        tainted = vetting.tainted_in(state)
+        if tainted:
+            suspect |= learner.rows_of(X, tainted)
+        if vetting.blamed:
+            # A blamed step is known to depend on the positions, in any class.
+            suspect |= learner.rows_with_step(X, sorted(vetting.blamed))
+        if suspect.any():
+            strict = mean - self.settings.tainted_confidence * std > 0
+            admitted = admitted & (strict | ~suspect)
+        if self._reaching:
+            # Few candidates reach, so only they meet the reach model.
+            idx = torch.nonzero(learner.rows_of(X, self._reaching) & ~admitted).reshape(-1)
+            if idx.numel():
+                _, m, v = expected_deviation_and_posterior(
+                    self.model, self._inputs(X[idx]), 0.0, q_max=learner.settings.q_max
+                )
+                lower = m - self.confidence * v.clamp_min(0).sqrt()
+                admitted = admitted.clone()
+                admitted[idx[lower > 0]] = True
+        return admitted
+
+    def observe(self, X: Tensor, Y: Tensor) -> None:
+        """Successes join the reach model."""
+        if float(Y) > 0:
+            self.model.add_observations(self._inputs(X), Y)
+
+    def record(self, episode: Episode, state: Tensor) -> None:
+        """Episodes update the vetting record."""
+        self.vetting.observe(episode, state)
