@@ -449,3 +449,78 @@ def test_a_sequence_with_a_blamed_step_needs_the_stricter_bound_in_every_class(l
     lifted = tabletop_learner(library, tainted_confidence=1e6)
     lifted.replay(history + [at(n, here, LIFT, reward=0.85) for n in range(8, 13)])
     assert lifted.choose_autonomously(lifted.features(obs), push) == lift
+
+
+# ------------------------------------------------ the paper's loop, written out
+def paper_loop(library, seed, n, env_id):
+    """The paper's method as an independent loop: eq. (4), then eq. (5) by BoTorch's class."""
+    from ilrl.acquisition import ExpectedDeviation, optimize_neighborhood
+    from ilrl.decision import decide
+    from ilrl.models import MixtureQModel
+    from ilrl.seeding import int_seed
+
+    env = gym.make(env_id)
+    teacher = ScriptedTeacher(library, seed=seed)
+    space = env.unwrapped.action_sequence_space
+    d = env.observation_space.shape[0]
+    f64 = torch.float64
+    empty = torch.empty(0, d + space.dim, dtype=f64)
+    model = MixtureQModel(
+        empty,
+        empty[:, :1],
+        state_dim=d,
+        max_length=space.max_length,
+        success_lengthscale=0.25,
+        failure_lengthscale=0.055,
+        weighting="reduction",
+    )
+
+    def add(state, seq, reward):
+        x = torch.cat([state, space.encode(seq)[0]]).unsqueeze(0)
+        model.add_observations(x, torch.tensor([[float(reward)]], dtype=f64))
+
+    out = []
+    for t in range(1, n + 1):
+        obs, _ = env.reset(seed=int_seed(seed, t, "env"))
+        state = torch.as_tensor(obs, dtype=f64)
+        decision = decide(
+            model, space, state, model.success_gp.train_X, theta=0.25, alpha=1.0, q_max=1.0
+        )
+        rejected = None
+        if decision.kind == "act":
+            start = decision.proposal
+            with torch.no_grad():
+                x = torch.cat([state, space.encode(start)[0]]).reshape(1, 1, -1)
+                best_f = model.posterior(x).mean.reshape(())
+            acq = ExpectedDeviation(model, best_f=best_f, q_max=torch.tensor(1.0, dtype=f64))
+            seq, _ = optimize_neighborhood(acq, space, state, start)
+            kind = "autonomous"
+        elif decision.kind == "propose" and teacher.judge(env, decision.proposal):
+            seq, kind = decision.proposal, "proposal_accepted"
+        else:
+            if decision.kind == "propose":
+                rejected = decision.proposal
+                add(state, rejected, -1.0)
+            seq, kind = library.segment(teacher.demonstrate(env).trajectory), "demonstration"
+        _, reward, _, _, _ = env.step(seq)
+        add(state, seq, reward)
+        out.append((t, kind, rejected, seq, float(reward)))
+    return out
+
+
+@pytest.mark.parametrize(
+    "env_id, seed, n, kinds",
+    [
+        ("ilrl/TabletopSingleBox-v0", 0, 20, {"demonstration", "proposal_accepted"}),
+        ("ilrl/TabletopStack-v0", 1, 12, {"demonstration", "proposal_accepted", "autonomous"}),
+    ],
+)
+def test_with_no_parts_the_loop_is_the_papers_method(library, env_id, seed, n, kinds):
+    learner = make(library, seed=seed, env_id=env_id)  # LearnerSettings.paper()
+    assert learner.parts == []
+    got = [
+        (e.episode, e.decision.value, e.rejected_proposal, e.executed, e.reward)
+        for e in episodes_of(learner, n)
+    ]
+    assert got == paper_loop(library, seed, n, env_id)
+    assert {row[1] for row in got} == kinds  # the paths compared

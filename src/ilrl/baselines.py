@@ -6,7 +6,8 @@ part, executing, recording, the experience store and the replay of
 ``--resume``) is the :class:`~ilrl.learner.InteractiveLearner`'s own, so every
 baseline is as deterministic per seed as ilrl, and a killed and resumed
 baseline run repeats an uninterrupted one bit for bit. The safe set and broad
-reach (:mod:`ilrl.extensions`) are ilrl's own: :func:`make_learner` builds a
+reach (:mod:`ilrl.extensions.safe_set`, :mod:`ilrl.extensions.broad_reach`)
+are ilrl's own: :func:`make_learner` builds a
 baseline without them, so eq. (4)'s distance is unweighted for it.
 ``ilrl run --learner NAME`` and ``ilrl sweep --learners`` select them by the
 names of :data:`LEARNERS`:

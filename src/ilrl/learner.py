@@ -12,9 +12,9 @@ whether it knows enough to act alone, and then
   sequence and executes that (``demonstration``);
 - **asks for a demonstration** directly when it has no positive experience.
 
-Parts (:mod:`ilrl.extensions`) add to this loop: candidate sources and
-candidate filters of the autonomous search, weights of eq. (4), observers of
-the experience. :class:`LearnerSettings` holds ilrl's recommended method: the
+Parts (:mod:`ilrl.extensions.safe_set`, :mod:`ilrl.extensions.broad_reach`)
+add to this loop: candidate sources and candidate filters of the autonomous
+search, weights of eq. (4), observers of the experience. :class:`LearnerSettings` holds ilrl's recommended method: the
 safe set and broad reach, with the state's continuous features scaled as
 their group says. :meth:`LearnerSettings.paper` is the paper's method as
 written; with no parts the loop is exactly that. The baselines of
@@ -174,7 +174,7 @@ class LearnerSettings:
         )
 
     def without_extensions(self) -> LearnerSettings:
-        """These settings with every part of :mod:`ilrl.extensions` off."""
+        """These settings with the safe set and broad reach off (the baselines use them)."""
         return dataclasses.replace(self, safe_set=None, broad_reach=None)
 
     def parts(self) -> list[LearnerPart]:

@@ -38,7 +38,7 @@ of its steps is cleared or has a proven primitive. With ``proven=None``
 (the first rule, kept to resume older runs) it needs one exonerated step
 instead. The learner then judges it with a second value model whose state
 kernel is much wider in the positions
-(:attr:`~ilrl.learner.LearnerSettings.reach_scale`); every other sequence
+(:attr:`~ilrl.extensions.broad_reach.BroadReachSettings.scale`); every other sequence
 needs the local evidence of the ordinary model.
 
 Everything is derived from the episodes in order, so replaying stored
