@@ -363,3 +363,40 @@ def test_ctrl_c_stops_a_sweep_and_the_same_command_resumes_it(tmp_path: Path, ca
     assert rc == 0 and "0 not complete" in stdout
     summary = json.loads((out / "ilrl" / "seed-0" / "summary.json").read_text())
     assert summary["complete"] and summary["resumed_at_episode"] == stopped_at + 1
+
+
+# ------------------------------------------------------- PyBullet's banners
+PYBULLET_BANNERS = ("argv[0]", "build time")
+
+
+@pytest.mark.parametrize("quiet", [True, False], ids=["quiet", "report"])
+def test_a_run_prints_only_its_own_lines(tmp_path: Path, quiet: bool):
+    """PyBullet's build-time and ``argv[0]=`` banners reach neither stdout nor stderr.
+
+    They are printed by C code when pybullet is imported and when it connects,
+    so only a real process shows them (pytest's capture would not).
+    """
+    needs_sim()
+    out = tmp_path / "run"
+    argv = ["run", "stack", "--episodes", "2", "--out", str(out), "--no-figures"]
+    argv += ["--quiet"] if quiet else []
+    env = {**os.environ, "PYTHONPATH": f"{SRC}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    result = subprocess.run(
+        [sys.executable, "-m", "ilrl.cli", *argv],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stderr
+    for banner in PYBULLET_BANNERS:
+        assert banner not in result.stdout and banner not in result.stderr, banner
+    if quiet:
+        # --quiet: no progress bar and no report.
+        assert result.stdout == "" and result.stderr == ""
+    else:
+        lines = result.stdout.splitlines()
+        assert lines[0] == f"stack, seed 0: 2 episodes in {out}"
+        assert lines[1].startswith("  teacher requests 2 ")
+        assert lines[-1] == "wrote config.toml, episodes.csv, summary.json"
+        assert len(lines) == 6, result.stdout

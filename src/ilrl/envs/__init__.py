@@ -27,7 +27,9 @@ from __future__ import annotations
 
 try:
     import gymnasium
-    import pybullet  # noqa: F401
+
+    # PyBullet through its wrapper, which imports it without the build banner.
+    from ilrl.envs import bullet  # noqa: F401
 except ImportError as error:  # pragma: no cover - depends on the installation
     raise ImportError(
         f"ilrl.envs needs gymnasium and pybullet ({error.name} is missing); install them "

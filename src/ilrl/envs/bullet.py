@@ -5,6 +5,10 @@ Every :class:`BulletSim` owns its own physics server (``DIRECT`` by default,
 so several environments can live in one process without sharing the global
 client. Bodies are addressed by name; the whole world state can be saved and
 restored; a top-down image is rendered with the CPU TinyRenderer.
+
+PyBullet's banners (its build time on import, ``argv[0]=`` on connecting) are
+silenced at the file-descriptor level, so that a command's output is its own;
+a ``GUI`` server keeps its messages, which tell why a window cannot open.
 """
 
 from __future__ import annotations
@@ -12,8 +16,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-import pybullet
-from pybullet_utils import bullet_client
+
+from ilrl.envs._stdio import silence_c_output
+
+with silence_c_output():
+    import pybullet
+    from pybullet_utils import bullet_client
 
 __all__ = ["BulletSim"]
 
@@ -42,9 +50,13 @@ class BulletSim:
         gravity: float = -9.81,
     ) -> None:
         self.time_step = float(time_step)
-        self._client: bullet_client.BulletClient | None = bullet_client.BulletClient(
-            connection_mode=pybullet.GUI if gui else pybullet.DIRECT
-        )
+        if gui:
+            self._client: bullet_client.BulletClient | None = bullet_client.BulletClient(
+                connection_mode=pybullet.GUI
+            )
+        else:
+            with silence_c_output():
+                self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
         self.bodies: dict[str, int] = {}
         self.configure(time_step, solver_iterations, gravity)
 
