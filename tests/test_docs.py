@@ -114,6 +114,50 @@ def test_the_network_guard_catches_a_download(tmp_path):
     assert log.read_text().strip(), "the attempt was not logged"
 
 
+# ------------------------------------------------ no internal brief cited
+# Users never see the internal brief the method was first written up in: the
+# docs and docstrings cite the paper's equations and the docs' page "The
+# method" (docs/method.md). These files are being rewritten elsewhere and are
+# fixed there; drop them from this list once they are.
+SPEC_CHECK_PENDING = {
+    "src/ilrl/learner.py",
+    "src/ilrl/experiments/config.py",
+    "src/ilrl/baselines.py",
+    "src/ilrl/store.py",
+    "src/ilrl/vetting.py",
+    "docs/tutorials/plot_05_your_own_task.py",
+}
+# What the docs build generates, and binary files.
+_NOT_SOURCES = ("docs/_build/", "docs/auto_tutorials/", "docs/sg_execution_times.rst")
+_TEXT_SUFFIXES = {".py", ".md", ".rst", ".txt", ".toml", ".cfg", ".json", ".csv", ".html"}
+
+
+def _source_files() -> list[str]:
+    files = []
+    for top in ("src", "docs"):
+        for path in sorted((ROOT / top).rglob("*")):
+            name = path.relative_to(ROOT).as_posix()
+            if path.is_file() and path.suffix in _TEXT_SUFFIXES and "__pycache__" not in name:
+                if not name.startswith(_NOT_SOURCES):
+                    files.append(name)
+    return files
+
+
+def test_the_source_list_covers_src_and_docs():
+    files = _source_files()
+    assert "docs/method.md" in files and "src/ilrl/actions.py" in files
+    assert not SPEC_CHECK_PENDING - set(files), "a pending file is gone: drop it from the list"
+
+
+@pytest.mark.parametrize("name", [f for f in _source_files() if f not in SPEC_CHECK_PENDING])
+def test_no_reference_to_the_internal_brief(name):
+    lines = (ROOT / name).read_text(encoding="utf-8").splitlines()
+    hits = [f"{name}:{i}: {line.strip()}" for i, line in enumerate(lines, 1) if "SPEC" in line]
+    assert not hits, (
+        "cite the paper's equation or a section of docs/method.md instead:\n" + "\n".join(hits)
+    )
+
+
 @pytest.mark.slow
 def test_docs_build_without_warnings_or_network(tmp_path):
     pytest.importorskip("sphinx")

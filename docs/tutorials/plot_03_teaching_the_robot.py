@@ -2,8 +2,9 @@
 Teaching the robot
 ==================
 
-This tutorial runs the interactive learner on the one-box task of the paper
-(SPEC section 7, first row) with the scripted teacher, reads back the episode
+This tutorial runs the interactive learner on the paper's first experiment,
+one box with a random start and target in every episode (see
+:ref:`method-experiments`), with the scripted teacher, reads back the episode
 log from the experience store, and draws the paper's figures from it.
 
 Each episode is one whole action sequence. The learner decides (eq. 4)

@@ -1,10 +1,10 @@
 r"""Steps, action sequences and the space of action sequences.
 
 A *step* pairs a motion primitive with a reference point; an *action sequence*
-is a non-empty, variable-length tuple of steps (SPEC section 1). The
+is a non-empty, variable-length tuple of steps (:ref:`method-vocabulary`). The
 :class:`ActionSpace` fixes the vocabulary of primitives and reference points
 and a maximum length, and converts sequences to and from the float tensor
-encoding the kernels consume (SPEC section 2): ``max_length`` primitive ids,
+encoding the kernels consume (:ref:`method-kernel-choices`): ``max_length`` primitive ids,
 then ``max_length`` reference ids, each id ``>= 0``, right-padded with ``-1``.
 """
 
@@ -30,7 +30,7 @@ __all__ = [
 #: The padding id of the encoding.
 PAD = -1
 
-#: The four primitives of the stacked-boxes task (SPEC section 1).
+#: The four primitives of the stacked-boxes task (:ref:`method-vocabulary`).
 PRIMITIVES: tuple[str, ...] = ("grasp", "displace", "push", "retract")
 
 #: The 13 reference points of the stacked-boxes task: four locations at three
@@ -198,7 +198,7 @@ class ActionSpace:
     Args:
         primitives: The primitive names; a primitive's id is its index here.
         references: The reference-point names; a reference's id is its index.
-        max_length: The longest admissible sequence (SPEC section 1: 12).
+        max_length: The longest admissible sequence (ilrl's default: 12).
 
     Example:
         >>> space = ActionSpace.tabletop(max_length=4)

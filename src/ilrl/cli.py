@@ -318,6 +318,12 @@ def _policy_map(args: argparse.Namespace) -> int:
     return 0
 
 
+_EXPERIMENT_HELP = (
+    "one of the paper's experiments: single-box (one box, random start and target) or stack "
+    "(up to three boxes); the docs' page 'The method' describes them"
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``ilrl`` command."""
     parser = argparse.ArgumentParser(
@@ -333,7 +339,7 @@ def build_parser() -> argparse.ArgumentParser:
         "DIR/experience.sqlite, and episodes.csv, summary.json and the figures are written "
         "at the end.",
     )
-    run.add_argument("experiment", choices=_EXPERIMENTS, help="the experiment (SPEC section 7)")
+    run.add_argument("experiment", choices=_EXPERIMENTS, help=_EXPERIMENT_HELP)
     run.add_argument(
         "--episodes",
         type=_positive,
@@ -381,7 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
         "metric across seeds (sweep.md, sweep.csv), runs.csv and sweep.png. Rerunning the same "
         "command skips the finished runs and resumes the others.",
     )
-    sw.add_argument("experiment", choices=_EXPERIMENTS, help="the experiment (SPEC section 7)")
+    sw.add_argument("experiment", choices=_EXPERIMENTS, help=_EXPERIMENT_HELP)
     sw.add_argument(
         "--seeds", type=_seeds, required=True, metavar="SEEDS", help="e.g. 0-19 or 0,3,5-7"
     )

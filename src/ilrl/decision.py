@@ -1,4 +1,4 @@
-r"""Choosing how to learn in an episode (paper eq. 4, SPEC section 4).
+r"""Choosing how to learn in an episode (paper eq. 4, :ref:`method-decision`).
 
 Over the positive experiences ``X+`` (reward > 0) the learner finds
 
@@ -8,7 +8,7 @@ Over the positive experiences ``X+`` (reward > 0) the learner finds
               + \lVert s_{curr} - s \rVert_2 ,
 
 a sequence that worked well in a similar state. If the score is below
-``theta`` it acts on its own, searching around ``a_hat`` (SPEC section 5);
+``theta`` it acts on its own, searching around ``a_hat`` (paper eq. 5);
 otherwise it proposes its best known sequence to the teacher, who approves or
 rejects it. Without any positive experience it asks for a demonstration.
 """

@@ -3,7 +3,7 @@
 A :class:`Trajectory` is what a primitive is turned into and what a teacher
 demonstrates: time stamps, hand positions and the gripper state, together with
 the scene's reference-point positions at the time, so that it can be segmented
-and labelled with nothing else (SPEC section 6).
+and labelled with nothing else (:ref:`method-demonstrations`).
 
 A :class:`MotionModel` turns one :class:`~ilrl.actions.Step` into a
 :class:`Trajectory` in a given :class:`Scene`. The environment's executor runs

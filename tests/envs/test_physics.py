@@ -1,4 +1,4 @@
-"""The task's physical facts, produced by the simulation (SPEC section 7).
+"""The task's physical facts, produced by the simulation (docs: The method, the tabletop task).
 
 Each fact is checked over 20 random start/target pairs with the default
 motion profile; nothing in the code forces these outcomes.

@@ -1,4 +1,4 @@
-"""Brute-force reference of SPEC eq. (1)-(2) and random id sequences for the tests."""
+"""Brute-force reference of the paper's eqs. (1)-(2) and random id sequences for the tests."""
 
 from __future__ import annotations
 
@@ -23,7 +23,7 @@ def features(seq: list[int], order: int, decay: float) -> dict[tuple[int, ...], 
 
 
 def brute_kernel(s, t, decay: float, max_order: int | None, normalize: bool) -> float:
-    """k(s, t) of SPEC eq. (1)-(2) by enumeration (``s``, ``t`` padded rows)."""
+    """k(s, t) of the paper's eqs. (1)-(2) by enumeration (``s``, ``t`` padded rows)."""
 
     def raw(a: list[int], b: list[int]) -> float:
         top = max(len(a), len(b)) if max_order is None else max_order

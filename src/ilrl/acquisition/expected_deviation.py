@@ -1,4 +1,4 @@
-r"""Expected deviation and expected degradation (paper eq. 5, SPEC section 5).
+r"""Expected deviation and expected degradation (paper eq. 5, :ref:`method-expected-deviation`).
 
 With the posterior ``N(mu, sigma^2)`` of the value ``Q`` at ``x`` and
 ``z = (mu - Q_best) / sigma``:

@@ -1,4 +1,4 @@
-"""Learning from demonstrations (SPEC section 6).
+"""Learning from demonstrations (:ref:`method-demonstrations`).
 
 A demonstration is a hand trajectory. :class:`PrimitiveLibrary` holds one
 hidden Markov model per motion primitive: it segments demonstrations into

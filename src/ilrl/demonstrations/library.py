@@ -27,7 +27,7 @@ The same models are used three ways:
   :data:`GRIPPER_PATTERN`), with a per-segment penalty and a prior that
   segments end at reference points; it labels each segment with its most
   likely primitive and assigns the segment's end point the nearest reference
-  point (SPEC section 6).
+  point (:ref:`method-demonstrations`).
 - :meth:`PrimitiveLibrary.generate` turns a step into a smooth trajectory:
   the HMM's state means laid out over the examples' mean state durations,
   smoothed, and mapped onto the actual start and goal, above the obstacle's
@@ -103,7 +103,7 @@ _COVAR_FLOOR = np.array([0.002, 0.004, 0.004, 0.02, 0.02, 0.01])
 _SPEED_CAP = 5.0
 # The gripper during each primitive: (state throughout, state at the last frame).
 # Every primitive switches the gripper at most once, at its very end
-# (SPEC section 1); a segment inconsistent with this cannot be that primitive.
+# (docs/method.md, the primitives); a segment inconsistent with this cannot be that primitive.
 GRIPPER_PATTERN: dict[str, tuple[bool, bool]] = {
     "grasp": (False, True),
     "displace": (True, False),

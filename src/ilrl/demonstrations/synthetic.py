@@ -13,7 +13,7 @@ Three things the demonstrations package needs without a physics simulator:
   slow drift, end-point scatter, and pauses before and after each primitive.
   :func:`perform` chains it over an action sequence; the scripted teacher
   uses it to perform its plans and the default library is trained on it.
-- :class:`SymbolicTabletop`: the task's rules (SPEC section 7) as a small
+- :class:`SymbolicTabletop`: the task's rules (:ref:`method-task`) as a small
   symbolic simulator implementing the teacher-facing environment interface
   (``task``, ``reference_positions()``, ``simulate(seq)``,
   ``action_sequence_space``). It is a model of the task, not of its physics:
@@ -99,7 +99,7 @@ class Footprint:
 
 @dataclass(frozen=True)
 class TaskState:
-    """A stacked-boxes task (SPEC section 1): where the stack is and where it must go.
+    """A stacked-boxes task (:ref:`method-task`): where the stack is and where it must go.
 
     Args:
         start: The stack's position on the table, ``(x, y)`` in m.
@@ -597,15 +597,15 @@ class _SimResult:
 class SymbolicTabletop:
     """The stacked-boxes task as a symbolic model, with the teacher-facing interface.
 
-    It tracks which box stands where and applies the task's rules (SPEC
-    section 7): grasping at a level holds that box and all above; carrying
+    It tracks which box stands where and applies the task's rules
+    (:ref:`method-task`): grasping at a level holds that box and all above; carrying
     or pushing more than two boxes collapses the stack; a push needs the
     held boxes to stand on the table and a straight path that keeps clear of
     the obstacle (its footprint inflated by half a box and a margin), else it
     hits the obstacle; a displace over the obstacle never hits it; a box can
     only be set onto the table or the top of a stack. ``work`` is the sum of
     carried or pushed distance times boxes moved (a stand-in for the kinetic
-    energy of SPEC eq. 6, larger when lifting, which costs ``lift_cost``).
+    energy of paper eq. 6, larger when lifting, which costs ``lift_cost``).
 
     Args:
         geometry: The scene geometry.

@@ -19,7 +19,7 @@ and makes the hand follow it physically:
   When the gripper opens, the box is released. Boxes stacked on the grasped
   one are not attached: they ride on friction, and tip when the motion
   accelerates them too hard.
-- Every physics step the work ``W`` (SPEC eq. 6) is accumulated from the
+- Every physics step the work ``W`` (paper eq. 6) is accumulated from the
   boxes' simulated linear velocities, and the obstacle's contact points are
   read. The first contact of the hand or a box with the obstacle is a
   collision: the robot stops there (the rest of the sequence is not run) and
@@ -106,7 +106,7 @@ class ExecutionResult:
     Args:
         trajectory: The executed hand trajectory (actual hand positions and
             the commanded gripper state), with the scene's reference points.
-        work: ``W`` of SPEC eq. (6) in joules.
+        work: ``W`` of paper eq. (6) in joules.
         collision: Whether the hand or a box touched the obstacle.
         collision_step: Index of the step during which it happened, else ``None``.
         steps_run: How many steps were (at least partly) executed.

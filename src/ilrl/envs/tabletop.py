@@ -1,6 +1,6 @@
 """``TabletopStackEnv``: the stacked-boxes task of the paper behind Gymnasium.
 
-One episode is one task-level action (SPEC section 1): ``reset`` draws a
+One episode is one task-level action (:ref:`method-vocabulary`): ``reset`` draws a
 task, ``step`` executes a whole action sequence and always terminates.
 
 Observation: six floats in [0, 1] (see :meth:`StackTask.observation`):
@@ -14,7 +14,7 @@ after the last step (where the ilrl encoding has -1). :class:`SequenceSpace`
 converts both ways and samples only valid sequences. ``step`` also takes an
 :class:`~ilrl.actions.ActionSequence` (or its text form) directly.
 
-Reward: SPEC eq. (7), see :mod:`ilrl.envs.task`.
+Reward: paper eq. (7), see :mod:`ilrl.envs.task`.
 """
 
 from __future__ import annotations

@@ -9,20 +9,20 @@ Coordinates. The workspace is a square on the table; a point in it has
 ``origin + size * (u, v)`` in metres. The state vector and the ``reset``
 options speak normalised coordinates; the simulation speaks metres.
 
-Reference points (SPEC section 1). ``start``, ``target``, ``store_a`` and
+Reference points (:ref:`method-vocabulary`). ``start``, ``target``, ``store_a`` and
 ``store_b`` at stack levels 0, 1, 2 are the centres a box has when it stands
 at that level of a stack there: ``(x, y, table + (level + 1/2) * box_size)``.
 ``rest`` is a fixed hand pose above the front edge of the workspace.
 
-Reward (SPEC eqs. 6-7). The work ``W = sum_t |E(t) - E(t - dt)|``, with
-``E = sum_k m v_k^2 / 2`` over the task's boxes, accumulated every physics
-step. On success the reward is ``1 - W / (W + work_scale)``, i.e.
-``work_scale / (work_scale + W)``: it is ``1 - W / work_scale`` to first order,
-lies in (0, 1) for every finite work, and falls monotonically with ``W``. The
-default ``work_scale`` (2 J) is about the work of the split strategy for a
-stack of three boxes, so that strategy earns about 0.5 while one box pushed a
-short way earns above 0.9. Failure earns 0 and a collision with the obstacle
--1 (collision wins over success).
+Reward (paper eqs. 6-7, scaled as in :ref:`method-work-scale`). The work
+``W = sum_t |E(t) - E(t - dt)|``, with ``E = sum_k m v_k^2 / 2`` over the
+task's boxes, accumulated every physics step. On success the reward is
+``1 - W / (W + work_scale)``, i.e. ``work_scale / (work_scale + W)``: it is
+``1 - W / work_scale`` to first order, lies in (0, 1) for every finite work,
+and falls monotonically with ``W``. The default ``work_scale`` (2 J) is about
+the work of the split strategy for a stack of three boxes, so that strategy
+earns about 0.5 while one box pushed a short way earns above 0.9. Failure
+earns 0 and a collision with the obstacle -1 (collision wins over success).
 """
 
 from __future__ import annotations
@@ -391,7 +391,7 @@ class StackTask:
 
     # ---------------------------------------------------------- observation
     def observation(self, params: TaskParams) -> np.ndarray:
-        """The state vector of SPEC section 1, six floats in [0, 1].
+        """The state vector (:ref:`method-vocabulary`), six floats in [0, 1].
 
         ``start x, start y, target x, target y`` (normalised workspace
         coordinates), ``(n_boxes - 1) / (max_boxes - 1)`` and
@@ -467,7 +467,7 @@ class StackTask:
         return Outcome(success=reason == "success", collapsed=collapsed, reason=reason)
 
     def reward(self, success: bool, collision: bool, work: float) -> float:
-        """SPEC eq. (7): -1 on collision, 0 on failure, ``1 - W / (W + work_scale)`` on success."""
+        """Paper eq. (7): -1 on collision, 0 on failure, ``1 - W / (W + work_scale)`` on success."""
         if collision:
             return -1.0
         if not success:

@@ -128,7 +128,7 @@ def task_config(config: ExperimentConfig) -> TaskConfig:
 
 
 def episode_task(episode: Episode, config: TaskConfig) -> TaskParams:
-    """The task an episode was run in, rebuilt from its state (SPEC section 1)."""
+    """The task an episode was run in, rebuilt from its state (:ref:`method-vocabulary`)."""
     from ilrl.envs.task import TaskParams
 
     s = np.asarray(episode.state, dtype=float)

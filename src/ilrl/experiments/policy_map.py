@@ -3,7 +3,7 @@ r"""The learner's strategy over a grid of targets (the paper's Fig. 3): ``ilrl p
 For a fixed start and every admissible target of a grid, :func:`policy_map`
 asks a learner rebuilt from the first ``k`` stored episodes of a run what it
 would do there: if eq. (4) lets it act alone, the sequence it would execute
-(the expected-deviation choice around ``a_hat``, SPEC section 5), classified
+(the expected-deviation choice around ``a_hat``, paper eq. 5), classified
 as ``lift`` (it displaces the box), ``push``, ``lift+push`` or ``none`` (no
 move); otherwise ``ask`` (it would propose to the teacher, or ask for a
 demonstration). The learner is rebuilt by replaying the episodes exactly as

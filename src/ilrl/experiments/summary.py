@@ -1,6 +1,6 @@
 r"""A run's numbers, computed from its episodes (``summary.json``).
 
-:func:`summarize` counts what the paper reports (SPEC section 7) from a run's
+:func:`summarize` counts what the paper reports (:ref:`method-experiments`) from a run's
 stored :class:`~ilrl.store.Episode`\ s, so the numbers are the same whether the
 run went through in one go or was killed and resumed. Keys:
 
@@ -51,7 +51,7 @@ from ilrl.store import Decision, Episode
 
 __all__ = ["AFTER", "WINDOW", "summarize"]
 
-#: The episode after which the paper reports "only positive rewards" (SPEC section 7).
+#: The episode after which the paper reports "only positive rewards" (:ref:`method-experiments`).
 AFTER = 50
 #: The window of ``mean_reward_last_50`` and of Fig. 6's moving average.
 WINDOW = 50

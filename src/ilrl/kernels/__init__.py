@@ -1,4 +1,4 @@
-"""Kernels over action sequences and (state, action sequence) pairs (SPEC section 2).
+"""Kernels over action sequences and (state, action sequence) pairs (paper eqs. 1-3).
 
 - :class:`SubsequenceStringKernel`: Lodhi's string subsequence kernel, exact.
 - :class:`SplitSequenceKernel`: primitive-id kernel times reference-id kernel (paper eq. 3).

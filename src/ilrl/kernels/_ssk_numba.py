@@ -1,6 +1,6 @@
 r"""Compiled dynamic programme of the string subsequence kernel (private).
 
-For two sequences ``s`` and ``t`` the kernel of SPEC eq. (1)-(2) summed over
+For two sequences ``s`` and ``t`` the kernel of the paper's eqs. (1)-(2) summed over
 the orders ``m = 1 .. M`` is a sum over *chains*: increasing index tuples
 ``i`` of ``s`` and ``j`` of ``t`` with ``s[i] == t[j]``, each weighted by
 ``λ^(l(i) + l(j))``. Let ``E_m(p, q)`` be the weight of all chains of order

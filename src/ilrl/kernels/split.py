@@ -1,7 +1,7 @@
 r"""The split kernel over an encoded action sequence (paper eq. 3).
 
 An action sequence is encoded as ``max_length`` primitive ids followed by
-``max_length`` reference ids (SPEC section 2). The split kernel is the product
+``max_length`` reference ids (:ref:`method-kernel-choices`). The split kernel is the product
 of one string subsequence kernel over the primitive half and one over the
 reference half.
 """

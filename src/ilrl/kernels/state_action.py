@@ -1,4 +1,4 @@
-r"""The joint kernel over (state, action sequence) pairs (SPEC section 2).
+r"""The joint kernel over (state, action sequence) pairs (:ref:`method-kernels`).
 
 ``k((s, a), (s', a')) = k_rbf(s, s') · k̂_str(a, a')``, with the split kernel
 :class:`~ilrl.kernels.split.SplitSequenceKernel` over the sequence encoding.
@@ -24,8 +24,8 @@ class StateActionKernel(Kernel):
 
     ``k(x, x') = exp(-‖s - s'‖² / (2 ℓ²)) · k_prim(a, a') · k_ref(a, a')``.
 
-    The RBF width is a model choice in SPEC section 3 (0.25 for the success
-    GP, 0.055 for the failure GP), so the lengthscale is *fixed* by default:
+    The RBF width is a model choice (:ref:`method-value-model`: 0.25 for the
+    success GP, 0.055 for the failure GP), so the lengthscale is *fixed* by default:
     its raw parameter does not require grad and ``fit_gpytorch_mll`` leaves it
     alone. Pass ``fit_lengthscale=True`` to fit it (and ``ard=True`` for one
     lengthscale per state feature).

@@ -1,6 +1,6 @@
 r"""The string subsequence kernel of Lodhi et al. (2002), exact and differentiable.
 
-SPEC eq. (1)-(2): for sequences ``x`` and ``x'`` of symbol ids,
+Paper eqs. (1)-(2) (:ref:`method-kernels`): for sequences ``x`` and ``x'`` of symbol ids,
 
     k(x, x') = Σ_{m=1}^{M} Σ_{u ∈ A^m} φ_u(x) φ_u(x'),   φ_u(x) = Σ_{i : x[i] = u} λ^{l(i)},
 
@@ -46,7 +46,7 @@ class DecayInterval(Interval):
 
     A plain :class:`~gpytorch.constraints.Interval` cannot represent its upper
     bound: ``logit(1) = inf``. The decay ``λ = 1`` (no gap penalty) is part of
-    the model (SPEC section 2), so this constraint maps it to the finite raw
+    the model (paper eq. 2: ``λ ∈ (0, 1]``), so this constraint maps it to the finite raw
     value ``40``, whose sigmoid rounds to exactly ``1.0`` in float32 and float64.
     At that raw value the gradient is ~1e-17: a decay set to 1.0 stays there
     under fitting; start fits from the interior.
@@ -391,7 +391,7 @@ def _check_max_order(max_order: int | None) -> int | None:
 class SubsequenceStringKernel(Kernel):
     r"""Lodhi's string subsequence kernel, summed over orders 1..``max_order``.
 
-    SPEC eq. (1)-(2) exactly: ``k(x, x') = Σ_u φ_u(x) φ_u(x')`` over all
+    Paper eqs. (1)-(2) exactly: ``k(x, x') = Σ_u φ_u(x) φ_u(x')`` over all
     subsequences ``u`` of length ``1..max_order``, with span decay ``λ``,
     optionally normalised to ``k(x, x') / sqrt(k(x, x) k(x', x'))``. Under
     normalisation an empty (all-padding) sequence has similarity 1 with itself
@@ -400,7 +400,8 @@ class SubsequenceStringKernel(Kernel):
     Args:
         max_order: The highest subsequence length; ``None`` takes every length.
         decay: Initial ``λ ∈ (0, 1]``.
-        normalize: Normalise the kernel (the default, SPEC section 2).
+        normalize: Normalise the kernel (the default, ilrl's own:
+            :ref:`method-kernel-choices`).
         decay_prior: Optional prior on ``decay``.
         decay_constraint: Constraint on ``decay``; default :class:`DecayInterval`.
         **kwargs: Passed to :class:`gpytorch.kernels.Kernel` (``batch_shape``,

@@ -1,4 +1,4 @@
-r"""The value model: a mixture of a success GP and a failure GP (SPEC section 3).
+r"""The value model: a mixture of a success GP and a failure GP (:ref:`method-value-model`).
 
 Two exact GPs with the joint (state, action-sequence) kernel: one on the
 experiences with reward ``> 0``, with a wide state kernel (0.25), one on those
