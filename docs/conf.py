@@ -41,6 +41,13 @@ sphinx_gallery_conf = {
     "abort_on_example_error": True,
     "download_all_examples": False,
     "remove_config_comments": True,
+    # Tutorials in the order of their file names, 01 to 05 (the default sorts
+    # them by their number of lines).
+    "within_subsection_order": "FileNameSortKey",
+    # A tutorial's output depends on ilrl's code and on ILRL_DOCS_FULL, not
+    # only on its own text, so every build runs every tutorial (in smoke mode
+    # they take seconds) instead of reusing the pages of an earlier build.
+    "run_stale_examples": True,
 }
 source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
 myst_enable_extensions = ["dollarmath", "amsmath"]

@@ -3,6 +3,7 @@ from __future__ import annotations
 import ast
 import importlib.util
 import pkgutil
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +15,7 @@ import ilrl
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 INVENTORIES = DOCS / "_inventories"
+TUTORIALS = sorted((DOCS / "tutorials").glob("plot_*.py"))
 
 # Refuses and logs every internet connection of the process, so that a test sees
 # an attempt even where the code under test would swallow the error.
@@ -158,9 +160,12 @@ def test_no_reference_to_the_internal_brief(name):
     )
 
 
-@pytest.mark.slow
-def test_docs_build_without_warnings_or_network(tmp_path):
+# ------------------------------------------------------------ the built docs
+@pytest.fixture(scope="module")
+def built_docs(tmp_path_factory) -> tuple[Path, str]:
+    """The HTML docs, built once for this module as CI builds them, and the network log."""
     pytest.importorskip("sphinx")
+    tmp_path = tmp_path_factory.mktemp("docs")
     network_log = tmp_path / "network.log"
     network_log.touch()
     result = subprocess.run(
@@ -181,8 +186,14 @@ def test_docs_build_without_warnings_or_network(tmp_path):
         text=True,
     )
     assert result.returncode == 0, result.stdout + result.stderr
-    assert network_log.read_text() == "", "the docs build tried to reach the network"
-    api = (tmp_path / "html" / "api.html").read_text()
+    return tmp_path / "html", network_log.read_text()
+
+
+@pytest.mark.slow
+def test_docs_build_without_warnings_or_network(built_docs):
+    html, network_log = built_docs
+    assert network_log == "", "the docs build tried to reach the network"
+    api = (html / "api.html").read_text()
     # Types in signatures and docstrings link to the projects' real sites.
     for link in (
         "https://botorch.readthedocs.io/en/stable/models.html#botorch.models.model.Model",
@@ -194,3 +205,64 @@ def test_docs_build_without_warnings_or_network(tmp_path):
         assert f'href="{link}"' in api, f"no link to {link}"
     # A private base class is replaced by its public bases.
     assert "_ReferenceValueAcquisition" not in api
+
+
+# Calls that put a figure on a tutorial's page: pyplot's own, and
+# ilrl.experiments.figures.show for figures drawn without pyplot (one per argument).
+_PYPLOT_FIGURES = {"subplots", "figure", "subplot_mosaic"}
+
+
+def _figures_drawn(tutorial: Path) -> int:
+    """How many figures ``tutorial`` draws, counted from its code (loops aside)."""
+    count = 0
+    for node in ast.walk(ast.parse(tutorial.read_text())):
+        if not isinstance(node, ast.Call):
+            continue
+        func = node.func
+        if isinstance(func, ast.Attribute) and func.attr in _PYPLOT_FIGURES:
+            if isinstance(func.value, ast.Name) and func.value.id == "plt":
+                count += 1
+        elif isinstance(func, ast.Name) and func.id == "show":
+            count += len(node.args)
+    return count
+
+
+def _gallery_images(page: Path) -> list[str]:
+    """The ``src`` of every image sphinx-gallery scraped onto ``page``."""
+    return re.findall(
+        r'<img[^>]*src="([^"]*sphx_glr_[^"]*)"[^>]*class\s*=\s*"sphx-glr-(?:single|multi)-img',
+        page.read_text(),
+    )
+
+
+def test_the_figure_count_sees_the_tutorials_figures():
+    counts = {t.stem: _figures_drawn(t) for t in TUTORIALS}
+    # 01 and 02: plt.subplots; 03: the demonstration plus Figs. 2, 5 and 6.
+    assert counts["plot_01_sequence_gps"] == 1
+    assert counts["plot_02_safe_exploration"] == 1
+    assert counts["plot_03_teaching_the_robot"] == 4
+    assert counts["plot_04_being_the_teacher"] == 0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    "tutorial", [t for t in TUTORIALS if _figures_drawn(t)], ids=lambda t: t.stem
+)
+def test_every_figure_of_a_tutorial_is_on_its_page(built_docs, tutorial):
+    html, _ = built_docs
+    page = html / "auto_tutorials" / f"{tutorial.stem}.html"
+    images = _gallery_images(page)
+    assert len(images) >= _figures_drawn(tutorial), (
+        f"{page.name} shows {len(images)} of the {_figures_drawn(tutorial)} figures its code "
+        "draws: a figure built without pyplot needs ilrl.experiments.figures.show"
+    )
+    for src in images:
+        assert (page.parent / src).resolve().is_file(), src
+
+
+@pytest.mark.slow
+def test_the_gallery_lists_the_tutorials_in_order(built_docs):
+    html, _ = built_docs
+    index = (html / "auto_tutorials" / "index.html").read_text()
+    listed = list(dict.fromkeys(re.findall(r'href="(plot_\d\d_\w+)\.html"', index)))
+    assert listed == [t.stem for t in TUTORIALS]

@@ -224,6 +224,7 @@ PROJECTS = (
                 "py:function",
                 "api/_as_gen/matplotlib.pyplot.subplots.html#$",
             ),
+            ("matplotlib.pyplot.show", "py:function", "api/_as_gen/matplotlib.pyplot.show.html#$"),
         ),
     ),
 )

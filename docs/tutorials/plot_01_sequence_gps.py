@@ -117,3 +117,4 @@ lims = [Y.min().item(), Y.max().item()]
 ax.plot(lims, lims, "k--", lw=1)
 ax.set(xlabel="true value", ylabel="GP mean", title="held-out (state, sequence) pairs")
 fig.tight_layout()
+plt.show()

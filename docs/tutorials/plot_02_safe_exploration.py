@@ -103,3 +103,4 @@ for ax, (name, (states, seqs, rewards)) in zip(axes, results.items(), strict=Tru
     ax.set(title=f"{name}: o success, x failure", xlabel="episode")
 axes[0].set_ylabel("state (push works below 0.5)")
 fig.tight_layout()
+plt.show()

@@ -27,25 +27,47 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 
 from ilrl.experiments import run_experiment
-from ilrl.experiments.figures import plot_decisions, plot_demonstrations, plot_rewards, task_config
+from ilrl.experiments.figures import (
+    plot_decisions,
+    plot_demonstrations,
+    plot_rewards,
+    show,
+    task_config,
+)
 from ilrl.experiments.run import stored_config
 from ilrl.store import ExperienceStore
 
 SMOKE = os.environ.get("ILRL_SMOKE") == "1"
+EPISODES = 8 if SMOKE else 60
 out = Path(tempfile.mkdtemp()) / "single-box"
-result = run_experiment("single-box", out, seed=0, episodes=8 if SMOKE else 60, figures=False)
-summary = result.summary
-for key in (
-    "episodes",
-    "teacher_requests",
-    "demonstrations",
-    "accepted_proposals",
-    "autonomous",
-    "collisions",
-    "failures",
-    "mean_reward",
-):
-    print(f"{key:20s} {summary[key]}")
+result = run_experiment("single-box", out, seed=0, episodes=EPISODES, figures=False)
+
+# %%
+# What the run counted, beside the full run of 60 episodes. The documentation
+# is built in a fast smoke mode (``ILRL_SMOKE=1``) that stops after 8 episodes,
+# while the learner is still being taught: it asks the teacher until a
+# primitive has taken part in 10 successes the teacher showed or approved
+# (see :ref:`method-broad-reach`), so nearly every early episode is a
+# request. The full run's column was measured with the same seed and the real
+# command, ``ilrl run single-box --seed 0`` (8.4 s on 2 cores): 10 requests,
+# all by episode 11 (one demonstration and nine approved proposals), then 50
+# episodes on its own, with no collision or failure.
+FULL_RUN = {
+    "episodes": 60,
+    "teacher_requests": 10,
+    "demonstrations": 1,
+    "accepted_proposals": 9,
+    "autonomous": 50,
+    "collisions": 0,
+    "failures": 0,
+    "mean_reward": 0.855,
+}
+short = f"this run ({EPISODES} episodes{', smoke mode' if SMOKE else ''})"
+print(f"{'':20s} {short:>34s} {'ilrl run single-box --seed 0':>30s}")
+for key, full in FULL_RUN.items():
+    value = result.summary[key]
+    mine, theirs = (f"{value:.3f}", f"{full:.3f}") if key == "mean_reward" else (value, full)
+    print(f"{key:20s} {mine:>34} {theirs:>30}")
 
 # %%
 # Read the episode log
@@ -79,13 +101,23 @@ ax.fill_between(
 ax.set(xlabel="time [s]", ylabel="height [m]", title="a demonstration")
 ax.legend(loc="upper right")
 fig.tight_layout()
+plt.show()
 
 # %%
 # The paper's figures
 # -------------------
-# Fig. 2: where demonstrations were asked for (red arrows lift, blue push);
-# Fig. 5: the decision in every episode; Fig. 6: the rewards and their moving
-# average.
-plot_demonstrations(episodes, task_config(config))
-plot_decisions(episodes)
-plot_rewards(episodes)
+# The ``plot_*`` functions draw without pyplot (so that ``ilrl run`` can draw
+# in any thread); :func:`~ilrl.experiments.figures.show` hands their figures
+# to pyplot to display them. Fig. 2: where demonstrations were asked for, an
+# arrow from the start to the target of each move (red: lifted, blue:
+# pushed).
+show(plot_demonstrations(episodes, task_config(config)))
+
+# %%
+# Fig. 5: the decision in every episode, and the running counts of teacher
+# requests and demonstrations.
+show(plot_decisions(episodes))
+
+# %%
+# Fig. 6: the reward of every episode and its moving average over the last 50.
+show(plot_rewards(episodes))

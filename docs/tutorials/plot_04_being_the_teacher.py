@@ -29,12 +29,15 @@ library = PrimitiveLibrary.default()
 # Typing a demonstration
 # ----------------------
 # A sequence is written as ``primitive:reference`` steps. A mistyped step is
-# answered with what is wrong and a second prompt.
+# answered with what is wrong and a second prompt. Below is everything the
+# teacher printed: the task and its map, the prompt, the answer to the
+# mistyped ``lift:target_0`` and the second prompt. The typed lines themselves
+# do not appear, since here they come from a string and not a keyboard.
 answers = io.StringIO("grasp:start_0 lift:target_0\ngrasp:start_0 displace:target_0 retract:rest\n")
 shown = io.StringIO()
 teacher = TerminalTeacher(input=answers, output=shown, library=library, picture="text")
 demo = teacher.demonstrate(env)
-print(shown.getvalue()[-800:])
+print(shown.getvalue())
 print("demonstrated:", demo.intended)
 
 # %%

@@ -16,7 +16,8 @@ r"""The paper's figures from a run's episodes (needs ``pip install ilrl[plot]``)
 :func:`write_run_figures` writes Figs. 2, 5 and 6 into a run's directory
 (``ilrl run`` calls it); ``ilrl policy-map`` writes Fig. 3. Figures are drawn
 on :class:`matplotlib.figure.Figure` objects, without pyplot's global state,
-so drawing needs no display and works in any thread.
+so drawing needs no display and works in any thread. :func:`show` hands such
+figures to pyplot to display them (in a script, a notebook or the tutorials).
 """
 
 from __future__ import annotations
@@ -50,6 +51,7 @@ __all__ = [
     "plot_policy_map",
     "plot_rewards",
     "save_figure",
+    "show",
     "task_config",
     "write_run_figures",
 ]
@@ -110,6 +112,44 @@ def save_figure(fig: Figure, path: str | Path) -> Path:
     fig.savefig(tmp, dpi=150, bbox_inches="tight", pad_inches=0.08)
     tmp.replace(path)
     return path
+
+
+def show(*figures: Figure) -> None:
+    """Display figures drawn without pyplot, through pyplot.
+
+    Each figure is registered with pyplot, then :func:`matplotlib.pyplot.show`
+    is called: a script opens a window per figure, a notebook shows them
+    inline, and sphinx-gallery, which finds figures through pyplot, puts them
+    on the page. The figures stay open in pyplot until closed.
+
+    Args:
+        figures: Figures built by this module's ``plot_*`` functions (or any
+            :class:`~matplotlib.figure.Figure` built without pyplot).
+    """
+    import matplotlib.pyplot as plt
+
+    for fig in figures:
+        if fig.canvas.manager is None:
+            _adopt(fig)
+    plt.show()
+
+
+def _adopt(fig: Figure) -> None:
+    """Make pyplot track ``fig``, as ``pyplot.figure(fig)`` does from matplotlib 3.11."""
+    import matplotlib.pyplot as plt
+
+    try:
+        plt.figure(fig)
+        return
+    except ValueError:  # before 3.11: "The passed figure is not managed by pyplot"
+        pass
+    # Older versions: what 3.11's pyplot.figure(fig) does. These private names
+    # exist from 3.7 (the oldest matplotlib ilrl[plot] accepts) to 3.11.
+    from matplotlib import _pylab_helpers
+
+    number = max(plt.get_fignums(), default=0) + 1
+    manager = plt._get_backend_mod().new_figure_manager_given_figure(number, fig)
+    _pylab_helpers.Gcf._set_new_active_manager(manager)
 
 
 def task_config(config: ExperimentConfig) -> TaskConfig:
