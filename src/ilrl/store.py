@@ -162,14 +162,14 @@ class OlderSchemaError(StoreError):
 
 
 class Decision(str, Enum):
-    """How the learner chose what to execute in an episode (SPEC section 4).
+    """How the learner chose what to execute in an episode (paper eq. 4).
 
     New kinds (for instance a baseline's that never asks) are added here; a
     store holding a kind this ilrl does not know is refused on reading with a
     clear error rather than misread.
     """
 
-    #: The learner acted on its own, by expected deviation (SPEC section 5).
+    #: The learner acted on its own, by expected deviation (paper eq. 5).
     AUTONOMOUS = "autonomous"
     #: The learner proposed a sequence and the teacher approved it.
     PROPOSAL_ACCEPTED = "proposal_accepted"
@@ -228,7 +228,7 @@ class Episode:
 
     Args:
         episode: The episode number, from :data:`FIRST_EPISODE` (1).
-        state: The state features the decision was made in (SPEC section 1).
+        state: The state features the decision was made in (:ref:`method-vocabulary`).
         decision: A :class:`Decision` or its value, e.g. ``"autonomous"``.
         proposal: The sequence proposed to the teacher; ``None`` when nothing
             was proposed. For ``"proposal_accepted"`` it is the executed
@@ -237,11 +237,11 @@ class Episode:
             the teacher was asked for a demonstration directly.
         executed: The sequence that was executed (for a demonstration, the
             one segmentation recovered).
-        reward: The reward of the executed sequence (SPEC eq. 7).
+        reward: The reward of the executed sequence (paper eq. 7).
         success: Whether the task was achieved.
         collision: Whether anything hit the obstacle.
-        work: The work ``W`` of SPEC eq. (6).
-        decision_score: The score of SPEC eq. (4) that decided, ``None`` when
+        work: The work ``W`` of paper eq. (6).
+        decision_score: The score of paper eq. (4) that decided, ``None`` when
             there was none (no positive example yet).
         time_s: Wall time the episode took, in seconds.
         extras: Anything else worth keeping, JSON-serialisable (e.g. the time

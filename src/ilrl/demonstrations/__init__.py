@@ -1,4 +1,5 @@
-"""Demonstrations: what a teacher hands the robot, in a file format of its own.
+"""Demonstrations: what a teacher hands the robot, in a file format of its own
+(:ref:`method-demonstrations`).
 
 A :class:`Demonstration` is a hand :class:`~ilrl.motion.Trajectory` with,
 where the teacher knows it, the action sequence the teacher meant. Files are

@@ -12,7 +12,7 @@ from ilrl.actions import ActionSpace
 
 __all__ = ["LEVELS", "PLACES", "PRIMITIVES", "REFERENCES", "action_space"]
 
-#: The four primitives of the stacked-boxes task.
+#: The four primitives of the stacked-boxes task (:ref:`method-vocabulary`).
 PRIMITIVES: tuple[str, ...] = ("grasp", "displace", "push", "retract")
 
 #: The places a reference point names; only ``start`` and ``target`` move between episodes.
