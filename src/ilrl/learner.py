@@ -16,9 +16,10 @@ Parts (:mod:`ilrl.extensions.safe_set`, :mod:`ilrl.extensions.broad_reach`)
 add to this loop: candidate sources and candidate filters of the autonomous
 search, weights of eq. (4), observers of the experience.
 :class:`LearnerSettings` holds ilrl's recommended method: the safe set and
-broad reach, with the state's continuous features scaled as their group says. :meth:`LearnerSettings.paper` is the paper's method as
-written; with no parts the loop is exactly that. The baselines of
-:mod:`ilrl.baselines` are other planning policies in the same loop.
+broad reach, with the state's continuous features scaled as their group
+says. :meth:`LearnerSettings.paper` is the paper's method as written; with no
+parts the loop is exactly that. The baselines of :mod:`ilrl.baselines` are
+other planning policies in the same loop.
 
 Every executed sequence and every rejected proposal becomes an experience of
 the value model, which is updated in place by rank-one Cholesky extensions.
