@@ -56,6 +56,9 @@ exclude_patterns = ["_build", "tutorials/README.rst"]
 autodoc_default_options = {"members": True, "show-inheritance": True}
 autodoc_member_order = "bysource"
 autodoc_typehints = "description"
+# Types only for documented parameters: a settings table's keys are listed by
+# _table_keys, not as the parameters of pydantic's generated __init__.
+autodoc_typehints_description_target = "documented"
 # Heavy optional dependencies need not be importable to build the API pages.
 autodoc_mock_imports: list[str] = []
 napoleon_google_docstring = True
@@ -68,6 +71,8 @@ nitpicky = True
 nitpick_ignore_regex = [
     (r"py:\w+", r"(ilrl(\.\w+)*\.)?_\w+(\.\w+)*"),
     (r"py:\w+", r"pybullet(_utils|_data)?(\..*)?"),
+    # pydantic's docs are not Sphinx (MkDocs): no inventory to link to.
+    (r"py:\w+", r"(pydantic(_core)?|annotated_types)(\..*)?"),
 ]
 
 # Links to other projects' docs, resolved OFFLINE: the build never fetches an
@@ -254,7 +259,62 @@ def _no_prose_return_type(app, what, name, obj, options, lines):
                 return
 
 
+def _is_table(obj) -> bool:
+    try:
+        from pydantic import BaseModel
+    except ImportError:  # pragma: no cover
+        return False
+    return inspect.isclass(obj) and issubclass(obj, BaseModel)
+
+
+def _skip_table_fields(app, what, name, obj, skip, options):
+    """A settings table's keys are listed by :func:`_table_keys`, not as attributes."""
+    owner = getattr(app.env, "_ilrl_table", None)
+    if owner is not None and (name in owner.model_fields or name.startswith("model_")):
+        return True
+    return None
+
+
+def _table_keys(app, what, name, obj, options, lines):
+    """List a settings table's keys with their defaults and ranges."""
+    if what != "class" or not _is_table(obj) or not name.startswith("ilrl."):
+        app.env._ilrl_table = None
+        return
+    app.env._ilrl_table = obj
+    from ilrl.tables import _bounds
+
+    lines += ["", "**Keys**, each optional:", ""]
+    for key, info in obj.model_fields.items():
+        default = info.get_default()
+        if _is_table(type(default)):
+            sub = f"{type(default).__module__}.{type(default).__qualname__}"
+            lines.append(f"- ``{key}``: the sub-table ``[{key}]`` (:class:`{sub}`)")
+            continue
+        shown = list(default) if isinstance(default, tuple) else default
+        low, low_open, high, high_open = _bounds(info.metadata)
+        rng = ""
+        if low is not None or high is not None:
+            left, right = "(" if low_open else "[", ")" if high_open else "]"
+            lo = "" if low is None else f"{low:g}"
+            hi = "" if high is None else f"{high:g}"
+            rng = f", in {left}{lo}, {hi}{right}"
+        what_ = f": {info.description}" if info.description else ""
+        value = repr(shown).replace("'", '"') if not isinstance(shown, bool) else str(shown).lower()
+        lines.append(f"- ``{key} = {value}``{rng}{what_}")
+    lines.append("")
+
+
+def _table_signature(app, what, name, obj, options, signature, return_annotation):
+    """A settings table is built from its keys, listed below it: no signature."""
+    if what == "class" and _is_table(obj):
+        return "", None
+    return None
+
+
 def setup(app):
+    app.connect("autodoc-process-signature", _table_signature)
+    app.connect("autodoc-process-docstring", _table_keys, priority=300)
+    app.connect("autodoc-skip-member", _skip_table_fields)
     # Before napoleon's own handler (priority 500).
     app.connect("autodoc-process-docstring", _no_inline_attribute_type, priority=400)
     # After napoleon's.

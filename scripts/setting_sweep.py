@@ -8,7 +8,7 @@ collisions against the setting, one point per seed). ``ilrl sweep`` compares
 learners; this script traces one learner's trade-off.
 
     python scripts/setting_sweep.py --experiment stack --setting state_scale \\
-        --values 0.25 0.3 0.4 0.5 --seeds 20 --fix broad_reach=false \\
+        --values 0.25 0.3 0.4 0.5 --seeds 20 --fix broad_reach.enabled=false \\
         --out docs/_static/position_scale_sweep_stack
 
 ``--fix KEY=VALUE`` (repeatable, VALUE in TOML syntax) holds another
@@ -18,7 +18,6 @@ learners; this script traces one learner's trade-off.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import multiprocessing as mp
 import statistics
@@ -40,8 +39,7 @@ def run_one(job: tuple[str, int, int, str, float, dict]) -> dict:
     env = make_env(config)
     library = PrimitiveLibrary.default()
     teacher = make_teacher("scripted", library, seed=seed)
-    learner_config = dataclasses.replace(config.learner, **{**fixed, setting: value})
-    settings = learner_config.settings()
+    settings = config.replace(learner=nest({**fixed, setting: value})).learner.settings()
     learner = InteractiveLearner(env, teacher, library, settings, seed=seed)
     counts = {
         "value": value,
@@ -66,6 +64,30 @@ def run_one(job: tuple[str, int, int, str, float, dict]) -> dict:
     return counts
 
 
+def nest(flat: dict) -> dict:
+    """``{"safe_set.confidence": 3}`` as ``{"safe_set": {"confidence": 3}}``."""
+    out: dict = {}
+    for key, value in flat.items():
+        *tables, name = key.split(".")
+        where = out
+        for table in tables:
+            where = where.setdefault(table, {})
+        where[name] = value
+    return out
+
+
+def field_type(model, dotted: str):
+    """The annotation of a dotted key of a settings table (``None`` if there is none)."""
+    *tables, name = dotted.split(".")
+    for table in tables:
+        info = model.model_fields.get(table)
+        if info is None:
+            return None
+        model = info.annotation
+    info = model.model_fields.get(name)
+    return None if info is None else info.annotation
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawTextHelpFormatter
@@ -82,7 +104,7 @@ def main() -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="hold another [learner] setting at VALUE (TOML syntax), e.g. broad_reach=false",
+        help="hold another [learner] setting at VALUE (TOML syntax), e.g. broad_reach.enabled=false",
     )
     args = parser.parse_args()
     import tomllib
@@ -100,20 +122,14 @@ def main() -> None:
             parser.error(f"--fix {item!r}: {exc}; give KEY=VALUE, VALUE in TOML (true, 0.5)")
     if args.setting in fixed:
         parser.error(f"--fix {args.setting}: that is the swept --setting; drop one of them")
-    names = {f.name for f in dataclasses.fields(LearnerConfig)}
-    unknown = sorted(set(fixed) - names)
-    if unknown:
-        parser.error(f"--fix: unknown [learner] settings {unknown}; known: {sorted(names)}")
     try:
-        LearnerConfig(**fixed)
-    except (ConfigError, TypeError) as exc:
+        default_config(args.experiment).replace(learner=nest(fixed))
+    except ConfigError as exc:
         parser.error(f"--fix: {exc}")
-
-    numeric = [f.name for f in dataclasses.fields(LearnerConfig) if f.type in ("float", float)]
-    if args.setting not in numeric:
+    if field_type(LearnerConfig, args.setting) is not float:
         parser.error(
-            f"--setting {args.setting!r} is not a numeric [learner] setting; choose one of "
-            + ", ".join(numeric)
+            f"--setting {args.setting!r} is not a numeric [learner] setting; give a key like "
+            "theta, state_scale or safe_set.confidence"
         )
 
     episodes = args.episodes or default_config(args.experiment).episodes

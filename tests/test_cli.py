@@ -47,8 +47,7 @@ def fake_run(out: Path, experiment: str = "single-box", seed: int = 0) -> None:
     [
         (["run", "stack", "--episodes", "0"], "expected a positive integer, got 0"),
         (["run", "stack", "--seed", "-3"], "expected a non-negative integer"),
-        (["run", "stacks"], "invalid choice: 'stacks'"),
-        (["run", "stack", "--teacher", "robot"], "invalid choice: 'robot'"),
+        (["run", "stacks"], "unknown experiment 'stacks' (did you mean 'stack'?)"),
         (["policy-map", "x", "--start", "0.2", "1.5"], "expected a number in [0, 1]"),
     ],
 )
@@ -73,10 +72,23 @@ def test_bad_config_files(tmp_path: Path, capsys):
     )
     assert rc == 2
     assert "bad --config" in err and str(bad) in err
-    assert "[learner] theta: must be > 0" in err and "did you mean 'theta'" in err
+    assert "[learner] theta: must be in (0, 1e+06], got -1" in err and "did you mean 'theta'" in err
     rc, _, err = run_cli(["run", "stack", "--config", str(tmp_path / "none.toml")], capsys)
     assert rc == 2 and "does not exist" in err
     assert not (tmp_path / "o").exists()
+
+
+def test_an_unknown_teacher_is_named_with_the_tasks_own(tmp_path: Path, capsys):
+    rc, _, err = run_cli(["run", "stack", "--teacher", "robot", "--out", str(tmp_path)], capsys)
+    assert rc == 2 and "unknown teacher 'robot'; choose one of scripted, terminal" in err
+
+
+def test_tasks_lists_the_installed_plugins_and_their_experiments(capsys):
+    rc, out, _ = run_cli(["tasks"], capsys)
+    assert rc == 0
+    assert out.startswith("tabletop: ")
+    assert "ilrl run single-box" in out and "ilrl run stack" in out
+    assert "obstacle_height" in out and "teachers: scripted, terminal" in out
 
 
 def test_refusals(tmp_path: Path, capsys):

@@ -198,7 +198,7 @@ def test_docs_build_without_warnings_or_network(built_docs):
 
 
 # Calls that put a figure on a tutorial's page: pyplot's own, and
-# ilrl.experiments.figures.show for figures drawn without pyplot (one per argument).
+# ilrl.plotting.show for figures drawn without pyplot (one per argument).
 _PYPLOT_FIGURES = {"subplots", "figure", "subplot_mosaic"}
 
 
@@ -244,7 +244,7 @@ def test_every_figure_of_a_tutorial_is_on_its_page(built_docs, tutorial):
     images = _gallery_images(page)
     assert len(images) >= _figures_drawn(tutorial), (
         f"{page.name} shows {len(images)} of the {_figures_drawn(tutorial)} figures its code "
-        "draws: a figure built without pyplot needs ilrl.experiments.figures.show"
+        "draws: a figure built without pyplot needs ilrl.plotting.show"
     )
     for src in images:
         assert (page.parent / src).resolve().is_file(), src

@@ -155,8 +155,9 @@ def test_the_recommended_settings_are_the_default_and_name_no_feature():
     values = [getattr(s, f.name) for f in dataclasses.fields(s)]
     values += [getattr(s.broad_reach, f.name) for f in dataclasses.fields(s.broad_reach)]
     assert not any(isinstance(v, (tuple, list)) for v in values)
-    assert LearnerConfig(safe_exploration=False, broad_reach=False).settings().safe_set is None
-    assert LearnerConfig(broad_reach=False).settings().broad_reach is None
+    off = LearnerConfig(safe_set={"enabled": False}, broad_reach={"enabled": False})
+    assert off.settings().safe_set is None and off.settings().broad_reach is None
+    assert LearnerConfig(broad_reach={"enabled": False}).settings().broad_reach is None
     paper = LearnerSettings.paper()
     assert paper.state_scale is None and paper.safe_set is None and paper.broad_reach is None
     assert (paper.alpha, paper.failure_lengthscale, paper.weighting) == (1.0, 0.055, "reduction")
@@ -209,10 +210,12 @@ def crafted(n, xy, executed, decision="autonomous", proposal=None, reward=0.8):
     )
 
 
-def tabletop_learner(library, **config):
+def tabletop_learner(library, broad_reach=True, **reach):
+    """The recommended learner on the single-box table, with broad reach's ``reach`` settings."""
     from ilrl.experiments.config import LearnerConfig
 
-    settings = LearnerConfig(**config).settings()
+    table = LearnerConfig(broad_reach={"enabled": broad_reach, **reach})
+    settings = table.settings()
     env = gym.make("ilrl/TabletopSingleBox-v0")
     return InteractiveLearner(env, ScriptedTeacher(library, seed=0), library, settings, seed=0)
 
@@ -244,7 +247,7 @@ def test_a_vetted_sequence_reaches_states_its_local_evidence_does_not(library):
     local = tabletop_learner(library, broad_reach=False)
     local.replay(HISTORY)
     assert local.choose_autonomously(local.features(far), lift) is None
-    broad = tabletop_learner(library, reach_vetting=3)
+    broad = tabletop_learner(library, vetting=3)
     broad.replay(HISTORY)
     state = broad.features(far)
     assert vetting_of(broad).reaches(state, lift)
@@ -252,7 +255,7 @@ def test_a_vetted_sequence_reaches_states_its_local_evidence_does_not(library):
     # Whatever it may choose there is the lift: the push is blamed and needs local evidence.
     assert broad.plan(state).sequence == lift
     # Without the third vetted success the lift does not reach.
-    short = tabletop_learner(library, reach_vetting=3)
+    short = tabletop_learner(library, vetting=3)
     short.replay(HISTORY[:3])
     assert short.choose_autonomously(short.features(far), lift) is None
 

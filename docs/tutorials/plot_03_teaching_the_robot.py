@@ -27,15 +27,11 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 
 from ilrl.experiments import run_experiment
-from ilrl.experiments.figures import (
-    plot_decisions,
-    plot_demonstrations,
-    plot_rewards,
-    show,
-    task_config,
-)
+from ilrl.experiments.figures import plot_decisions, plot_rewards
 from ilrl.experiments.run import stored_config
+from ilrl.plotting import show
 from ilrl.store import ExperienceStore
+from ilrl.tasks.tabletop.figures import plot_demonstrations, task_config
 
 SMOKE = os.environ.get("ILRL_SMOKE") == "1"
 EPISODES = 8 if SMOKE else 60
@@ -107,11 +103,11 @@ plt.show()
 # The paper's figures
 # -------------------
 # The ``plot_*`` functions draw without pyplot (so that ``ilrl run`` can draw
-# in any thread); :func:`~ilrl.experiments.figures.show` hands their figures
+# in any thread); :func:`~ilrl.plotting.show` hands their figures
 # to pyplot to display them. Fig. 2: where demonstrations were asked for, an
 # arrow from the start to the target of each move (red: lifted, blue:
 # pushed).
-show(plot_demonstrations(episodes, task_config(config)))
+show(plot_demonstrations(episodes, task_config(config.env)))
 
 # %%
 # Fig. 5: the decision in every episode, and the running counts of teacher

@@ -118,7 +118,7 @@ env = WateringEnv()
 teacher = GardenerTeacher()
 reader = PlanReader(teacher)
 reader.env = env
-learner = InteractiveLearner(env, teacher, reader, LearnerSettings(theta=0.25), seed=0)
+learner = InteractiveLearner(env, teacher, reader, LearnerSettings.paper(), seed=0)
 outcomes = list(learner.run(20))
 for outcome in outcomes:
     ep = outcome.episode

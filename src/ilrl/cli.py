@@ -66,7 +66,6 @@ from typing import Any
 
 __all__ = ["build_parser", "main"]
 
-_EXPERIMENTS = ("single-box", "stack")
 #: The names of :data:`ilrl.baselines.LEARNERS`, without importing torch to build the parser.
 _LEARNERS = ("ilrl", "always-demo", "pure-rl", "confidence")
 
@@ -275,7 +274,7 @@ def _sweep(args: argparse.Namespace) -> int:
 
 def _policy_map(args: argparse.Namespace) -> int:
     prog = "ilrl policy-map"
-    from ilrl.experiments.figures import POLICY_MAP, POLICY_MAP_DATA, save_figure, task_config
+    from ilrl.experiments.figures import POLICY_MAP, POLICY_MAP_DATA
     from ilrl.experiments.policy_map import policy_map
     from ilrl.experiments.run import RunError, stored_config
     from ilrl.store import STORE_FILENAME, ExperienceStore, StoreError
@@ -295,9 +294,10 @@ def _policy_map(args: argparse.Namespace) -> int:
     dropped = sorted(set(args.after) - set(pmap.after))
     png = Path(args.out) if args.out is not None else store_path.parent / POLICY_MAP
     try:
-        from ilrl.experiments.figures import plot_policy_map
+        from ilrl.plotting import save_figure
+        from ilrl.tasks.tabletop.figures import plot_policy_map, task_config
 
-        save_figure(plot_policy_map(pmap, task_config(config)), png)
+        save_figure(plot_policy_map(pmap, task_config(config.env)), png)
     except ImportError as exc:
         return _fail(prog, str(exc))
     data = png.with_name(POLICY_MAP_DATA) if args.out is None else png.with_suffix(".json")
@@ -320,9 +320,37 @@ def _policy_map(args: argparse.Namespace) -> int:
 
 
 _EXPERIMENT_HELP = (
-    "one of the paper's experiments: single-box (one box, random start and target) or stack "
-    "(up to three boxes); the docs' page 'The method' describes them"
+    "an installed task's experiment, e.g. the tabletop's single-box (one box) or stack (up to "
+    "three boxes); `ilrl tasks` lists them all"
 )
+
+
+def _experiment(text: str) -> str:
+    from ilrl.tasks.registry import TaskError, find_experiment
+
+    try:
+        find_experiment(text)
+    except TaskError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def _tasks(args: argparse.Namespace) -> int:
+    from ilrl.tasks.registry import broken_tasks, installed_tasks
+
+    tasks = installed_tasks()
+    for task in tasks.values():
+        print(f"{task.name}: {task.description}")
+        print(f"  teachers: {', '.join(task.teachers)}; [env] keys: ", end="")
+        print(", ".join(task.env_table.model_fields))
+        for e in task.experiments:
+            print(f"  ilrl run {e.name:<14} {e.episodes:>4} episodes  {e.description}")
+    for name, why in broken_tasks().items():
+        print(f"{name}: not usable: {why}", file=sys.stderr)
+    if not tasks:
+        print("no task plugins are installed", file=sys.stderr)
+        return 1
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -335,18 +363,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser(
         "run",
-        help="run one of the paper's experiments",
+        help="run an installed task's experiment",
         description="Run an experiment with a teacher; every episode is committed to "
         "DIR/experience.sqlite, and episodes.csv, summary.json and the figures are written "
         "at the end.",
     )
-    run.add_argument("experiment", choices=_EXPERIMENTS, help=_EXPERIMENT_HELP)
+    run.add_argument("experiment", type=_experiment, metavar="EXPERIMENT", help=_EXPERIMENT_HELP)
     run.add_argument(
         "--episodes",
         type=_positive,
         default=None,
         metavar="N",
-        help="episodes in all (default: the experiment's: single-box 60, stack 150)",
+        help="episodes in all (default: the experiment's, e.g. single-box 60, stack 150)",
     )
     run.add_argument("--seed", type=_non_negative, default=0, metavar="S", help="default 0")
     run.add_argument(
@@ -369,7 +397,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="continue the run stored in DIR (without --config: with its stored settings)",
     )
     run.add_argument("--force", action="store_true", help="replace a run already in DIR")
-    run.add_argument("--teacher", choices=("scripted", "terminal"), default="scripted")
+    run.add_argument(
+        "--teacher",
+        default="scripted",
+        metavar="KIND",
+        help="scripted (default) or another of the task's teachers (tabletop: terminal)",
+    )
     run.add_argument(
         "--learner",
         choices=_LEARNERS,
@@ -388,7 +421,7 @@ def build_parser() -> argparse.ArgumentParser:
         "metric across seeds (sweep.md, sweep.csv), runs.csv and sweep.png. Rerunning the same "
         "command skips the finished runs and resumes the others.",
     )
-    sw.add_argument("experiment", choices=_EXPERIMENTS, help=_EXPERIMENT_HELP)
+    sw.add_argument("experiment", type=_experiment, metavar="EXPERIMENT", help=_EXPERIMENT_HELP)
     sw.add_argument(
         "--seeds", type=_seeds, required=True, metavar="SEEDS", help="e.g. 0-19 or 0,3,5-7"
     )
@@ -463,6 +496,14 @@ def build_parser() -> argparse.ArgumentParser:
     )
     pm.add_argument("--quiet", action="store_true")
     pm.set_defaults(func=_policy_map)
+
+    tasks = sub.add_parser(
+        "tasks",
+        help="list the installed task plugins and their experiments",
+        description="The task plugins of the ilrl.tasks entry-point group, with their "
+        "experiments, teachers and [env] keys.",
+    )
+    tasks.set_defaults(func=_tasks)
 
     demo = sub.add_parser("demo", help="a short demonstration of the sequence machinery")
     demo.add_argument("--max-length", type=int, default=12)

@@ -6,20 +6,23 @@ import re
 from pathlib import Path
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
+from pydantic import ValidationError
 
 import ilrl.experiments.config as config_module
 from ilrl.experiments import (
-    EXPERIMENTS,
     ConfigError,
-    EnvConfig,
     ExperimentConfig,
     LearnerConfig,
     default_config,
     load_config,
 )
 from ilrl.store import ExperienceStore
+from ilrl.tasks.registry import experiments
+from ilrl.tasks.tabletop.plugin import EnvTable
+
+EXPERIMENTS = {name: default_config(name) for name in experiments()}
 
 
 @pytest.fixture
@@ -51,8 +54,9 @@ class TestDefaults:
             assert (env.store_a, env.store_b) == ((0.1, 0.9), (0.9, 0.9))
             assert (learner.theta, learner.alpha, learner.q_max) == (0.25, 0.25, 1.0)
             assert (learner.success_lengthscale, learner.failure_lengthscale) == (0.25, 0.25)
-            assert (learner.state_scale, learner.act_confidence) == (0.5, 2.0)
-            assert learner.safe_exploration and learner.weighting == "precision"
+            assert (learner.state_scale, learner.safe_set.confidence) == (0.5, 2.0)
+            assert learner.safe_set.enabled and learner.weighting == "precision"
+            assert cfg.task == "tabletop"
         assert set(EXPERIMENTS) == {"single-box", "stack"}
 
     def test_unknown_experiment(self):
@@ -78,10 +82,10 @@ class TestOverrides:
                 """
                 [env]
                 obstacle_center = [0.4, 0.55]
-                obstacle_height = 1   # an integer where a float is expected is fine
                 max_boxes = 2
-                store_a = [0, 1]
+                store_a = [0.05, 0.95]
                 [learner]
+                failure_lengthscale = 1   # an integer where a float is expected is fine
                 theta = 0.5
                 alpha = 0
                 """
@@ -89,8 +93,9 @@ class TestOverrides:
             "stack",
         )
         assert cfg.env.obstacle_center == (0.4, 0.55) and cfg.env.max_boxes == 2
-        assert cfg.env.obstacle_height == 1.0 and type(cfg.env.obstacle_height) is float
-        assert cfg.env.store_a == (0.0, 1.0) and cfg.env.store_b == (0.9, 0.9)
+        assert cfg.learner.failure_lengthscale == 1.0
+        assert type(cfg.learner.failure_lengthscale) is float
+        assert cfg.env.store_a == (0.05, 0.95) and cfg.env.store_b == (0.9, 0.9)
         assert (cfg.learner.theta, cfg.learner.alpha) == (0.5, 0.0)
         assert cfg.episodes == 150 and cfg.learner.q_max == 1.0
 
@@ -118,19 +123,28 @@ class TestErrors:
             ("[env]\nmax_boxes = true", "max_boxes: expected an integer, got true (a boolean)"),
             ("[env]\nmax_boxes = 4", "[env] max_boxes: must be an integer in 1..3, got 4"),
             ("[env]\nmax_boxes = 0", "must be an integer in 1..3, got 0"),
-            ("[learner]\ntheta = 0", "[learner] theta: must be > 0, got 0"),
-            ("[learner]\nalpha = -0.5", "[learner] alpha: must be >= 0, got -0.5"),
+            ("[learner]\ntheta = 0", "[learner] theta: must be in (0, 1e+06], got 0"),
+            ("[learner]\nalpha = -0.5", "[learner] alpha: must be in [0, 1e+06], got -0.5"),
             ("[learner]\ntheta = inf", "theta: expected a finite number, got inf"),
             ("[learner]\nq_max = nan", "q_max: expected a finite number, got nan"),
-            ("[learner]\nfailure_lengthscale = -1", "failure_lengthscale: must be > 0"),
+            ("[learner]\nfailure_lengthscale = -1", "failure_lengthscale: must be in (0, "),
             ("[learner]\nmax_length = 0", "max_length: must be an integer in 1..32"),
-            ("[learner]\nsafe_exploration = 1", "safe_exploration: expected true or false, got 1"),
+            (
+                "[learner.safe_set]\nenabled = 1",
+                "[learner.safe_set] enabled: expected true or false, got 1",
+            ),
+            (
+                "[learner.safe_set]\nconfidence = 3\nkappa = 1",
+                "[learner.safe_set] unknown key 'kappa'; valid keys: enabled, confidence",
+            ),
+            ("[learner]\nsafe_set = 1", "[learner] safe_set: expected a table of settings"),
             (
                 '[learner]\nweighting = "mean"',
-                "weighting: expected one of 'precision', 'reduction'",
+                "weighting: expected one of 'precision' or 'reduction'",
             ),
-            ("[learner]\nstate_scale = 0", "state_scale: must be > 0, got 0"),
-            ("[env]\nobstacle_height = 0.0", "obstacle_height: must be > 0, got 0"),
+            ("[learner]\nstate_scale = 0", "state_scale: must be in (0, 1e+06], got 0"),
+            ("[env]\nobstacle_height = 0.0", "obstacle_height: must be in (0, 0.3], got 0"),
+            ("[env]\nobstacle_height = 1e6", "obstacle_height: must be in (0, 0.3], got 1e+06"),
             ("[env]\nobstacle_center = 0.5", "obstacle_center: expected (x, y), two numbers like"),
             ("[env]\nobstacle_center = [0.5]", "expected (x, y), two numbers, got 1: [0.5]"),
             ('[env]\nstore_a = [0.5, "a"]', "store_a: y: expected a number, got the string 'a'"),
@@ -140,8 +154,11 @@ class TestErrors:
                 "[env]\nobstacle_center = [0.95, 0.5]",
                 "the obstacle spans x in [0.85, 1.05], y in [0.4, 0.6], outside the workspace",
             ),
-            ("[env]\nstore_a = [0.45, 0.5]", "[env] store_a: [0.45, 0.5] lies on the obstacle"),
-            ("[env]\nstore_b = [0.1, 0.9]", "[env] store_b: the same place as store_a"),
+            ("[env]\nstore_a = [0.45, 0.5]", "[env] store_a: a box at [0.45, 0.5] would touch"),
+            # The point is beside the obstacle, the box standing there is not.
+            ("[env]\nstore_a = [0.5, 0.61]", "[env] store_a: a box at [0.5, 0.61] would touch"),
+            ("[env]\nstore_a = [0.0, 0.5]", "store_a: a box at [0.0, 0.5] would stand over"),
+            ("[env]\nstore_b = [0.12, 0.9]", "[env] store_b: [0.12, 0.9] is too close to store_a"),
             ("[env\nmax_boxes = 1", "not valid TOML"),
         ],
     )
@@ -169,25 +186,32 @@ class TestErrors:
             load_config(tmp_path / "missing.toml", "stack")
 
     def test_direct_construction_validates_too(self):
-        with pytest.raises(ConfigError, match=r"\[env\] max_boxes"):
-            EnvConfig(max_boxes=0)
-        with pytest.raises(ConfigError, match=r"\[learner\] alpha.*got the string"):
+        with pytest.raises(ValidationError, match="max_boxes"):
+            EnvTable(max_boxes=0)
+        with pytest.raises(ValidationError, match="alpha"):
             LearnerConfig(alpha="1")  # type: ignore[arg-type]
-        with pytest.raises(ConfigError, match="episodes: must be an integer >= 1"):
-            ExperimentConfig(episodes=0)
-        with pytest.raises(ConfigError, match="env: expected an EnvConfig"):
-            ExperimentConfig(env={"max_boxes": 1})  # type: ignore[arg-type]
+        base = default_config("stack")
+        with pytest.raises(ConfigError, match=r"episodes: must be an integer in 1\.\.1000000"):
+            ExperimentConfig("stack", "tabletop", 0, base.env, base.learner)
+        with pytest.raises(ConfigError, match="env: expected the task's"):
+            ExperimentConfig("stack", "tabletop", 3, {"max_boxes": 1}, base.learner)  # type: ignore[arg-type]
+
+    def test_a_file_that_is_not_utf8_is_refused(self, write, tmp_path: Path):
+        path = tmp_path / "latin.toml"
+        path.write_bytes(b"[learner]\n# caf\xe9\ntheta = 0.3\n")
+        (problem,) = problems_of(path)
+        assert "not UTF-8 text" in problem
 
 
 class TestDictRoundTrip:
     def test_to_toml(self, write):
         cfg = default_config("single-box")
         text = cfg.to_toml()
-        assert text.startswith("# ilrl run single-box (default 60 episodes)\n\n[env]\n")
+        assert text.startswith("# ilrl run single-box (tabletop task, default 60 episodes)\n")
         assert (
-            "obstacle_center = [0.5, 0.5]\n" in text
+            "[env]\nobstacle_center = [0.5, 0.5]\n" in text
             and "failure_lengthscale = 0.25" in text
-            and "safe_exploration = true" in text
+            and "[learner.safe_set]\nenabled = true\nconfidence = 2.0\n" in text
         )
         assert load_config(write(text), "single-box") == cfg
 
@@ -197,7 +221,7 @@ class TestDictRoundTrip:
             assert ExperimentConfig.from_dict(data) == cfg
         data = default_config("stack").to_dict()
         assert data["env"]["obstacle_center"] == [0.5, 0.5]
-        assert set(data) == {"name", "episodes", "env", "learner"}
+        assert set(data) == {"name", "task", "episodes", "env", "learner"}
 
     def test_from_dict_is_strict(self):
         data = default_config("stack").to_dict()
@@ -232,32 +256,30 @@ positive = st.floats(min_value=1e-6, max_value=1e3)
 def configs(draw) -> ExperimentConfig:
     w, h = draw(st.floats(0.01, 0.5)), draw(st.floats(0.01, 0.5))
     cx, cy = draw(st.floats(w / 2, 1 - w / 2)), draw(st.floats(h / 2, 1 - h / 2))
-    # Storage on the left and right edges, never on an obstacle that leaves them free.
-    ya, yb = draw(unit), draw(unit)
-    env_kwargs = dict(
-        obstacle_center=(cx, cy),
-        obstacle_size=(w, h),
-        obstacle_height=draw(positive),
+    edge = st.floats(0.04, 0.96)
+    env = dict(
+        obstacle_center=[cx, cy],
+        obstacle_size=[w, h],
+        obstacle_height=draw(st.floats(1e-3, 0.3)),
         max_boxes=draw(st.integers(1, 3)),
-        store_a=(0.0, ya),
-        store_b=(1.0, yb),
+        store_a=[draw(edge), draw(edge)],
+        store_b=[draw(edge), draw(edge)],
     )
-    if cx - w / 2 <= 0 or cx + w / 2 >= 1:
-        env_kwargs["obstacle_center"] = (0.5, cy)
-    learner = LearnerConfig(
+    learner = dict(
         theta=draw(positive),
         alpha=draw(st.floats(0, 1e3)),
         q_max=draw(positive),
         success_lengthscale=draw(positive),
         failure_lengthscale=draw(positive),
         max_length=draw(st.integers(1, 32)),
+        safe_set={"confidence": draw(st.floats(0, 5))},
     )
-    return ExperimentConfig(
-        name=draw(st.sampled_from(sorted(EXPERIMENTS))),
-        episodes=EXPERIMENTS["stack"].episodes,
-        env=EnvConfig(**env_kwargs),
-        learner=learner,
-    )
+    try:
+        return default_config(draw(st.sampled_from(sorted(EXPERIMENTS)))).replace(
+            env=env, learner=learner
+        )
+    except ConfigError:
+        assume(False)  # storage on the obstacle: refused, as it should be
 
 
 @settings(max_examples=60, deadline=None)
@@ -271,14 +293,17 @@ def test_any_valid_config_roundtrips_through_toml_and_json(tmp_path_factory, cfg
 
 
 def test_broad_reach_settings_are_validated_and_round_trip(write):
-    problems = problems_of(write("[learner]\nreach_vetting = 0\nreach_scale = 0\n"))
-    assert any("reach_vetting" in p for p in problems)
-    assert any("reach_scale" in p for p in problems)
-    (problem,) = problems_of(write("[learner]\ntainted_confidence = 1.0\n"))
+    problems = problems_of(write("[learner.broad_reach]\nvetting = 0\nscale = 0\n"))
+    assert any("[learner.broad_reach] vetting" in p for p in problems)
+    assert any("[learner.broad_reach] scale" in p for p in problems)
+    (problem,) = problems_of(write("[learner.broad_reach]\ntainted_confidence = 1.0\n"))
     assert "can only tighten" in problem
+    (problem,) = problems_of(write("[learner.safe_set]\nenabled = false\n"))
+    assert "broad reach widens the safe set" in problem
     config = load_config(
-        write("[learner]\nbroad_reach = false\nreach_scale = 0.2\ntainted_confidence = 4.0\n"),
+        write("[learner.broad_reach]\nenabled = false\nscale = 0.2\ntainted_confidence = 4.0\n"),
         "stack",
     )
-    assert (config.learner.broad_reach, config.learner.reach_scale) == (False, 0.2)
+    assert (config.learner.broad_reach.enabled, config.learner.broad_reach.scale) == (False, 0.2)
+    assert config.learner.settings().broad_reach is None
     assert load_config(write(config.to_toml()), "stack") == config

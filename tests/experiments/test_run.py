@@ -13,17 +13,17 @@ pytest.importorskip("gymnasium")
 
 from ilrl.actions import ActionSequence
 from ilrl.experiments import (
-    EnvConfig,
-    ExperimentConfig,
     RunError,
     default_config,
     run_experiment,
     summarize,
 )
-from ilrl.experiments.figures import FIGURES, episode_task, moving_average, task_config
+from ilrl.experiments.figures import FIGURES, moving_average
 from ilrl.experiments.policy_map import classify, policy_map
 from ilrl.experiments.run import OUTPUT_FILES, make_env
 from ilrl.store import STORE_FILENAME, Episode, ExperienceStore
+from ilrl.tasks.tabletop.figures import FIGURES as TABLETOP_FIGURES
+from ilrl.tasks.tabletop.figures import episode_task, task_config
 
 EPISODES = 8
 
@@ -46,10 +46,11 @@ def without_time(rows: list[dict[str, str]]) -> list[dict[str, str]]:
 
 # ------------------------------------------------------------------ outputs
 def test_a_short_run_writes_every_file(short_run: Path):
-    for name in (STORE_FILENAME, "episodes.csv", "summary.json", "config.toml", *FIGURES.values()):
+    pictures = [*FIGURES.values(), *TABLETOP_FIGURES]
+    for name in (STORE_FILENAME, "episodes.csv", "summary.json", "config.toml", *pictures):
         path = short_run / name
         assert path.is_file() and path.stat().st_size > 0, name
-    for name in FIGURES.values():
+    for name in pictures:
         assert (short_run / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert (short_run / name).stat().st_size > 10_000  # a drawing, not an empty canvas
 
@@ -121,7 +122,7 @@ def test_resume_checks_the_run(tmp_path: Path):
         run_experiment("single-box", store_dir, seed=1, resume=True)
     with pytest.raises(RunError, match="holds a 'single-box' run, not 'stack'"):
         run_experiment("stack", store_dir, seed=0, resume=True)
-    other = ExperimentConfig("single-box", 60, EnvConfig(max_boxes=1, obstacle_height=0.2))
+    other = default_config("single-box").replace(env={"obstacle_height": 0.2})
     with pytest.raises(RunError, match=r"env\.obstacle_height: stored 0\.1, requested 0\.2"):
         run_experiment(other, store_dir, seed=0, resume=True)
     with pytest.raises(RunError, match="teacher: stored 'scripted', requested 'terminal'"):
@@ -150,23 +151,21 @@ def test_force_replaces_only_the_runs_own_files(tmp_path: Path):
     run_experiment("single-box", out, episodes=1, force=True, figures=False)
     assert (out / "notes.txt").read_text() == "mine"
     assert json.loads((out / "summary.json").read_text())["episodes"] == 1
-    assert not (out / FIGURES["fig2"]).exists()
+    assert not (out / FIGURES["fig5"]).exists()
     assert set(OUTPUT_FILES) >= {p.name for p in out.iterdir()} - {"notes.txt"}
 
 
 # ------------------------------------------------------------------- pieces
 def test_make_env_follows_the_env_config():
-    config = ExperimentConfig(
-        "stack",
-        3,
-        EnvConfig(
-            obstacle_center=(0.4, 0.6),
-            obstacle_size=(0.1, 0.3),
-            obstacle_height=0.15,
-            max_boxes=2,
-            store_a=(0.1, 0.1),
-            store_b=(0.9, 0.1),
-        ),
+    config = default_config("stack").replace(
+        env={
+            "obstacle_center": [0.4, 0.6],
+            "obstacle_size": [0.1, 0.3],
+            "obstacle_height": 0.15,
+            "max_boxes": 2,
+            "store_a": [0.1, 0.1],
+            "store_b": [0.9, 0.1],
+        }
     )
     env = make_env(config)
     try:
@@ -174,7 +173,7 @@ def test_make_env_follows_the_env_config():
         assert c.obstacle_center == (0.4, 0.6) and c.obstacle_size == (0.1, 0.3)
         assert c.obstacle_height == 0.15 and c.max_boxes == 2
         assert c.storage == ((0.1, 0.1), (0.9, 0.1))
-        assert task_config(config) == c
+        assert task_config(config.env) == c
     finally:
         env.close()
 
@@ -220,7 +219,7 @@ def test_summarize_counts():
 
 def test_moving_average_and_episode_task():
     assert moving_average([1, 2, 3, 4], window=2).tolist() == [1, 1.5, 2.5, 3.5]
-    tc = task_config(default_config("stack"))
+    tc = task_config(default_config("stack").env)
     task = episode_task(_episode(1, "autonomous", 0.5), tc)
     assert task.n_boxes == 2 and task.box_index == 0
     assert task.start.tolist() == [0.2, 0.3] and task.target.tolist() == [0.8, 0.7]

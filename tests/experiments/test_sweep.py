@@ -235,7 +235,7 @@ def test_a_directory_of_another_sweep_is_refused(tmp_path: Path):
     message = r"holds a different sweep:\n  - config\.episodes: stored 1, requested 2\n.*--force"
     with pytest.raises(SweepError, match=message):
         run_sweep("single-box", out, seeds=[0], episodes=2, learners=["always-demo"])
-    other = dataclasses.replace(config, env=dataclasses.replace(config.env, obstacle_height=0.2))
+    other = config.replace(env={"obstacle_height": 0.2})
     with pytest.raises(SweepError, match=r"config\.env\.obstacle_height: stored 0\.1, requested"):
         run_sweep(other, out, seeds=[0], learners=["always-demo"])
     with pytest.raises(SweepError, match="holds a different sweep"):

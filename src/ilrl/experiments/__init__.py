@@ -1,4 +1,4 @@
-"""The paper's experiments: configurations, running them, their summaries and figures.
+"""Experiments of the installed tasks: configurations, running them, their summaries and figures.
 
 See :mod:`ilrl.experiments.config` for the ``--config`` TOML format,
 :mod:`ilrl.experiments.run` for ``ilrl run``, :mod:`ilrl.experiments.summary`
@@ -9,9 +9,7 @@ for ``summary.json``, :mod:`ilrl.experiments.figures` for the figures and
 from __future__ import annotations
 
 from ilrl.experiments.config import (
-    EXPERIMENTS,
     ConfigError,
-    EnvConfig,
     ExperimentConfig,
     LearnerConfig,
     default_config,
@@ -21,9 +19,7 @@ from ilrl.experiments.run import RunError, RunResult, run_experiment
 from ilrl.experiments.summary import summarize
 
 __all__ = [
-    "EXPERIMENTS",
     "ConfigError",
-    "EnvConfig",
     "ExperimentConfig",
     "LearnerConfig",
     "RunError",

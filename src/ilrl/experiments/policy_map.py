@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +32,7 @@ import torch
 
 from ilrl.actions import ActionSequence
 from ilrl.store import STORE_FILENAME, Decision, ExperienceStore, StoreError
+from ilrl.tasks.tabletop.figures import PolicyMap, classify
 
 __all__ = ["AFTER", "DEFAULT_START", "PolicyMap", "classify", "policy_map"]
 
@@ -40,66 +40,6 @@ __all__ = ["AFTER", "DEFAULT_START", "PolicyMap", "classify", "policy_map"]
 AFTER = (10, 20, 30, 60)
 #: The default start: left of the obstacle, so that targets behind it need a lift.
 DEFAULT_START = (0.2, 0.5)
-
-
-def classify(sequence: ActionSequence | str | None) -> str:
-    """``lift``, ``push``, ``lift+push`` or ``none``: how ``sequence`` moves boxes."""
-    if sequence is None:
-        return "none"
-    if isinstance(sequence, str):
-        sequence = ActionSequence.parse(sequence)
-    prims = {step.primitive for step in sequence}
-    lift, push = "displace" in prims, "push" in prims
-    if lift and push:
-        return "lift+push"
-    return "lift" if lift else "push" if push else "none"
-
-
-@dataclass
-class PolicyMap:
-    """What :func:`policy_map` found.
-
-    Attributes:
-        start: The fixed start (normalised x, y).
-        n_boxes: The stack's size in every grid task (box index 0).
-        targets: The admissible grid targets, ``m x 2``.
-        after: The stages (numbers of replayed episodes).
-        strategies: Per stage, one strategy per target (``lift``, ``push``,
-            ``lift+push``, ``none`` or ``ask``).
-        sequences: Per stage, per target, the sequence it would execute alone
-            (``None`` where it would ask).
-        proposals: Per stage, per target, what it would propose when asking
-            (``None`` when acting, or asking for a demonstration directly).
-        demonstrations: Per stage, the demonstrations among the replayed episodes.
-        skipped: Grid targets left out, with why.
-        episodes: The number of episodes the run holds.
-    """
-
-    start: tuple[float, float]
-    n_boxes: int
-    targets: np.ndarray
-    after: list[int]
-    strategies: dict[int, list[str]]
-    sequences: dict[int, list[str | None]]
-    proposals: dict[int, list[str | None]]
-    demonstrations: dict[int, int]
-    skipped: list[tuple[tuple[float, float], str]]
-    episodes: int = 0
-
-    def to_dict(self) -> dict[str, Any]:
-        """A JSON-compatible form (``policy_map.json``)."""
-        return {
-            "start": list(self.start),
-            "n_boxes": self.n_boxes,
-            "targets": self.targets.tolist(),
-            "after": self.after,
-            "strategies": {str(k): v for k, v in self.strategies.items()},
-            "sequences": {str(k): v for k, v in self.sequences.items()},
-            "proposals": {str(k): v for k, v in self.proposals.items()},
-            "demonstrations": {str(k): v for k, v in self.demonstrations.items()},
-            "skipped": [[list(p), why] for p, why in self.skipped],
-            "episodes": self.episodes,
-        }
 
 
 class _NoTeacher:

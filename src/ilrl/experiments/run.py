@@ -72,7 +72,6 @@ from ilrl.store import STORE_FILENAME, Decision, ExperienceStore, StoreError
 
 __all__ = [
     "OUTPUT_FILES",
-    "TEACHERS",
     "RunError",
     "RunResult",
     "make_env",
@@ -85,7 +84,6 @@ __all__ = [
 ]
 
 #: The teachers ``ilrl run --teacher`` offers.
-TEACHERS = ("scripted", "terminal")
 CSV_FILENAME = "episodes.csv"
 SUMMARY_FILENAME = "summary.json"
 CONFIG_FILENAME = "config.toml"
@@ -135,25 +133,31 @@ class RunResult:
 
 
 # ------------------------------------------------------------------ building
+def task_of(config: ExperimentConfig) -> Any:
+    """The installed :class:`~ilrl.tasks.Task` a configuration's experiment belongs to.
+
+    Raises:
+        RunError: If that task is not installed.
+    """
+    from ilrl.tasks.registry import installed_tasks
+
+    task = installed_tasks().get(config.task)
+    if task is None:
+        raise RunError(
+            f"experiment {config.name!r} needs the task plugin {config.task!r}, which is not "
+            f"installed; `ilrl tasks` lists the installed ones"
+        )
+    return task
+
+
 def make_env(config: ExperimentConfig, **kwargs: Any) -> Any:
-    """The :class:`~ilrl.tasks.tabletop.TabletopStackEnv` of a configuration's ``[env]`` settings.
+    """The env of a configuration's ``[env]`` table, built by its task plugin.
 
     Args:
         config: The experiment's configuration.
         kwargs: Further arguments of the env (e.g. ``render_mode``).
     """
-    from ilrl.tasks.tabletop import TabletopStackEnv
-
-    env = config.env
-    return TabletopStackEnv(
-        max_boxes=env.max_boxes,
-        obstacle_center=env.obstacle_center,
-        obstacle_size=env.obstacle_size,
-        obstacle_height=env.obstacle_height,
-        storage=(env.store_a, env.store_b),
-        max_length=config.learner.max_length,
-        **kwargs,
-    )
+    return task_of(config).make_env(config.env, max_length=config.learner.max_length, **kwargs)
 
 
 def make_teacher(
@@ -161,21 +165,40 @@ def make_teacher(
     library: Any,
     seed: int,
     *,
+    env: Any = None,
+    config: ExperimentConfig | None = None,
     input: IO[str] | None = None,
     output: IO[str] | None = None,
 ) -> Any:
-    """A ``scripted`` (:class:`~ilrl.tasks.tabletop.ScriptedTeacher`) or ``terminal`` teacher.
+    """A teacher of the configuration's task (the tabletop's by default).
+
+    Args:
+        kind: One of the task's teacher kinds, e.g. ``scripted`` or ``terminal``.
+        library: The task's segmenter.
+        seed: The run's seed.
+        env: The env it teaches in.
+        config: The experiment's configuration (default: the tabletop's ``stack``).
+        input: A person's answers (a terminal teacher).
+        output: Where a person is shown the questions.
 
     Raises:
-        RunError: For another kind.
+        RunError: For a kind the task does not have.
     """
-    from ilrl.tasks.tabletop import ScriptedTeacher, TerminalTeacher
+    from ilrl.tasks.base import TeacherRequest
 
-    if kind == "scripted":
-        return ScriptedTeacher(library, seed=seed)
-    if kind == "terminal":
-        return TerminalTeacher(input=input, output=output, library=library, seed=seed)
-    raise RunError(f"unknown teacher {kind!r}; choose one of {', '.join(TEACHERS)}")
+    task = task_of(config if config is not None else default_config("stack"))
+    if kind not in task.teachers:
+        raise RunError(
+            f"task {task.name!r} has no {kind!r} teacher; choose one of {', '.join(task.teachers)}"
+        )
+    request = TeacherRequest(kind, env, library, seed, input=input, output=output)
+    return task.make_teacher(request)
+
+
+def _check_teacher(config: ExperimentConfig, teacher: str) -> None:
+    kinds = task_of(config).teachers
+    if teacher not in kinds:
+        raise RunError(f"unknown teacher {teacher!r}; choose one of {', '.join(kinds)}")
 
 
 def make_learner(
@@ -483,16 +506,13 @@ def run_experiment(
             episode count, teacher or learner.
     """
     t_start = time.perf_counter()
-    # The heavy imports (PyBullet, the learner) count as setup.
+    # The heavy imports (the learner, torch) count as setup.
     from ilrl.learner import InteractiveLearner  # noqa: F401
-    from ilrl.tasks.tabletop import PrimitiveLibrary, TabletopStackEnv  # noqa: F401
     from ilrl.teaching import TeacherQuit
 
     t_imports = time.perf_counter() - t_start
 
     seed = _check_seed(seed)
-    if teacher not in TEACHERS:
-        raise RunError(f"unknown teacher {teacher!r}; choose one of {', '.join(TEACHERS)}")
     from ilrl.baselines import LEARNERS
 
     if learner not in LEARNERS:
@@ -513,6 +533,7 @@ def run_experiment(
             except ConfigError as exc:
                 raise RunError(str(exc)) from None
         total = config.episodes if episodes is None else episodes
+        _check_teacher(config, teacher)
         store = _create(out, config, seed, teacher, force, learner)
 
     timings = {"store": 0.0, "setup": 0.0, "replay": 0.0, "outputs": 0.0}
@@ -523,11 +544,18 @@ def run_experiment(
         done = list(store.episodes())
         resumed_at = store.next_episode if resume else None
         t0 = time.perf_counter()
-        library = PrimitiveLibrary.default()
+        task = task_of(config)
+        library = task.make_segmenter()
         env = make_env(config, render_mode="rgb_array" if teacher == "terminal" else None)
         try:
             teacher_obj = make_teacher(
-                teacher, library, seed, input=teacher_input, output=teacher_output
+                teacher,
+                library,
+                seed,
+                env=env,
+                config=config,
+                input=teacher_input,
+                output=teacher_output,
             )
 
             def commit(outcome: Any) -> None:

@@ -93,8 +93,10 @@ class Task:
         make_segmenter: Builds the segmenter.
         teachers: The teacher kinds ``make_teacher`` knows; the first is
             the default of ``ilrl run``.
-        figures: Figure writers, by file name: each takes the run's episodes
-            and the experiment's configuration and returns a matplotlib figure.
+        figures: Returns the task's figure writers by file name (called when a
+            run draws its figures, so that importing the plugin stays cheap):
+            each takes the run's episodes and its ``[env]`` table and returns
+            a matplotlib figure.
         longest_plan: The most steps a correct sequence of this task can need
             under an ``[env]`` table, so a ``max_length`` below it is refused
             at start (``None``: not known).
@@ -108,7 +110,7 @@ class Task:
     make_teacher: Callable[[TeacherRequest], Any]
     make_segmenter: Callable[[], Any]
     teachers: tuple[str, ...] = ("scripted",)
-    figures: Mapping[str, Callable[..., Any]] = field(default_factory=dict)
+    figures: Callable[[], Mapping[str, Callable[..., Any]]] | None = None
     longest_plan: Callable[[Any], int] | None = None
 
     def __post_init__(self) -> None:

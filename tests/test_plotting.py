@@ -1,4 +1,4 @@
-"""``figures.show``: figures drawn without pyplot reach pyplot, and so the tutorials' pages."""
+"""``plotting.show``: figures drawn without pyplot reach pyplot, and so the tutorials' pages."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from matplotlib.figure import Figure
 
-from ilrl.experiments import figures
+from ilrl import plotting
 
 
 @pytest.fixture
@@ -39,14 +39,14 @@ def _pyplot_figures() -> list[Figure]:
 
 def test_show_hands_the_figures_to_pyplot(shown, tmp_path):
     a, b = _drawn(), _drawn()
-    figures.show(a, b)
+    plotting.show(a, b)
     assert _pyplot_figures() == [a, b]
     assert shown == [()]
     # What sphinx-gallery's scraper does with each open figure.
     for number in plt.get_fignums():
         plt.figure(number).savefig(tmp_path / f"{number}.png")
         assert (tmp_path / f"{number}.png").stat().st_size > 1000
-    figures.show(a)  # already tracked: not added twice
+    plotting.show(a)  # already tracked: not added twice
     assert _pyplot_figures() == [a, b]
 
 
@@ -62,7 +62,7 @@ def test_show_on_matplotlib_before_3_11(shown, monkeypatch):
     monkeypatch.setattr(plt, "figure", old_figure)
     already = real_figure()
     a = _drawn()
-    figures.show(a)
+    plotting.show(a)
     monkeypatch.undo()
     assert _pyplot_figures() == [already, a]
     assert a.canvas.manager is not None and a.number == already.number + 1

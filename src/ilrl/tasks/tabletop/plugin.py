@@ -1,0 +1,168 @@
+"""The tabletop as a task plugin: its experiments, its ``[env]`` table and its parts.
+
+``ilrl run single-box`` and ``ilrl run stack`` come from here, announced in
+ilrl's own ``ilrl.tasks`` entry point like any other plugin's. Importing this
+module needs neither PyBullet nor hmmlearn; the env, the teachers and the HMM
+library are imported when first built.
+
+The ``[env]`` table (positions in normalised workspace coordinates,
+``[0, 1]²``; the workspace is 0.8 m across and a box 0.05 m)::
+
+    [env]
+    obstacle_center = [0.5, 0.5]   # (x, y)
+    obstacle_size = [0.2, 0.2]     # (width, height), each in (0, 1]
+    obstacle_height = 0.1          # metres, in (0, 0.3]
+    max_boxes = 3                  # 1 to 3
+    store_a = [0.1, 0.9]           # storage locations (x, y)
+    store_b = [0.9, 0.9]
+
+The obstacle's footprint must lie inside the workspace, and a box standing at
+a storage location (its footprint, with a margin) must clear the obstacle,
+the other storage location and the workspace's edge.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import Field, model_validator
+
+from ilrl.tables import Point, Table
+from ilrl.tasks.base import Experiment, Task, TeacherRequest
+
+__all__ = ["BOX_HALF_WIDTH", "STORAGE_MARGIN", "TASK", "EnvTable"]
+
+#: Half the width of a box, in normalised workspace coordinates (0.05 m of 0.8 m).
+BOX_HALF_WIDTH = 0.05 / 0.8 / 2
+#: Clearance a box at a storage location keeps from the obstacle, normalised (0.02 m).
+STORAGE_MARGIN = 0.02 / 0.8
+
+
+def _overlap(center: tuple[float, float], half: tuple[float, float], other: Any) -> bool:
+    (cx, cy), (hx, hy) = center, half
+    (ox, oy), (px, py) = other
+    return abs(cx - ox) < hx + px and abs(cy - oy) < hy + py
+
+
+class EnvTable(Table):
+    """The tabletop's ``[env]`` table (see the module docs for units and ranges)."""
+
+    obstacle_center: Point() = Field((0.5, 0.5), description="the obstacle's centre (x, y)")
+    obstacle_size: Point(0.0, 1.0, low_open=True) = Field(
+        (0.2, 0.2),
+        description="the obstacle's footprint (width, height)",
+        json_schema_extra={"components": ("width", "height")},
+    )
+    obstacle_height: float = Field(0.1, gt=0.0, le=0.3, description="metres above the table")
+    max_boxes: int = Field(3, ge=1, le=3, description="the most boxes a stack holds")
+    store_a: Point() = Field((0.1, 0.9), description="the first storage location (x, y)")
+    store_b: Point() = Field((0.9, 0.9), description="the second storage location (x, y)")
+
+    @model_validator(mode="after")
+    def _layout(self) -> EnvTable:
+        problems = []
+        (cx, cy), (w, h) = self.obstacle_center, self.obstacle_size
+        if cx - w / 2 < 0 or cx + w / 2 > 1 or cy - h / 2 < 0 or cy + h / 2 > 1:
+            problems.append(
+                f"obstacle_center/obstacle_size: the obstacle spans x in "
+                f"[{cx - w / 2:g}, {cx + w / 2:g}], y in [{cy - h / 2:g}, {cy + h / 2:g}], "
+                f"outside the workspace [0, 1]²; move its centre or make it smaller"
+            )
+        box = BOX_HALF_WIDTH + STORAGE_MARGIN
+        obstacle = (self.obstacle_center, (w / 2, h / 2))
+        for name in ("store_a", "store_b"):
+            point = getattr(self, name)
+            if _overlap(point, (box, box), obstacle):
+                problems.append(
+                    f"{name}: a box at {list(point)} would touch the obstacle (centre "
+                    f"{list(self.obstacle_center)}, size {list(self.obstacle_size)}; a box "
+                    f"needs {box:.3g} of clearance around its centre); put the storage "
+                    f"location beside it"
+                )
+            if not all(BOX_HALF_WIDTH <= v <= 1 - BOX_HALF_WIDTH for v in point):
+                problems.append(
+                    f"{name}: a box at {list(point)} would stand over the workspace's edge; "
+                    f"keep each coordinate in [{BOX_HALF_WIDTH:.3g}, {1 - BOX_HALF_WIDTH:.3g}]"
+                )
+        if _overlap(self.store_a, (box, box), (self.store_b, (box, box))):
+            problems.append(
+                f"store_b: {list(self.store_b)} is too close to store_a ({list(self.store_a)}) "
+                f"for two stacks; keep them {2 * box:.3g} apart"
+            )
+        if problems:
+            raise ValueError("; ".join(problems))
+        return self
+
+
+def make_env(table: EnvTable, *, max_length: int = 12, **kwargs: Any) -> Any:
+    """The :class:`~ilrl.tasks.tabletop.TabletopStackEnv` of an ``[env]`` table."""
+    from ilrl.tasks.tabletop.env import TabletopStackEnv
+
+    return TabletopStackEnv(
+        max_boxes=table.max_boxes,
+        obstacle_center=table.obstacle_center,
+        obstacle_size=table.obstacle_size,
+        obstacle_height=table.obstacle_height,
+        storage=(table.store_a, table.store_b),
+        max_length=max_length,
+        **kwargs,
+    )
+
+
+def make_teacher(request: TeacherRequest) -> Any:
+    """A ``scripted`` or ``terminal`` teacher."""
+    from ilrl.tasks.tabletop.teachers import ScriptedTeacher, TerminalTeacher
+
+    if request.kind == "scripted":
+        return ScriptedTeacher(request.segmenter, seed=request.seed)
+    if request.kind == "terminal":
+        return TerminalTeacher(
+            input=request.input,
+            output=request.output,
+            library=request.segmenter,
+            seed=request.seed,
+        )
+    raise ValueError(f"the tabletop has no {request.kind!r} teacher; use scripted or terminal")
+
+
+def make_segmenter() -> Any:
+    """The default HMM :class:`~ilrl.tasks.tabletop.PrimitiveLibrary`."""
+    from ilrl.tasks.tabletop.library import PrimitiveLibrary
+
+    return PrimitiveLibrary.default()
+
+
+def figures() -> dict[str, Any]:
+    """Fig. 2, by file name (imported when a run draws its figures)."""
+    from ilrl.tasks.tabletop.figures import FIGURES
+
+    return dict(FIGURES)
+
+
+def longest_plan(table: EnvTable) -> int:
+    """The most steps the scripted teacher's plan can take under ``table``.
+
+    Moving the top two of three boxes to storage, the base to the target and
+    restacking takes 7 steps; a stack of at most two boxes is moved in 3.
+    """
+    return 7 if table.max_boxes >= 3 else 3
+
+
+#: The tabletop task plugin.
+TASK = Task(
+    name="tabletop",
+    description="stacked boxes, an obstacle and a floating hand in PyBullet (the paper's task)",
+    experiments=(
+        # 60 episodes: the paper's Fig. 3 shows the single-box policy after 10,
+        # 20, 30 and 60 episodes.
+        Experiment("single-box", 60, {"max_boxes": 1}, "one box, random start and target"),
+        Experiment("stack", 150, {"max_boxes": 3}, "up to 3 boxes, 150 random episodes"),
+    ),
+    env_table=EnvTable,
+    make_env=make_env,
+    make_teacher=make_teacher,
+    make_segmenter=make_segmenter,
+    teachers=("scripted", "terminal"),
+    figures=figures,
+    longest_plan=longest_plan,
+)
