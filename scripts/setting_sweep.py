@@ -104,7 +104,7 @@ def main() -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="hold another [learner] setting at VALUE (TOML syntax), e.g. broad_reach.enabled=false",
+        help="hold a [learner] setting at VALUE (TOML syntax), e.g. broad_reach.enabled=false",
     )
     args = parser.parse_args()
     import tomllib
