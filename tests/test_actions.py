@@ -1,7 +1,11 @@
 from __future__ import annotations
 
 import itertools
+import os
 import random
+import subprocess
+import sys
+from pathlib import Path
 
 import pytest
 import torch
@@ -197,10 +201,55 @@ class TestNeighbors:
         single = space.neighbors(space.parse("a:x"))
         assert single and all(1 <= len(n) <= 2 for n in single)
 
-    def test_deterministic(self):
+    @pytest.mark.parametrize(
+        ("primitives", "references", "max_length", "text"),
+        [
+            (["a", "b"], ["x", "y"], 4, "a:x"),
+            (["a", "b"], ["x", "y"], 4, "a:x a:x b:y"),
+            (["a", "b"], ["x", "y"], 3, "a:x b:y b:x"),  # at max_length: no insertion
+            (["a", "b", "c"], ["x"], 3, "c:x a:x"),
+            (["a"], ["x", "y", "z"], 2, "a:y"),
+        ],
+    )
+    def test_brute_force_one_edit_neighbourhood(self, primitives, references, max_length, text):
+        """Every sequence of the space at step edit distance 1, found by enumeration."""
+        space = ActionSpace(primitives, references, max_length=max_length)
+        seq = space.parse(text)
+        vocabulary = [Step(p, r) for p in primitives for r in references]
+        expected = {
+            ActionSequence(steps)
+            for n in range(max(1, len(seq) - 1), min(max_length, len(seq) + 1) + 1)
+            for steps in itertools.product(vocabulary, repeat=n)
+            if edit_distance(seq.steps, steps) == 1
+        }
+        neighbours = space.neighbors(seq)
+        assert len(neighbours) == len(set(neighbours))  # no duplicates
+        assert set(neighbours) == expected
+
+    def test_the_order_is_the_same_in_every_process(self):
+        """No set or hash order leaks in: another hash seed gives the same list."""
+        code = (
+            "from ilrl.actions import ActionSequence, ActionSpace\n"
+            f"seq = ActionSequence.parse({TEXT!r})\n"
+            "print([str(n) for n in ActionSpace.tabletop().neighbors(seq)])"
+        )
+        outs = []
+        for hash_seed in ("1", "2"):
+            src = str(Path(__file__).resolve().parents[1] / "src")
+            env = {**os.environ, "PYTHONHASHSEED": hash_seed, "PYTHONPATH": src}
+            proc = subprocess.run(
+                [sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True
+            )
+            outs.append(proc.stdout)
         space = ActionSpace.tabletop()
-        seq = ActionSequence.parse(TEXT)
-        assert space.neighbors(seq) == space.neighbors(seq)
+        here = [str(n) for n in space.neighbors(ActionSequence.parse(TEXT))]
+        assert outs[0] == outs[1] == f"{here}\n"
+        # Substitutions by position first, then insertions, then deletions.
+        lengths = [len(n.split()) for n in here]
+        n = len(TEXT.split())
+        first_insertion = lengths.index(n + 1)
+        assert set(lengths[:first_insertion]) == {n}
+        assert lengths[-(n):] == [n - 1] * n and set(lengths[first_insertion:-n]) == {n + 1}
 
 
 @pytest.mark.parametrize("max_length", [1, 3, 12])

@@ -10,8 +10,8 @@ import gymnasium as gym
 import pytest
 import torch
 
-pytest.importorskip("pybullet")
-pytest.importorskip("hmmlearn")
+pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
+pytest.importorskip("hmmlearn", exc_type=ModuleNotFoundError)
 
 import ilrl.envs  # noqa: F401  (registers the envs)
 from ilrl.acquisition import neighborhood_inputs

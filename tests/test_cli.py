@@ -22,8 +22,8 @@ SEQUENCE = "grasp:start_0 displace:target_0 retract:rest"
 
 
 def needs_sim():
-    pytest.importorskip("pybullet")
-    pytest.importorskip("gymnasium")
+    pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
+    pytest.importorskip("gymnasium", exc_type=ModuleNotFoundError)
 
 
 def rows_without_time(path: Path) -> list[dict[str, str]]:
@@ -39,6 +39,48 @@ def fake_run(out: Path, experiment: str = "single-box", seed: int = 0) -> None:
         seed=seed,
         config={**default_config(experiment).to_dict(), "teacher": "scripted"},
     ).close()
+
+
+# ------------------------------------------------------------------ demo
+@pytest.mark.parametrize("max_length", [3, 12])
+def test_demo_prints_the_space_the_encoding_and_the_neighbourhood(max_length, capsys):
+    """``ilrl demo`` (``make demo``), against the vocabulary and a brute-force count."""
+    from ilrl.actions import PRIMITIVES, REFERENCES
+
+    assert main(["demo", "--max-length", str(max_length)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == (
+        f"action space: {len(PRIMITIVES)} primitives, {len(REFERENCES)} reference points, "
+        f"max_length={max_length}"
+    )
+    steps = [tuple(token.split(":")) for token in SEQUENCE.split()]
+    assert lines[1] == f"sequence:   {SEQUENCE}"
+    # Primitive ids, then reference ids, each padded with -1 to max_length.
+    pad = [-1] * (max_length - len(steps))
+    ids = [PRIMITIVES.index(p) for p, _ in steps] + pad
+    ids += [REFERENCES.index(r) for _, r in steps] + pad
+    assert lines[2] == f"encoding:   {ids}"
+    # One edit of three distinct steps over V = |P| * |R| steps: 3 (V - 1)
+    # substitutions, 3 deletions and, below max_length, the 4 V insertions less
+    # the 3 that repeat a step next to itself.
+    V = len(PRIMITIVES) * len(REFERENCES)
+    count = 3 * (V - 1) + 3 + (4 * V - 3 if max_length > 3 else 0)
+    assert lines[3].startswith(f"one-edit neighbourhood: {count} sequences, e.g. ")
+    example = lines[3].split("e.g. ")[1].split()
+    assert len(example) in (2, 3, 4) and example != SEQUENCE.split()
+
+
+def test_the_demo_command_runs_as_make_demo_runs_it():
+    proc = subprocess.run(
+        [sys.executable, "-m", "ilrl.cli", "demo"],
+        env={**os.environ, "PYTHONPATH": str(SRC)},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("action space: 4 primitives, 13 reference points, max_length=12")
+    assert "one-edit neighbourhood: 361 sequences" in proc.stdout
 
 
 # ---------------------------------------------------------------- errors
@@ -121,9 +163,14 @@ def test_run_report_and_policy_map(tmp_path: Path, capsys):
     assert summary["episodes"] == 4 and summary["seed"] == 1
     rc, stdout, _ = run_cli(["policy-map", str(out), "--grid", "3", "--after", "2", "4"], capsys)
     assert rc == 0, stdout
-    assert (out / "fig3_policy_map.png").stat().st_size > 10_000
+    # The map written is the library's map of the run (checked against an
+    # independent reference in tests/experiments/test_run.py), with its figure.
+    from ilrl.experiments.policy_map import policy_map
+
     data = json.loads((out / "policy_map.json").read_text())
+    assert data == json.loads(json.dumps(policy_map(out, grid=3, after=(2, 4)).to_dict()))
     assert data["after"] == [2, 4] and len(data["strategies"]["4"]) == len(data["targets"])
+    assert (out / "fig3_policy_map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     rc, _, err = run_cli(["run", "single-box", "--episodes", "4", "--out", str(out)], capsys)
     assert rc == 2 and "already holds a run" in err
 

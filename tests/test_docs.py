@@ -84,7 +84,7 @@ def test_intersphinx_uses_local_inventories_only():
 
 
 def test_inventories_are_generated_and_load():
-    pytest.importorskip("sphinx")
+    pytest.importorskip("sphinx", exc_type=ModuleNotFoundError)
     from sphinx.util.inventory import InventoryFile
 
     make = _make_inventories()
@@ -116,7 +116,7 @@ def test_the_network_guard_catches_a_download(tmp_path):
 
 @pytest.mark.slow
 def test_docs_build_without_warnings_or_network(tmp_path):
-    pytest.importorskip("sphinx")
+    pytest.importorskip("sphinx", exc_type=ModuleNotFoundError)
     network_log = tmp_path / "network.log"
     network_log.touch()
     result = subprocess.run(

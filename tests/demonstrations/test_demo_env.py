@@ -10,12 +10,12 @@ import io
 import numpy as np
 import pytest
 
-pytest.importorskip("pybullet")
-pytest.importorskip("gymnasium")
-envs = pytest.importorskip("ilrl.envs")
-
-from ilrl.actions import ActionSequence  # noqa: E402
-from ilrl.demonstrations import PrimitiveLibrary, ScriptedTeacher, TerminalTeacher  # noqa: E402
+pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
+pytest.importorskip("gymnasium", exc_type=ModuleNotFoundError)
+pytest.importorskip("hmmlearn", exc_type=ModuleNotFoundError)
+from ilrl import envs
+from ilrl.actions import ActionSequence
+from ilrl.demonstrations import PrimitiveLibrary, ScriptedTeacher, TerminalTeacher
 
 KINDS = [(1, 0), (2, 0), (2, 1), (3, 0), (3, 1), (3, 2)]
 S = ActionSequence.parse

@@ -3,6 +3,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+pytest.importorskip("hmmlearn", exc_type=ModuleNotFoundError)
+
 from ilrl.actions import Step
 from ilrl.demonstrations import (
     FEATURES,

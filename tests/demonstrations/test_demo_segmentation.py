@@ -11,6 +11,8 @@ import collections
 import numpy as np
 import pytest
 
+pytest.importorskip("hmmlearn", exc_type=ModuleNotFoundError)
+
 from ilrl.actions import ActionSequence
 from ilrl.demonstrations import (
     HumanMotion,

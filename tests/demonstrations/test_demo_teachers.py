@@ -5,6 +5,8 @@ import io
 import numpy as np
 import pytest
 
+pytest.importorskip("hmmlearn", exc_type=ModuleNotFoundError)
+
 from ilrl.actions import ActionSequence
 from ilrl.demonstrations import (
     Demonstration,

@@ -6,6 +6,8 @@ import zipfile
 
 import numpy as np
 import pytest
+
+pytest.importorskip("hmmlearn", exc_type=ModuleNotFoundError)
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays

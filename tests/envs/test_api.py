@@ -2,9 +2,12 @@ from __future__ import annotations
 
 import warnings
 
-import gymnasium as gym
 import numpy as np
 import pytest
+
+pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
+pytest.importorskip("gymnasium", exc_type=ModuleNotFoundError)
+import gymnasium as gym
 from _env_helpers import LIFT, PUSH, SPLIT
 from gymnasium.utils.env_checker import check_env, data_equivalence
 

@@ -3,6 +3,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
+pytest.importorskip("gymnasium", exc_type=ModuleNotFoundError)
+
 from ilrl.envs import StackTask
 from ilrl.envs.drawing import draw_workspace, move_segments
 
@@ -24,7 +27,7 @@ def test_move_segments_follow_the_hand():
 
 
 def test_draw_workspace(tmp_path):
-    matplotlib = pytest.importorskip("matplotlib")
+    matplotlib = pytest.importorskip("matplotlib", exc_type=ModuleNotFoundError)
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

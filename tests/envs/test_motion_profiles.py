@@ -3,6 +3,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
+pytest.importorskip("gymnasium", exc_type=ModuleNotFoundError)
+
 from ilrl.actions import Step
 from ilrl.envs import ScriptedMotion, StackTask
 from ilrl.envs.executor import resample

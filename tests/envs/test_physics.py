@@ -7,6 +7,9 @@ motion profile; nothing in the code forces these outcomes.
 from __future__ import annotations
 
 import pytest
+
+pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
+pytest.importorskip("gymnasium", exc_type=ModuleNotFoundError)
 from _env_helpers import LIFT, PUSH, SPLIT, tasks
 
 N = 20

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import pytest
 
-pytest.importorskip("pybullet")
-pytest.importorskip("hmmlearn")
+pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
+pytest.importorskip("hmmlearn", exc_type=ModuleNotFoundError)
 
 from ilrl.experiments import run_experiment
 

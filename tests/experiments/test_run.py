@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-pytest.importorskip("pybullet")
-pytest.importorskip("gymnasium")
+pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
+pytest.importorskip("gymnasium", exc_type=ModuleNotFoundError)
 
 from ilrl.actions import ActionSequence
 from ilrl.experiments import (
@@ -26,7 +28,7 @@ from ilrl.experiments.policy_map import classify, policy_map
 from ilrl.experiments.run import OUTPUT_FILES, make_env
 from ilrl.store import STORE_FILENAME, Episode, ExperienceStore
 
-EPISODES = 8
+EPISODES = 12
 
 
 @pytest.fixture(scope="module")
@@ -52,7 +54,99 @@ def test_a_short_run_writes_every_file(short_run: Path):
         assert path.is_file() and path.stat().st_size > 0, name
     for name in FIGURES.values():
         assert (short_run / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-        assert (short_run / name).stat().st_size > 10_000  # a drawing, not an empty canvas
+
+
+def stored_episodes(run: Path) -> list[Episode]:
+    with ExperienceStore.open(run / STORE_FILENAME, read_only=True) as store:
+        return list(store.episodes())
+
+
+def test_the_written_figures_are_those_of_the_stored_episodes(short_run: Path, tmp_path: Path):
+    from ilrl.experiments.figures import write_run_figures
+
+    write_run_figures(tmp_path, stored_episodes(short_run), default_config("single-box"))
+    for name in FIGURES.values():
+        assert (tmp_path / name).read_bytes() == (short_run / name).read_bytes(), name
+
+
+def _lines(ax) -> dict[str, tuple[list[float], list[float]]]:
+    return {line.get_label(): (list(line.get_xdata()), list(line.get_ydata())) for line in ax.lines}
+
+
+def test_fig5_plots_the_decisions_and_running_counts_of_the_csv(short_run: Path):
+    from ilrl.experiments.figures import DECISION_COLORS, plot_decisions
+
+    rows = read_csv(short_run / "episodes.csv")
+    fig = plot_decisions(stored_episodes(short_run))
+    top, bottom = fig.axes
+    # One bar per episode, at its episode, in the colour of its decision.
+    bars: dict[str, list[float]] = {}
+    for patch in top.patches:
+        color = "#{:02x}{:02x}{:02x}".format(*(round(255 * c) for c in patch.get_facecolor()[:3]))
+        bars.setdefault(color, []).append(patch.get_x() + patch.get_width() / 2)
+    for decision, color in DECISION_COLORS.items():
+        expected = [int(r["episode"]) for r in rows if r["decision"] == decision.value]
+        assert sorted(bars.get(color, [])) == pytest.approx(expected), decision
+    # The running counts, recomputed from the CSV.
+    asked = demos = colls = 0
+    expected_asked, expected_demos, expected_colls = [], [], []
+    for r in rows:
+        asked += r["decision"] != "autonomous"
+        demos += r["decision"] == "demonstration"
+        colls += r["collision"] == "1"
+        expected_asked.append(asked)
+        expected_demos.append(demos)
+        expected_colls.append(colls)
+    lines = _lines(bottom)
+    episodes = [int(r["episode"]) for r in rows]
+    for label, expected in [
+        (f"teacher requests ({asked})", expected_asked),
+        (f"demonstrations ({demos})", expected_demos),
+        (f"collisions ({colls})", expected_colls),
+    ]:
+        assert lines[label] == (episodes, expected), label
+    failed = [int(r["episode"]) for r in rows if r["success"] == "0" and r["collision"] == "0"]
+    assert _lines(top).get("failed", ([], []))[0] == failed
+
+
+def test_fig6_plots_the_rewards_and_their_moving_average(short_run: Path):
+    from ilrl.experiments.figures import plot_rewards
+
+    rows = read_csv(short_run / "episodes.csv")
+    lines = _lines(plot_rewards(stored_episodes(short_run), window=3).axes[0])
+    labels = {
+        "demonstration": "demonstration",
+        "proposal_accepted": "proposal accepted",
+        "autonomous": "autonomous",
+    }
+    for decision, label in labels.items():
+        points = [
+            (int(r["episode"]), float(r["reward"])) for r in rows if r["decision"] == decision
+        ]
+        x, y = lines.get(label, ([], []))
+        assert x == [n for n, _ in points], label
+        assert y == pytest.approx([reward for _, reward in points]), label
+    rewards = [float(r["reward"]) for r in rows]
+    trailing = [
+        sum(rewards[max(0, i - 2) : i + 1]) / (i + 1 - max(0, i - 2)) for i in range(len(rewards))
+    ]
+    x, y = lines["moving average (3 episodes)"]
+    assert x == list(range(1, EPISODES + 1)) and y == pytest.approx(trailing)
+
+
+def test_fig2_draws_every_demonstration_and_counts_lifts_and_pushes(short_run: Path):
+    from ilrl.experiments.figures import plot_demonstrations, task_config
+
+    rows = [r for r in read_csv(short_run / "episodes.csv") if r["decision"] == "demonstration"]
+    fig = plot_demonstrations(stored_episodes(short_run), task_config(default_config("single-box")))
+    (ax,) = fig.axes
+    labels = sorted(int(t.get_text()) for t in ax.texts if t.get_text().isdigit())
+    assert labels == [int(r["episode"]) for r in rows]
+    lifted = sum(" displace:" in f" {r['executed']}" for r in rows)
+    pushed = sum(" push:" in f" {r['executed']}" for r in rows)
+    assert ax.get_title().startswith(
+        f"Demonstrations: {len(rows)} (lifted in {lifted}, pushed in {pushed})"
+    )
 
 
 def test_summary_agrees_with_the_csv(short_run: Path):
@@ -87,13 +181,17 @@ def test_the_config_file_reproduces_the_settings(short_run: Path):
     assert load_config(short_run / "config.toml", "single-box") == default_config("single-box")
 
 
-def test_resuming_a_complete_run_runs_nothing_and_keeps_the_episodes(short_run: Path):
-    before = read_csv(short_run / "episodes.csv")
-    result = run_experiment("single-box", short_run, seed=0, episodes=EPISODES, resume=True)
+def test_resuming_a_complete_run_runs_nothing_and_keeps_the_episodes(
+    short_run: Path, tmp_path: Path
+):
+    # On a copy: resuming rewrites summary.json, and the module's run is shared.
+    run = shutil.copytree(short_run, tmp_path / "run")
+    before = read_csv(run / "episodes.csv")
+    result = run_experiment("single-box", run, seed=0, episodes=EPISODES, resume=True)
     assert result.episodes_run == 0 and result.resumed_at == EPISODES + 1
-    assert read_csv(short_run / "episodes.csv") == before
+    assert read_csv(run / "episodes.csv") == before
     with pytest.raises(RunError, match=f"already holds {EPISODES}"):
-        run_experiment("single-box", short_run, seed=0, episodes=EPISODES - 1, resume=True)
+        run_experiment("single-box", run, seed=0, episodes=EPISODES - 1, resume=True)
 
 
 def test_same_seed_same_episodes(short_run: Path, tmp_path: Path):
@@ -235,24 +333,111 @@ def test_classify():
     assert classify(ActionSequence.parse(mixed)) == "lift+push"
 
 
-def test_policy_map_of_a_short_run(short_run: Path):
-    pm = policy_map(short_run, grid=5, after=(2, EPISODES, 60))
-    assert pm.after == [2, EPISODES]  # no stage beyond the stored episodes
-    assert len(pm.targets) + len(pm.skipped) == 25 and pm.skipped  # the obstacle's centre
-    env = make_env(default_config("single-box"))
+def reference_policy_map(run: Path, start, grid: int, stages) -> dict:
+    """The policy map recomputed from the stored episodes, without ``policy_map``.
+
+    The grid from its definition, the targets the env accepts, and per stage a
+    learner that has seen exactly the first ``k`` stored episodes, asked what it
+    would do; the strategy read off the sequence's primitives.
+    """
+    from ilrl.demonstrations import PrimitiveLibrary
+    from ilrl.experiments.run import make_learner
+
+    config = default_config("single-box")
+    episodes = stored_episodes(run)
+    env = make_env(config)
     try:
         model = env.unwrapped.task_model
-        assert all(model.inadmissible(t, pm.start) is None for t in pm.targets)
+        m = model.config.sample_margin
+        axis = [m + i * (1 - 2 * m) / (grid - 1) for i in range(grid)]
+        targets = [(x, y) for y in axis for x in axis if model.inadmissible((x, y), start) is None]
+        # SPEC section 1's state of a one-box stack: start, target, then 0, 0.
+        states = [np.array([*start, *t, 0.0, 0.0]) for t in targets]
+        maps, asked = {}, {}
+        for k in stages:
+            learner = make_learner(env, None, PrimitiveLibrary.default(), config, seed=0)
+            learner.replay(episodes[:k])
+            strategies, proposals = [], []
+            for state in states:
+                plan = learner.plan(learner.features(state))
+                if plan.kind != "act":
+                    strategies.append("ask")
+                    proposals.append(None if plan.sequence is None else str(plan.sequence))
+                    continue
+                proposals.append(None)
+                prims = {token.split(":")[0] for token in str(plan.sequence).split()}
+                lift, push = "displace" in prims, "push" in prims
+                strategies.append(
+                    "lift+push" if lift and push else "lift" if lift else "push" if push else "none"
+                )
+            maps[k] = strategies
+            asked[k] = proposals
+        return {"targets": targets, "strategies": maps, "proposals": asked}
     finally:
         env.close()
+
+
+def test_policy_map_of_a_short_run(short_run: Path):
+    start, grid = (0.2, 0.5), 5
+    pm = policy_map(short_run, start=start, grid=grid, after=(60, 2, EPISODES))
+    assert pm.after == [2, EPISODES]  # sorted; no stage beyond the stored episodes
+    assert pm.episodes == EPISODES and pm.start == start and pm.n_boxes == 1
+    reference = reference_policy_map(short_run, start, grid, [2, EPISODES])
+    np.testing.assert_allclose(pm.targets, reference["targets"], rtol=0, atol=1e-12)
+    assert len(pm.targets) + len(pm.skipped) == grid * grid and pm.skipped  # the obstacle
+    assert pm.strategies == reference["strategies"]
+    assert pm.proposals == reference["proposals"]
+    # The stages differ: a map of all episodes at every stage would be caught.
+    assert pm.strategies[2] != pm.strategies[EPISODES]
+    rows = read_csv(short_run / "episodes.csv")
     for k in pm.after:
-        assert len(pm.strategies[k]) == len(pm.targets)
-        assert set(pm.strategies[k]) <= {"lift", "push", "lift+push", "none", "ask"}
-        for strategy, seq in zip(pm.strategies[k], pm.sequences[k], strict=True):
+        assert pm.demonstrations[k] == sum(r["decision"] == "demonstration" for r in rows[:k])
+        for strategy, seq, proposal in zip(
+            pm.strategies[k], pm.sequences[k], pm.proposals[k], strict=True
+        ):
             assert (strategy == "ask") == (seq is None)
-    json.dumps(pm.to_dict())
+            assert seq is None or proposal is None
+            assert seq is None or classify(seq) == strategy
+    data = json.loads(json.dumps(pm.to_dict()))
+    assert data["strategies"] == {str(k): v for k, v in pm.strategies.items()}
+    assert data["targets"] == pm.targets.tolist()
     with pytest.raises(ValueError, match="not admissible"):
         policy_map(short_run, start=(0.5, 0.5))
+    # A stage beyond the run's episodes alone: the map of all of them.
+    assert policy_map(short_run, grid=grid, start=start, after=(99,)).after == [EPISODES]
+
+
+def test_fig3_plots_the_policy_map(short_run: Path):
+    from ilrl.experiments.figures import STRATEGY_COLORS, plot_policy_map, task_config
+
+    pm = policy_map(short_run, grid=4, after=(2, EPISODES))
+    fig = plot_policy_map(pm, task_config(default_config("single-box")))
+    panels = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(panels) == len(pm.after)
+    for ax, k in zip(panels, pm.after, strict=True):
+        strategies = pm.strategies[k]
+        counts = {s: strategies.count(s) for s in ("lift", "push", "ask")}
+        assert ax.get_title().endswith(
+            f"lift {counts['lift']}, push {counts['push']}, ask {counts['ask']}"
+        )
+        assert ax.get_title().startswith(f"after {k} episodes ({pm.demonstrations[k]} demonstr")
+        # One marker per target, where the target is, shaped by its strategy.
+        markers = [
+            (line.get_marker(), line.get_xdata()[0], line.get_ydata()[0])
+            for line in ax.lines
+            if len(line.get_xdata()) == 1 and line.get_zorder() == 4
+        ]
+        shape = {"ask": "o", "none": "x"}
+        expected = [
+            (shape.get(s, "s"), x, y) for (x, y), s in zip(pm.targets, strategies, strict=True)
+        ]
+        assert [m for m, _, _ in markers] == [m for m, _, _ in expected]
+        assert [(x, y) for _, x, y in markers] == [(x, y) for _, x, y in expected]
+        squares = [line for line in ax.lines if line.get_marker() == "s" and line.get_zorder() == 4]
+        for line, s in zip(
+            squares, [s for s in strategies if shape.get(s, "s") == "s"], strict=True
+        ):
+            assert line.get_color() == STRATEGY_COLORS[s]
 
 
 #: Stores of older versions: the [learner] keys they lack, and the one setting of

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("pybullet")
-pytest.importorskip("hmmlearn")
+pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
+pytest.importorskip("hmmlearn", exc_type=ModuleNotFoundError)
 
 from ilrl.experiments import default_config, run_experiment
 from ilrl.experiments.sweep import (
@@ -296,7 +296,7 @@ def test_the_ray_backend_without_ray_names_the_extra(tmp_path: Path, monkeypatch
 
 @pytest.mark.slow
 def test_the_ray_backend_gives_the_local_runs(tmp_path: Path):
-    pytest.importorskip("ray", reason="the Ray backend needs the 'ray' extra")
+    pytest.importorskip("ray", exc_type=ModuleNotFoundError)
     out = tmp_path / "ray"
     result = run_sweep(
         "single-box", out, seeds=[0, 1], learners=["ilrl"], episodes=5, backend="ray", workers=2

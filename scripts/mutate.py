@@ -1,0 +1,147 @@
+"""Mutation testing of the core modules (``make mutate``; not part of CI).
+
+For each module this runs `mutmut <https://github.com/boxed/mutmut>`_ 3 with
+that module's own tests only, in a work directory of its own,
+``build/mutate/MODULE/``: a copy of ``src/``, ``tests/`` and ``pyproject.toml``
+with a ``[tool.mutmut]`` section for the module. The copies are refreshed on
+every call, and mutmut keeps its results in ``build/mutate/MODULE/mutants/``,
+so a second call re-tests only the mutants of functions (or tests) that
+changed. Then it prints the score per module (killed, including timeouts,
+over all mutants) and lists the survivors.
+
+    python scripts/mutate.py                    # every core module
+    python scripts/mutate.py kernels decision   # some of them
+    python scripts/mutate.py --results kernels  # the last results, without running
+    python scripts/mutate.py --show ilrl.decision.x_decide__mutmut_3  # one mutant's diff
+
+See docs/testing.md for the scores and the equivalent mutants.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+WORK = ROOT / "build" / "mutate"
+
+#: Per module: the files mutated and the tests run against them.
+MODULES: dict[str, tuple[list[str], list[str]]] = {
+    "kernels": (["src/ilrl/kernels/*"], ["tests/kernels"]),
+    "models": (["src/ilrl/models/*"], ["tests/models"]),
+    "acquisition": (["src/ilrl/acquisition/*"], ["tests/acquisition"]),
+    "decision": (["src/ilrl/decision.py"], ["tests/test_decision.py"]),
+    "learner": (["src/ilrl/learner.py"], ["tests/test_learner.py"]),
+    "store": (["src/ilrl/store.py"], ["tests/test_store.py"]),
+    "vetting": (["src/ilrl/vetting.py"], ["tests/test_vetting.py"]),
+}
+
+
+def _toml_list(items: list[str]) -> str:
+    return "[" + ", ".join(json.dumps(i) for i in items) + "]"
+
+
+def prepare(module: str) -> Path:
+    """Refresh ``build/mutate/MODULE`` from the work tree; return it."""
+    mutated, tests = MODULES[module]
+    work = WORK / module
+    work.mkdir(parents=True, exist_ok=True)
+    for name in ("src", "tests"):
+        shutil.rmtree(work / name, ignore_errors=True)
+        shutil.copytree(
+            ROOT / name, work / name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc")
+        )
+    pyproject = (ROOT / "pyproject.toml").read_text()
+    pyproject += f"""
+[tool.mutmut]
+source_paths = ["src/ilrl"]
+only_mutate = {_toml_list(mutated)}
+pytest_add_cli_args_test_selection = {_toml_list(tests)}
+# Deterministic order, no cache, no random-order plugin: a mutant's verdict
+# must not depend on the run.
+pytest_add_cli_args = ["-p", "no:randomly", "-p", "no:cacheprovider", "-q"]
+use_git_change_detection = false
+"""
+    (work / "pyproject.toml").write_text(pyproject)
+    return work
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)  # the copy's src/ is found through pytest's pythonpath
+    env.pop("CI", None)
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        env[var] = "1"
+    return env
+
+
+def mutmut(work: Path, *args: str, capture: bool = False) -> subprocess.CompletedProcess:
+    exe = Path(sys.executable).with_name("mutmut")
+    return subprocess.run(
+        [str(exe), *args], cwd=work, env=_env(), text=True, capture_output=capture, check=False
+    )
+
+
+def results(module: str) -> dict:
+    """The counts of the last run of ``module`` and its surviving mutants."""
+    work = WORK / module
+    mutmut(work, "export-cicd-stats", capture=True)
+    stats = json.loads((work / "mutants" / "mutmut-cicd-stats.json").read_text())
+    listing = mutmut(work, "results", capture=True).stdout
+    stats["survivors"] = [
+        line.split(":")[0].strip() for line in listing.splitlines() if "survived" in line
+    ]
+    stats["no_tests"] = [
+        line.split(":")[0].strip() for line in listing.splitlines() if "no tests" in line
+    ]
+    tested = stats["total"] - stats.get("skipped", 0)
+    stats["score"] = (stats["killed"] + stats.get("timeout", 0)) / tested if tested else 0.0
+    return stats
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("modules", nargs="*", help=f"of {', '.join(MODULES)} (all)")
+    parser.add_argument("--max-children", type=int, default=1, help="parallel mutants (1)")
+    parser.add_argument("--results", action="store_true", help="report only, run nothing")
+    parser.add_argument("--show", metavar="MUTANT", help="print one mutant's diff")
+    args = parser.parse_args(argv)
+    modules = args.modules or list(MODULES)
+    unknown = [m for m in modules if m not in MODULES]
+    if unknown:
+        parser.error(f"unknown module(s) {unknown}; choose from {list(MODULES)}")
+    if args.show:
+        module = next(m for m in MODULES if args.show.startswith(f"ilrl.{m}"))
+        return mutmut(WORK / module, "show", args.show).returncode
+    summary = {}
+    for module in modules:
+        if not args.results:
+            work = prepare(module)
+            print(f"== {module}: mutmut run in {work.relative_to(ROOT)}", flush=True)
+            mutmut(work, "run", "--max-children", str(args.max_children))
+        stats = results(module)
+        summary[module] = stats
+    print()
+    print(f"{'module':<12} {'mutants':>8} {'killed':>7} {'survived':>9} {'no tests':>9} score")
+    for module, s in summary.items():
+        killed = s["killed"] + s.get("timeout", 0)
+        print(
+            f"{module:<12} {s['total']:>8} {killed:>7} {s['survived']:>9} "
+            f"{s.get('no_tests', 0) if isinstance(s.get('no_tests'), int) else len(s['no_tests']):>9}"
+            f" {100 * s['score']:.1f}%"
+        )
+    for module, s in summary.items():
+        for name in s["survivors"]:
+            print(f"survived  {name}")
+        for name in s["no_tests"]:
+            print(f"no tests  {name}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
