@@ -18,7 +18,9 @@ recorder) and for stop-and-go robot motion.
 
     python benchmarks/demonstrations.py [--repeats 5] [--tasks 200] [--stress]
 
-Goals (issue 5): training < 30 s, segmenting one 9-step demonstration < 0.5 s.
+Goals (issue 5): training < 30 s, segmenting one 9-step demonstration < 0.5 s;
+loading the shipped default library < 2 s (issue 20: a benchmark, not a timed
+unit test).
 """
 
 from __future__ import annotations
@@ -117,7 +119,7 @@ def main() -> None:
         PrimitiveLibrary.default()
 
     load = median_time(load_default, args.repeats)
-    print(f"load the shipped library:  {load * 1e3:.1f} ms")
+    print(f"load the shipped library:  {load * 1e3:.1f} ms (goal < 2 s)")
 
     library = PrimitiveLibrary.default()
     geometry = TabletopGeometry()

@@ -86,8 +86,11 @@ def say(text: str) -> None:
     os.write(sys.stdout.fileno(), (text + "\n").encode())
 
 
-def run(path: Path, episodes: int, seed: int, pause_at: int | None) -> None:
-    """Resume (or start) the run in ``path`` and append up to episode ``episodes``."""
+def run(path: Path, episodes: int, seed: int, pause_at: int | None, progress: bool = False) -> None:
+    """Resume (or start) the run in ``path`` and append up to episode ``episodes``.
+
+    With ``progress`` it prints ``committed N`` after each episode's commit.
+    """
     if path.exists():
         store = ExperienceStore.open(path)
     else:
@@ -102,20 +105,22 @@ def run(path: Path, episodes: int, seed: int, pause_at: int | None) -> None:
     say(f"ready {store.next_episode}")
     for number in range(store.next_episode, episodes + 1):
         store.append(*make_episode(seed, number))
+        if progress:
+            say(f"committed {number}")
     store.close()
     say("done")
 
 
 def zygote() -> None:
     """Fork one run per command line read from stdin, so that a run starts in
-    milliseconds instead of re-importing torch: ``STORE EPISODES SEED PAUSE_AT|-``.
+    milliseconds instead of re-importing torch: ``STORE EPISODES SEED PAUSE_AT|- [progress]``.
 
     For each it prints ``forked PID``, waits for the run and prints
     ``exit PID STATUS`` (STATUS as ``os.waitpid`` gives it).
     """
     say("zygote ready")
     for line in sys.stdin:
-        store, episodes, seed, pause_at = line.split()
+        store, episodes, seed, pause_at, *flags = line.split()
         pid = os.fork()
         if pid == 0:  # the run: a separate process, killed on its own
             try:
@@ -124,6 +129,7 @@ def zygote() -> None:
                     int(episodes),
                     int(seed),
                     None if pause_at == "-" else int(pause_at),
+                    progress="progress" in flags,
                 )
             finally:
                 os._exit(0)

@@ -4,7 +4,6 @@ import contextlib
 import csv
 import importlib.util
 import io
-import itertools
 import json
 import os
 import random
@@ -256,7 +255,8 @@ class TestRefusals:
         store.close()
         data = bytearray(path.read_bytes())
         assert len(data) > 8 * 4096
-        data[4096 * 3 : 4096 * 6] = os.urandom(4096 * 3)
+        noise = np.random.default_rng(20130).integers(0, 256, 4096 * 3, dtype=np.uint8)
+        data[4096 * 3 : 4096 * 6] = noise.tobytes()
         path.write_bytes(bytes(data))
         with pytest.raises(StoreError):
             with ExperienceStore.open(path) as s:
@@ -580,8 +580,9 @@ def test_kill_9_loses_no_committed_episode_and_resume_matches(tmp_path: Path):
 
     running: list[int] = []
 
-    def start(episodes: int, pause_at: int | None) -> tuple[int, str]:
-        zygote.stdin.write(f"{path} {episodes} {seed} {pause_at or '-'}\n".encode())
+    def start(episodes: int, pause_at: int | None, progress: bool = False) -> tuple[int, str]:
+        flags = " progress" if progress else ""
+        zygote.stdin.write(f"{path} {episodes} {seed} {pause_at or '-'}{flags}\n".encode())
         got = sorted([lines.next(), lines.next()])  # the two processes race to print
         assert got[0].startswith("forked ") and got[1].startswith("ready "), got
         running[:] = [int(got[0].split()[1])]
@@ -610,13 +611,19 @@ def test_kill_9_loses_no_committed_episode_and_resume_matches(tmp_path: Path):
                 assert survivors.check() == pause_at - 1
                 log.append(("transaction", survivors.count))
             else:  # (3)
-                pid, ready = start(10**9, None)
+                pid, ready = start(10**9, None, progress=True)
                 assert ready == f"ready {stored + 1}"
-                time.sleep(rng.uniform(0.01, 0.25))
+                # Wait for a random number of commits (progress, however slow the
+                # machine), then kill at a random moment of the appends after it.
+                wait_for = stored + rng.randint(1, 12)
+                line = lines.next()
+                while line != f"committed {wait_for}":
+                    assert line.startswith("committed "), line
+                    line = lines.next()
+                time.sleep(rng.uniform(0.0, 0.005))
                 kill(pid)
                 log.append(("random", survivors.check()))
-        random_gains = [b[1] - a[1] for a, b in itertools.pairwise(log) if b[0] == "random"]
-        assert sum(g > 0 for g in random_gains) >= 5, f"random kills landed idle: {log}"
+                assert survivors.count >= wait_for, f"a kill lost committed episodes: {log}"
 
         # Resume to the end, undisturbed.
         total = survivors.count + 50

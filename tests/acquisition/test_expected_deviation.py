@@ -169,13 +169,85 @@ def test_safe_expected_deviation_is_expected_deviation_on_the_safe_set(dtype):
         safe_expected_deviation(nan, X, 0.7)
 
 
+def reference_ed(mean: float, variance: float, best: float, q_max: float) -> float:
+    """ED = EI - (q_max - (best - EDeg))^2, EI and EDeg by quadrature."""
+    ei, edeg = quadrature(mean, math.sqrt(max(variance, 1e-12)), best)
+    return ei - (q_max - (best - edeg)) ** 2
+
+
 @pytest.mark.parametrize("dtype", DTYPES)
-def test_expected_deviation_and_posterior_returns_what_the_value_came_from(dtype):
+def test_expected_deviation_and_posterior_against_quadrature(dtype):
     mean = torch.tensor([0.8, 0.5, 0.1, -0.3, 0.9], dtype=dtype).reshape(5, 1, 1)
     variance = torch.tensor([0.01, 0.04, 0.09, 0.01, 0.5], dtype=dtype).reshape(5, 1, 1)
     model = mock(mean, variance)
     X = torch.zeros(5, 1, 3, dtype=dtype)
     ed, mu, var = expected_deviation_and_posterior(model, X, 0.7, q_max=1.0)
-    assert torch.equal(ed, safe_expected_deviation(model, X, 0.7, q_max=1.0))
+    assert ed.shape == mu.shape == var.shape == (5,) and ed.dtype == dtype
     assert torch.equal(mu, mean.reshape(-1)) and torch.equal(var, variance.reshape(-1))
-    assert ed.dtype == dtype
+    tol = 1e-5 if dtype == torch.float32 else 1e-8
+    for i in range(5):
+        expected = reference_ed(float(mean[i]), float(variance[i]), 0.7, 1.0)
+        assert float(ed[i]) == pytest.approx(expected, abs=tol)
+
+
+def test_a_zero_variance_is_floored_not_divided_by():
+    """BoTorch's floor 1e-12: a certain value's ED is its deviation's closed form."""
+    model = mock(torch.tensor([0.9, 0.4]).reshape(2, 1, 1).double(), torch.zeros(2, 1, 1).double())
+    ed, _, _ = expected_deviation_and_posterior(model, torch.zeros(2, 1, 1).double(), 0.7)
+    # sigma -> 0: EI = max(mu - best, 0), EDeg = max(best - mu, 0).
+    assert ed.tolist() == pytest.approx([0.2 - (1 - 0.7) ** 2, 0.0 - (1 - 0.4) ** 2], abs=1e-7)
+
+
+# -------------------------------------------------- on the real value model
+def mixture_model():
+    """The learner's value model (MixtureQModel) on successes and failures of two sequences."""
+    from ilrl.models import MixtureQModel
+
+    space = ActionSpace(["grasp", "push", "lift"], ["a", "b", "c"], max_length=4)
+    good, bad = space.parse("grasp:a push:b"), space.parse("grasp:a lift:c push:b")
+    g = torch.Generator().manual_seed(7)
+    states = torch.rand(12, 2, generator=g, dtype=torch.float64)
+    seqs = [good, bad] * 6
+    rewards = [0.85 if s == good else -1.0 for s in seqs]
+    X = torch.cat([states, space.encode(seqs)], -1)
+    Y = torch.tensor(rewards, dtype=torch.float64).unsqueeze(-1)
+    model = MixtureQModel(X, Y, state_dim=2, max_length=space.max_length)
+    # Candidates: both sequences and a one-edit neighbour, near and far from the data.
+    other = space.parse("grasp:b push:b")
+    cand_states = torch.cat([states[:3], torch.tensor([[3.0, 3.0]], dtype=torch.float64)])
+    cands = [(s, q) for s in cand_states for q in (good, bad, other)]
+    Xc = torch.stack([torch.cat([s, space.encode([q])[0]]) for s, q in cands]).unsqueeze(-2)
+    return model, Xc
+
+
+@pytest.mark.parametrize(("kappa", "max_batch_size"), [(None, 4096), (1.0, 4096), (1.0, 5)])
+def test_expected_deviation_of_the_mixture_posterior_against_quadrature(kappa, max_batch_size):
+    model, X = mixture_model()
+    with torch.no_grad():
+        post = model.posterior(X)
+        mean, variance = post.mean.reshape(-1), post.variance.reshape(-1)
+    # The candidates span the regimes: a confident success, a confident
+    # failure, and the prior far from the data.
+    assert mean.max() > 0.5 and mean.min() < -0.5 and variance.max() > 10 * variance.min()
+    best, q_max = 0.6, 1.0
+    expected = torch.tensor(
+        [
+            reference_ed(float(m), float(v), best, q_max)
+            for m, v in zip(mean, variance, strict=True)
+        ],
+        dtype=torch.float64,
+    )
+    batch = dict(q_max=q_max, max_batch_size=max_batch_size)
+    ed, mu, var = expected_deviation_and_posterior(model, X, best, **batch)
+    assert torch.allclose(mu, mean) and torch.allclose(var, variance)
+    assert torch.allclose(ed, expected, atol=1e-7)
+    acq = ExpectedDeviation(model, best_f=best, q_max=q_max)(X).detach()
+    assert torch.allclose(acq, expected, atol=1e-6)
+    safe = safe_expected_deviation(model, X, best, kappa=kappa, **batch)
+    if kappa is None:
+        assert torch.allclose(safe, expected, atol=1e-7)
+    else:
+        inside = mean - kappa * variance.sqrt() > 0
+        assert inside.any() and not inside.all()
+        assert torch.allclose(safe[inside], expected[inside], atol=1e-7)
+        assert torch.isneginf(safe[~inside]).all()

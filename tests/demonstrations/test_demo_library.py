@@ -199,16 +199,22 @@ def test_load_refuses_bad_files(library, tmp_path):
         PrimitiveLibrary.load(path)
 
 
-def test_default_is_cached_and_loads_fast():
-    import time
-
+def test_default_is_loaded_from_the_shipped_file_and_cached(monkeypatch):
+    """Loaded, not retrained (how fast: benchmarks/demonstrations.py), and kept."""
     from ilrl.demonstrations.library import _default_library
 
+    def no_training(*args, **kwargs):
+        raise AssertionError("the default library was retrained instead of loaded")
+
     _default_library.cache_clear()
-    start = time.perf_counter()
-    first = PrimitiveLibrary.default()
-    assert time.perf_counter() - start < 2.0
-    assert PrimitiveLibrary.default() is first
+    try:
+        with monkeypatch.context() as m:
+            m.setattr(PrimitiveLibrary, "build_default", no_training)
+            first = PrimitiveLibrary.default()
+            assert PrimitiveLibrary.default() is first
+        assert set(first.models) == {"grasp", "displace", "push", "retract"}
+    finally:
+        _default_library.cache_clear()
 
 
 def test_training_is_deterministic():

@@ -28,14 +28,14 @@ def scene(holding=0, hand=None):
 def test_scripted_motion_is_a_motion_model():
     assert isinstance(ScriptedMotion(), MotionModel)
     with pytest.raises(ValueError, match="primitives"):
-        ScriptedMotion().generate(Step("jump", "rest"), scene(), np.random.default_rng())
+        ScriptedMotion().generate(Step("jump", "rest"), scene(), np.random.default_rng(0))
 
 
 @pytest.mark.parametrize("a", [4.0, 7.85])
 def test_peak_acceleration_is_the_documented_value(a):
     model = ScriptedMotion(peak_acceleration=a, sample_rate=2000.0)
     s = scene()
-    traj = model.generate(Step("grasp", "start_0"), s, np.random.default_rng())
+    traj = model.generate(Step("grasp", "start_0"), s, np.random.default_rng(0))
     acc = np.diff(traj.hand, n=2, axis=0) / np.diff(traj.t)[0] ** 2
     peak = np.linalg.norm(acc, axis=1).max()
     assert 0.97 * a < peak <= 1.01 * a
@@ -43,7 +43,7 @@ def test_peak_acceleration_is_the_documented_value(a):
 
 def test_primitive_shapes_and_gripper():
     model = ScriptedMotion()
-    rng = np.random.default_rng()
+    rng = np.random.default_rng(0)
     s = scene()
     refs = s.references
     grasp = model.generate(Step("grasp", "start_0"), s, rng)

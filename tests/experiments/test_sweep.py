@@ -179,10 +179,20 @@ def test_a_sweep_runs_every_pair_and_a_rerun_skips_the_finished(tmp_path: Path):
 
     # The same sweep again: every run is found complete, none runs.
     stamps = {r.seed: (r.out / "summary.json").stat().st_mtime_ns for r in result.runs}
+    tables = {name: (out / name).read_text() for name in ("sweep.md", "sweep.csv")}
+    runs_before = read_csv(out / "runs.csv")
     again = run_sweep("single-box", out, seeds=[0, 1], **kw)
     assert len(again.skipped) == 4 and again.executed == []
     assert {r.seed: (r.out / "summary.json").stat().st_mtime_ns for r in again.runs} == stamps
-    assert (out / "sweep.md").read_text() == (out / "sweep.md").read_text()
+    # The no-op rerun writes the same table, byte for byte; runs.csv differs
+    # only in each run's status (found complete: skipped).
+    for name, text in tables.items():
+        assert (out / name).read_text() == text, name
+    assert [r["status"] for r in read_csv(out / "runs.csv")] == ["skipped"] * 4
+    strip = [{k: v for k, v in r.items() if k != "status"} for r in runs_before]
+    assert [{k: v for k, v in r.items() if k != "status"} for r in read_csv(out / "runs.csv")] == (
+        strip
+    )
     # One more seed: only its runs run.
     more = run_sweep("single-box", out, seeds=[0, 1, 2], **{**kw, "workers": 1})
     assert [(r.learner, r.seed) for r in more.executed] == [("always-demo", 2), ("pure-rl", 2)]

@@ -75,9 +75,19 @@ def test_inside_botorch_posterior(dtype):
             for b in range(shape[0]):
                 single = model.posterior(X[b])
                 torch.testing.assert_close(post.mean[b], single.mean, rtol=1e-3, atol=1e-4)
-    # A training input is predicted close to its (noisy) value.
+    # A training input is predicted close to its (noisy) value: within a tenth
+    # of the values' spread, and with a small fraction of their variance.
     post = model.posterior(train_X[:3].unsqueeze(-2))
     assert post.mean.shape == (3, 1, 1)
+    mean, variance = post.mean.detach().reshape(-1), post.variance.detach().reshape(-1)
+    spread = train_Y.std()
+    assert (mean - train_Y[:3].reshape(-1)).abs().max() < 0.1 * spread
+    assert variance.max() < 0.05 * spread**2
+    # A far-away input is not: it falls back towards the mean with the prior's variance.
+    far = train_X[:1].clone().unsqueeze(-2)
+    far[..., :6] += 10.0  # the same sequence in a state far from every training state
+    far = model.posterior(far)
+    assert far.variance.item() > 10 * variance.max()
 
 
 PROTOTYPES = (

@@ -64,7 +64,7 @@ def test_append_equals_refit(dtype, k):
 def test_empty_predicts_prior_and_grows():
     X = torch.empty(0, 2, dtype=torch.float64)
     gp = ExactGPComponent(rbf(torch.float64), X, torch.empty(0, dtype=torch.float64), mean=-0.5)
-    Xs = torch.rand(3, 2, dtype=torch.float64)
+    Xs = torch.rand(3, 2, generator=torch.Generator().manual_seed(2), dtype=torch.float64)
     mu, var, prior_var = gp.predict(Xs)
     assert torch.equal(mu, torch.full((3,), -0.5, dtype=torch.float64))
     assert torch.equal(var, prior_var)

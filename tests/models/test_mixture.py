@@ -21,6 +21,10 @@ def inputs(states, seqs, dtype=torch.float64):
     return torch.cat([S, A], -1)
 
 
+def gen(seed: int) -> torch.Generator:
+    return torch.Generator().manual_seed(seed)
+
+
 def model_of(X, Y, **kw):
     return MixtureQModel(X, Y, state_dim=STATE_DIM, max_length=SPACE.max_length, **kw)
 
@@ -144,8 +148,10 @@ def test_moments_match_monte_carlo():
     Xq = inputs([[0.52, 0.5], [0.54, 0.5], [0.6, 0.5]], [SEQ_A, SEQ_A, SEQ_B])
     post = model.posterior(Xq)
     assert (post.weights.min(-1).values > 0.2).all()
-    torch.manual_seed(0)
-    draws = post.rsample(torch.Size([400_000]))
+    # rsample draws from the global generator: seeded here, restored after.
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(0)
+        draws = post.rsample(torch.Size([400_000]))
     assert torch.allclose(draws.mean(0), post.mean, atol=0.01)
     assert torch.allclose(draws.var(0), post.variance, atol=0.01, rtol=0.02)
 
@@ -159,7 +165,7 @@ def test_condition_on_observations_equals_refit(dtype):
         model = model.condition_on_observations(X[i : i + 1], Y[i : i + 1])
     assert base.num_train == 3 and model.num_train == 10
     full = model_of(X, Y)
-    Xq = inputs(torch.rand(8, 2), [SEQ_A, SEQ_B] * 4, dtype).unsqueeze(-2)
+    Xq = inputs(torch.rand(8, 2, generator=gen(1)), [SEQ_A, SEQ_B] * 4, dtype).unsqueeze(-2)
     a, b = model.posterior(Xq), full.posterior(Xq)
     tol = 1e-4 if dtype == torch.float32 else 1e-9
     assert torch.allclose(a.mean, b.mean, atol=tol)
@@ -228,7 +234,7 @@ def test_bad_input():
 def test_memoised_predictions_equal_the_kernel_path(dtype):
     X, Y = experiences(dtype)
     model = model_of(X, Y)
-    Xq = inputs(torch.rand(12, 2), [SEQ_A, SEQ_B] * 6, dtype).unsqueeze(-2)
+    Xq = inputs(torch.rand(12, 2, generator=gen(2)), [SEQ_A, SEQ_B] * 6, dtype).unsqueeze(-2)
     with torch.no_grad():
         memo = [model.posterior(Xq) for _ in range(2)]  # the second call is all memo hits
     direct = model.posterior(Xq.clone().requires_grad_(True))  # gradients: the kernel itself
@@ -243,7 +249,7 @@ def test_one_state_many_sequences_equals_the_kernel_path(dtype):
     # The neighbourhood search's case: the factored covariance over the distinct
     # training sequences must give what the dense kernel path gives.
     X, Y = experiences(dtype)
-    X = torch.cat([X, inputs(torch.rand(5, 2), [SEQ_B] * 5, dtype)])
+    X = torch.cat([X, inputs(torch.rand(5, 2, generator=gen(3)), [SEQ_B] * 5, dtype)])
     Y = torch.cat([Y, torch.full((5, 1), 0.5, dtype=dtype)])
     model = model_of(X, Y)
     cands = [SEQ_A, *SPACE.neighbors(SEQ_A)]
