@@ -128,3 +128,107 @@ def test_best_known_sequence_needs_positives():
     assert best_known_sequence(model, SPACE, state, X) == PUSH
     with pytest.raises(ValueError, match="non-empty n x d tensor of positives"):
         best_known_sequence(model, SPACE, state, X[:0])
+
+
+# ------------------------------------------- the pruned argmin, against brute force
+def random_model(seed: int, n: int):
+    g = torch.Generator().manual_seed(seed)
+    seqs = [LIFT, PUSH, SPACE.parse("grasp:b lift:c"), SPACE.parse("push:a")]
+    S = torch.rand(n, 2, generator=g, dtype=torch.float64)
+    X = inputs(S, [seqs[i] for i in torch.randint(4, (n,), generator=g)])
+    Y = torch.where(
+        torch.rand(n, 1, generator=g, dtype=torch.float64) < 0.8,
+        0.3 + 0.7 * torch.rand(n, 1, generator=g, dtype=torch.float64),
+        -torch.ones(n, 1, dtype=torch.float64),
+    )
+    return model_of(X, Y), g
+
+
+def counting(model):
+    """Record how many candidates each posterior call of ``model`` evaluates."""
+    rows: list[int] = []
+    posterior = model.posterior
+
+    def counted(X, *args, **kwargs):
+        rows.append(X.reshape(-1, X.shape[-1]).shape[0])
+        return posterior(X, *args, **kwargs)
+
+    model.posterior = counted
+    return rows
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_pruning_scores_exactly_the_chunks_that_can_win(seed):
+    """Scored in chunks of 64 in order of the bound, until no unscored one can win.
+
+    The reference: score every positive (brute force), then count the positives
+    whose lower bound ``alpha (q_max - upper bound of mu) + distance`` is not above
+    the best score: every chunk holding one must be scored, no other.
+    """
+    model, g = random_model(seed, 300)
+    positives = model.success_gp.train_X
+    n = positives.shape[0]
+    assert n > 3 * 64
+    weights = torch.tensor([1.5, 0.5], dtype=torch.float64)
+    kw = dict(alpha=0.5, q_max=1.5, state_weights=weights)
+    bound = model.positive_mean_upper_bound()
+    rows = counting(model)
+    for _ in range(4):
+        state = torch.rand(2, generator=g, dtype=torch.float64)
+        scores = decision_scores(model, positives, state, state_dim=2, **kw)
+        rows.clear()
+        # theta so large that it acts: no second posterior for a proposal.
+        pruned = decide(model, SPACE, state, positives, theta=1e9, **kw)
+        assert pruned.kind == ACT
+        assert pruned.example_index == int(scores.argmin())
+        assert pruned.score == pytest.approx(float(scores.min()), abs=1e-12)
+        assert torch.equal(pruned.example_state, positives[pruned.example_index, :2])
+        distance = torch.linalg.vector_norm((positives[:, :2] - state) * weights, dim=-1)
+        lower = 0.5 * (1.5 - bound) + distance - 1e-9
+        must = int((lower <= float(scores.min())).sum())
+        assert sum(rows) == min(n, 64 * -(-must // 64)) < n
+        # Not the success GP's own inputs: every positive is scored, once.
+        rows.clear()
+        full = decide(model, SPACE, state, positives.clone(), theta=1e9, **kw)
+        assert rows == [n] and full.example_index == pruned.example_index
+
+
+def test_ties_go_to_the_first_positive():
+    X = inputs([[0.3, 0.3], [0.5, 0.5], [0.5, 0.5], [0.7, 0.2]], [PUSH, LIFT, LIFT, PUSH])
+    Y = torch.tensor([[0.6], [0.9], [0.9], [0.6]], dtype=torch.float64)
+    model = model_of(X, Y)
+    positives = model.success_gp.train_X
+    state = torch.tensor([0.5, 0.5], dtype=torch.float64)
+    for p in (positives, positives.clone()):
+        assert decide(model, SPACE, state, p, theta=1e9).example_index == 1
+
+
+def test_defaults_and_the_threshold():
+    X = inputs([[0.5, 0.5]], [LIFT])
+    model = model_of(X, torch.tensor([[0.95]], dtype=torch.float64))
+    state = torch.tensor([0.8, 0.5], dtype=torch.float64)
+    d = decide(model, SPACE, state, X)
+    # Defaults: alpha = 1, q_max = 1; theta = 0.25.
+    reference = decision_scores(model, X, state, state_dim=2, alpha=1.0, q_max=1.0)
+    assert d.score == pytest.approx(float(reference[0]), abs=1e-12)
+    assert 0.25 < d.score < 1.25 and d.kind == PROPOSE
+    # Act only *below* theta: at exactly the score it proposes.
+    assert decide(model, SPACE, state, X, theta=d.score).kind == PROPOSE
+    assert decide(model, SPACE, state, X, theta=d.score + 1e-9).kind == ACT
+    assert torch.equal(d.example_state, X[0, :2])
+    # A zero weight is allowed: that feature is ignored.
+    w = torch.tensor([0.0, 1.0], dtype=torch.float64)
+    assert decide(model, SPACE, state, X, state_weights=w).kind == ACT
+    assert decision_scores(model, X[:0], state, state_dim=2).shape == (0,)
+
+
+def test_decide_in_float32():
+    X = inputs([[0.1, 0.1], [0.9, 0.9]], [LIFT, PUSH]).float()
+    Y = torch.tensor([[0.6], [0.9]])
+    model = model_of(X, Y)
+    state = torch.tensor([0.85, 0.5])
+    decision = decide(model, SPACE, state, X, theta=0.25)
+    assert decision.kind == PROPOSE and decision.proposal == PUSH
+    from ilrl.decision import best_known_sequence
+
+    assert best_known_sequence(model, SPACE, state, X) == PUSH

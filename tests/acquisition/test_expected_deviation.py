@@ -199,6 +199,19 @@ def test_a_zero_variance_is_floored_not_divided_by():
 
 
 # -------------------------------------------------- on the real value model
+def counting(model) -> list[int]:
+    """Record the number of candidates of each posterior call of ``model``."""
+    calls: list[int] = []
+    posterior = model.posterior
+
+    def counted(X, *args, **kwargs):
+        calls.append(X.shape[0])
+        return posterior(X, *args, **kwargs)
+
+    model.posterior = counted
+    return calls
+
+
 def mixture_model():
     """The learner's value model (MixtureQModel) on successes and failures of two sequences."""
     from ilrl.models import MixtureQModel
@@ -229,7 +242,7 @@ def test_expected_deviation_of_the_mixture_posterior_against_quadrature(kappa, m
     # The candidates span the regimes: a confident success, a confident
     # failure, and the prior far from the data.
     assert mean.max() > 0.5 and mean.min() < -0.5 and variance.max() > 10 * variance.min()
-    best, q_max = 0.6, 1.0
+    best, q_max = 0.6, 1.5
     expected = torch.tensor(
         [
             reference_ed(float(m), float(v), best, q_max)
@@ -238,7 +251,9 @@ def test_expected_deviation_of_the_mixture_posterior_against_quadrature(kappa, m
         dtype=torch.float64,
     )
     batch = dict(q_max=q_max, max_batch_size=max_batch_size)
+    calls = counting(model)
     ed, mu, var = expected_deviation_and_posterior(model, X, best, **batch)
+    assert calls == [min(n, max_batch_size) for n in range(X.shape[0], 0, -max_batch_size)]
     assert torch.allclose(mu, mean) and torch.allclose(var, variance)
     assert torch.allclose(ed, expected, atol=1e-7)
     acq = ExpectedDeviation(model, best_f=best, q_max=q_max)(X).detach()
@@ -251,3 +266,104 @@ def test_expected_deviation_of_the_mixture_posterior_against_quadrature(kappa, m
         assert inside.any() and not inside.all()
         assert torch.allclose(safe[inside], expected[inside], atol=1e-7)
         assert torch.isneginf(safe[~inside]).all()
+
+
+def test_the_defaults_are_q_max_1_and_no_safe_set():
+    model, X = mixture_model()
+    with torch.no_grad():
+        post = model.posterior(X)
+    mean, variance = post.mean.reshape(-1), post.variance.reshape(-1)
+    expected = [
+        reference_ed(float(m), float(v), 0.6, 1.0) for m, v in zip(mean, variance, strict=True)
+    ]
+    got = safe_expected_deviation(model, X, 0.6)
+    assert got.tolist() == pytest.approx(expected, abs=1e-7)
+
+
+def test_the_safe_set_excludes_a_lower_bound_of_exactly_zero():
+    # mu - kappa sigma = 0.5 - 1 * 0.5 = 0 exactly: not above zero, so excluded.
+    mean = torch.tensor([0.5, 0.5], dtype=torch.float64).reshape(2, 1, 1)
+    variance = torch.tensor([0.25, 0.0625], dtype=torch.float64).reshape(2, 1, 1)
+    safe = safe_expected_deviation(
+        mock(mean, variance), torch.zeros(2, 1, 1).double(), 0.4, kappa=1.0
+    )
+    assert torch.isneginf(safe[0]) and torch.isfinite(safe[1])
+
+
+def test_nan_and_non_finite_values_are_reported():
+    nan = mock(torch.full((2, 1, 1), float("nan")), torch.ones(2, 1, 1))
+    with pytest.raises(RuntimeError, match=r"^expected deviation is NaN for some candidates$"):
+        expected_deviation_and_posterior(nan, torch.zeros(2, 1, 1), 0.5)
+    space = ActionSpace(["a"], ["x", "y"], max_length=2)
+    inf = _FunctionModel(
+        lambda X: torch.full(X.shape[:-1], float("inf"), dtype=X.dtype),
+        lambda X: torch.ones(X.shape[:-1], dtype=X.dtype),
+    )
+    with pytest.raises(
+        RuntimeError, match=r"^the acquisition function returned non-finite values$"
+    ):
+        optimize_neighborhood(
+            ExpectedDeviation(inf, best_f=0.0), space, torch.zeros(1).double(), space.parse("a:x")
+        )
+
+
+def test_a_posterior_transform_reaches_botorch():
+    """Keyword arguments go to BoTorch: here a scaling of the posterior by 2."""
+    from botorch.acquisition.objective import ScalarizedPosteriorTransform
+
+    mean = torch.tensor([0.3, 0.6], dtype=torch.float64)
+    variance = torch.tensor([0.04, 0.01], dtype=torch.float64)
+
+    class Transformed(_FunctionModel):
+        def posterior(self, X, posterior_transform=None, **kwargs):
+            post = super().posterior(X)
+            return post if posterior_transform is None else posterior_transform(post)
+
+    model = Transformed(lambda X: mean[X[..., 0].long()], lambda X: variance[X[..., 0].long()])
+    transform = ScalarizedPosteriorTransform(weights=torch.tensor([2.0], dtype=torch.float64))
+    X = torch.tensor([0.0, 1.0], dtype=torch.float64).reshape(2, 1, 1)
+    ed = ExpectedDeviation(model, best_f=0.9, posterior_transform=transform)(X)
+    edeg = ExpectedDegradation(model, best_f=0.9, posterior_transform=transform)(X)
+    for i in range(2):
+        m, v = 2 * float(mean[i]), 4 * float(variance[i])
+        assert float(ed[i]) == pytest.approx(reference_ed(m, v, 0.9, 1.0), abs=1e-7)
+        assert float(edeg[i]) == pytest.approx(quadrature(m, math.sqrt(v), 0.9)[1], abs=1e-7)
+
+
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_neighborhood_inputs(dtype):
+    from ilrl.acquisition import neighborhood_inputs
+
+    space = ActionSpace(["a", "b"], ["x", "y"], max_length=3)
+    start = space.parse("a:x b:y")
+    state = torch.tensor([0.25, 0.75], dtype=dtype)
+    X = neighborhood_inputs(space, state, start)
+    cands = [start, *space.neighbors(start)]
+    assert X.shape == (len(cands), 1, 2 + space.dim) and X.dtype == dtype
+    assert (X[:, 0, :2] == state).all()
+    assert space.decode(X[:, 0, 2:]) == cands  # the start first, by default
+    without = neighborhood_inputs(space, state, start, include_start=False)
+    assert space.decode(without[:, 0, 2:]) == cands[1:]
+    with pytest.raises(
+        ValueError, match=r"^state must be a 1-d tensor of features, got shape \(1, 2\)$"
+    ):
+        neighborhood_inputs(space, state[None], start)
+
+
+def test_optimize_neighborhood_without_the_start():
+    """The start is the best candidate, but excluded: the best neighbour wins."""
+    space = ActionSpace(["a"], ["x", "y", "z"], max_length=2)
+    start = space.parse("a:x")
+    code = space.encode(start)[0]
+    second = space.encode(space.parse("a:z"))[0]
+
+    def mean_fn(X):
+        seq = X[..., 1:]
+        return 0.2 + 0.6 * (seq == code).all(-1).to(X.dtype) + 0.3 * (seq == second).all(-1)
+
+    model = _FunctionModel(mean_fn, lambda X: torch.full(X.shape[:-1], 1e-4, dtype=X.dtype))
+    acq = ExpectedDeviation(model, best_f=0.5)
+    state = torch.zeros(1, dtype=torch.float64)
+    assert optimize_neighborhood(acq, space, state, start)[0] == start
+    best, _ = optimize_neighborhood(acq, space, state, start, include_start=False)
+    assert best == space.parse("a:z")
