@@ -1,11 +1,12 @@
 # The two commands of the README:
 #   make run    install, then run the package's main job: the paper's stack experiment
 #   make test   install everything into .venv and run the whole test suite
+#   make mutate mutation testing of the core modules (not part of CI; see docs/testing.md)
 VENV ?= .venv
 PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
 
-.PHONY: install test run demo lint clean
+.PHONY: install test run demo lint mutate clean
 
 $(VENV)/.installed: pyproject.toml constraints/cpu.txt
 	test -x $(PY) || python3 -m venv $(VENV)
@@ -22,8 +23,17 @@ lint: install
 	$(PY) -m ruff check src tests benchmarks docs scripts
 	$(PY) -m ruff format --check src tests benchmarks docs scripts
 
+# CI=true: a test that would skip for a missing extra fails instead (tests/conftest.py).
+# -p randomly: a random test order, its seed in the header ("Using --randomly-seed=N");
+# rerun an order with --randomly-seed=N.
 test: install lint
-	$(PY) -m pytest -n 2 --durations=15
+	CI=true $(PY) -m pytest -n 2 -p randomly --durations=15
+
+# Mutation testing (mutmut) of the core modules, each against its own tests:
+# make mutate, or make mutate MODULES="kernels decision". Scores: docs/testing.md.
+MODULES ?=
+mutate: install
+	nice -n 10 $(PY) scripts/mutate.py $(MODULES)
 
 run: install
 	$(VENV)/bin/ilrl run stack --episodes 150 --seed 0 --out runs/stack-seed0 --force
