@@ -262,3 +262,85 @@ def test_one_state_many_sequences_equals_the_kernel_path(dtype):
     tol = 1e-4 if dtype == torch.float32 else 1e-10
     assert torch.allclose(fast.mean, direct.mean.detach(), atol=tol)
     assert torch.allclose(fast.variance, direct.variance.detach(), atol=tol)
+
+
+# ------------------------------------------------ closed forms of the mixture
+def mixture_moments(means, variances, weights):
+    """Mean and variance of a two-component Gaussian mixture, from its parts."""
+    mean = (weights * means).sum(-1)
+    second = (weights * (variances + means.square())).sum(-1)
+    return mean, second - mean.square()
+
+
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_observation_noise_adds_to_each_component(dtype):
+    X, Y = experiences(dtype)
+    model = model_of(X, Y)
+    Q = inputs([[0.2, 0.2], [0.5, 0.5], [0.8, 0.8]], [SEQ_A, SEQ_B, SEQ_A], dtype)
+    with torch.no_grad():
+        means, variances, weights = model.components(Q)
+        plain = model.posterior(Q)
+        noisy = model.posterior(Q, observation_noise=True)
+        noise = torch.tensor([[0.01], [0.02], [0.03]], dtype=dtype)
+        given = model.posterior(Q, observation_noise=noise)
+    tol = dict(
+        atol=1e-5 if dtype == torch.float32 else 1e-12,
+        rtol=1e-4 if dtype == torch.float32 else 1e-9,
+    )
+    mean, var = mixture_moments(means, variances, weights)
+    assert torch.allclose(plain.mean.reshape(-1), mean, **tol)
+    assert torch.allclose(plain.variance.reshape(-1), var, **tol)
+    component_noise = torch.stack([model.success_gp.noise, model.failure_gp.noise]).reshape(-1)
+    _, var_true = mixture_moments(means, variances + component_noise, weights)
+    assert torch.allclose(noisy.variance.reshape(-1), var_true, **tol)
+    assert torch.allclose(noisy.mean, plain.mean, **tol)
+    # The same noise on both components: the mixture's variance grows by it.
+    assert torch.allclose(given.variance.reshape(-1), var + noise.reshape(-1), **tol)
+
+
+def test_posterior_refuses_what_it_does_not_support():
+    from botorch.exceptions.errors import UnsupportedError
+
+    X, Y = experiences()
+    model = model_of(X, Y)
+    Q = inputs([[0.5, 0.5]], [SEQ_A])
+    assert torch.equal(model.posterior(Q, output_indices=[0]).mean, model.posterior(Q).mean)
+    with pytest.raises(UnsupportedError, match=r"^MixtureQModel has one output; pass posterior"):
+        model.posterior(Q, posterior_transform=object())
+    with pytest.raises(UnsupportedError, match=r"got output_indices=\[1\]$"):
+        model.posterior(Q, output_indices=[1])
+    with pytest.raises(ValueError, match=r"^X must be \.\.\. x q x 10, got list$"):
+        model.posterior(Q.tolist())
+    with pytest.raises(ValueError, match=r"^X must be \.\.\. x q x 10, got \(10,\)$"):
+        model.posterior(Q[0])
+
+
+@pytest.mark.parametrize("with_failures", [True, False])
+def test_positive_mean_upper_bound_is_the_larger_component_mean(with_failures):
+    """At the success GP's inputs: max of the two component means (closed form)."""
+    X, Y = experiences()
+    if not with_failures:
+        X, Y = X[:6], Y[:6]
+    model = model_of(X, Y)
+    positives = model.success_gp.train_X
+    with torch.no_grad():
+        means, _, _ = model.components(positives)
+        mixture = model.posterior(positives.unsqueeze(-2)).mean.reshape(-1)
+    bound = model.positive_mean_upper_bound()
+    assert bound.shape == (positives.shape[0],)
+    assert torch.allclose(bound, means.max(-1).values, atol=1e-9)
+    assert (bound >= mixture - 1e-9).all()
+
+
+def test_rsample_shapes_and_moments_in_a_batch():
+    X, Y = experiences()
+    model = model_of(X, Y)
+    Q = inputs([[0.52, 0.5], [0.3, 0.3], [0.6, 0.6], [0.8, 0.7]], [SEQ_A, SEQ_B] * 2)
+    post = model.posterior(Q.reshape(2, 2, -1))
+    assert post.rsample().shape == (1, 2, 2, 1)  # one draw by default
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(1)
+        draws = post.rsample(torch.Size([200_000]))
+    assert draws.shape == (200_000, 2, 2, 1)
+    assert torch.allclose(draws.mean(0), post.mean, atol=0.01)
+    assert torch.allclose(draws.var(0), post.variance, atol=0.01, rtol=0.02)
