@@ -132,10 +132,10 @@ def main(argv: list[str] | None = None) -> int:
         killed = s["killed"] + s.get("timeout", 0)
         print(
             f"{module:<12} {s['total']:>8} {killed:>7} {s['survived']:>9} "
-            f"{s.get('no_tests', 0) if isinstance(s.get('no_tests'), int) else len(s['no_tests']):>9}"
+            f"{len(s['no_tests']):>9}"
             f" {100 * s['score']:.1f}%"
         )
-    for module, s in summary.items():
+    for s in summary.values():
         for name in s["survivors"]:
             print(f"survived  {name}")
         for name in s["no_tests"]:
