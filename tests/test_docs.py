@@ -86,7 +86,7 @@ def test_intersphinx_uses_local_inventories_only():
 
 
 def test_inventories_are_generated_and_load():
-    pytest.importorskip("sphinx")
+    pytest.importorskip("sphinx", exc_type=ModuleNotFoundError)
     from sphinx.util.inventory import InventoryFile
 
     make = _make_inventories()
@@ -154,7 +154,7 @@ def test_no_reference_to_the_internal_brief(name):
 @pytest.fixture(scope="module")
 def built_docs(tmp_path_factory) -> tuple[Path, str]:
     """The HTML docs, built once for this module as CI builds them, and the network log."""
-    pytest.importorskip("sphinx")
+    pytest.importorskip("sphinx", exc_type=ModuleNotFoundError)
     tmp_path = tmp_path_factory.mktemp("docs")
     network_log = tmp_path / "network.log"
     network_log.touch()

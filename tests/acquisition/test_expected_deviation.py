@@ -17,6 +17,7 @@ from ilrl.acquisition import (
     optimize_neighborhood,
 )
 from ilrl.actions import ActionSequence, ActionSpace
+from ilrl.extensions import SafeSet
 
 DTYPES = [torch.float32, torch.float64]
 
@@ -32,6 +33,18 @@ def quadrature(mean: float, sigma: float, best: float, n: int = 200001):
 
 def mock(mean: torch.Tensor, variance: torch.Tensor) -> MockModel:
     return MockModel(MockPosterior(mean=mean, variance=variance))
+
+
+def safe_expected_deviation(model, X, best, *, kappa=None, q_max=1.0, max_batch_size=4096):
+    """What the learner's search computes: ED, ``-inf`` where the safe set refuses."""
+    ed, mean, variance = expected_deviation_and_posterior(
+        model, X, best, q_max=q_max, max_batch_size=max_batch_size
+    )
+    if kappa is None:
+        return ed
+    everything = torch.ones_like(ed, dtype=torch.bool)
+    admitted = SafeSet(kappa).admit(torch.zeros(1), X, mean, variance, everything)
+    return ed.masked_fill(~admitted, float("-inf"))
 
 
 @pytest.mark.parametrize("dtype", DTYPES)
@@ -147,24 +160,201 @@ def test_optimize_neighborhood_tie_keeps_start():
     assert best == start
 
 
+def reference_ed(mean: float, variance: float, best: float, q_max: float) -> float:
+    """ED = EI - (q_max - (best - EDeg))^2, EI and EDeg by quadrature."""
+    ei, edeg = quadrature(mean, math.sqrt(max(variance, 1e-12)), best)
+    return ei - (q_max - (best - edeg)) ** 2
+
+
 @pytest.mark.parametrize("dtype", DTYPES)
-def test_expected_deviation_and_posterior_returns_what_the_value_came_from(dtype):
+def test_expected_deviation_and_posterior_against_quadrature(dtype):
     mean = torch.tensor([0.8, 0.5, 0.1, -0.3, 0.9], dtype=dtype).reshape(5, 1, 1)
     variance = torch.tensor([0.01, 0.04, 0.09, 0.01, 0.5], dtype=dtype).reshape(5, 1, 1)
     model = mock(mean, variance)
     X = torch.zeros(5, 1, 3, dtype=dtype)
     ed, mu, var = expected_deviation_and_posterior(model, X, 0.7, q_max=1.0)
-    # The closed form of eq. (5), written out independently.
-    normal = torch.distributions.Normal(0.0, 1.0)
-    m, sd = mean.reshape(-1).double(), variance.reshape(-1).double().sqrt()
-    z = (m - 0.7) / sd
-    ei = sd * (normal.log_prob(z).exp() + z * normal.cdf(z))
-    edeg = sd * (normal.log_prob(z).exp() - z * normal.cdf(-z))
-    reference = ei - (1.0 - (0.7 - edeg)) ** 2
-    tol = dict(rtol=1e-5, atol=1e-6) if dtype == torch.float32 else dict(rtol=1e-12, atol=1e-12)
-    assert torch.allclose(ed.double(), reference, **tol)
-    nan = mock(torch.full_like(mean, float("nan")), variance)
-    with pytest.raises(RuntimeError, match="NaN"):
-        expected_deviation_and_posterior(nan, X, 0.7)
+    assert ed.shape == mu.shape == var.shape == (5,) and ed.dtype == dtype
     assert torch.equal(mu, mean.reshape(-1)) and torch.equal(var, variance.reshape(-1))
-    assert ed.dtype == dtype
+    tol = 1e-5 if dtype == torch.float32 else 1e-8
+    for i in range(5):
+        expected = reference_ed(float(mean[i]), float(variance[i]), 0.7, 1.0)
+        assert float(ed[i]) == pytest.approx(expected, abs=tol)
+
+
+def test_a_zero_variance_is_floored_not_divided_by():
+    """BoTorch's floor 1e-12: a certain value's ED is its deviation's closed form."""
+    model = mock(torch.tensor([0.9, 0.4]).reshape(2, 1, 1).double(), torch.zeros(2, 1, 1).double())
+    ed, _, _ = expected_deviation_and_posterior(model, torch.zeros(2, 1, 1).double(), 0.7)
+    # sigma -> 0: EI = max(mu - best, 0), EDeg = max(best - mu, 0).
+    assert ed.tolist() == pytest.approx([0.2 - (1 - 0.7) ** 2, 0.0 - (1 - 0.4) ** 2], abs=1e-7)
+
+
+# -------------------------------------------------- on the real value model
+def counting(model) -> list[int]:
+    """Record the number of candidates of each posterior call of ``model``."""
+    calls: list[int] = []
+    posterior = model.posterior
+
+    def counted(X, *args, **kwargs):
+        calls.append(X.shape[0])
+        return posterior(X, *args, **kwargs)
+
+    model.posterior = counted
+    return calls
+
+
+def mixture_model():
+    """The learner's value model (MixtureQModel) on successes and failures of two sequences."""
+    from ilrl.models import MixtureQModel
+
+    space = ActionSpace(["grasp", "push", "lift"], ["a", "b", "c"], max_length=4)
+    good, bad = space.parse("grasp:a push:b"), space.parse("grasp:a lift:c push:b")
+    g = torch.Generator().manual_seed(7)
+    states = torch.rand(12, 2, generator=g, dtype=torch.float64)
+    seqs = [good, bad] * 6
+    rewards = [0.85 if s == good else -1.0 for s in seqs]
+    X = torch.cat([states, space.encode(seqs)], -1)
+    Y = torch.tensor(rewards, dtype=torch.float64).unsqueeze(-1)
+    model = MixtureQModel(X, Y, state_dim=2, max_length=space.max_length)
+    # Candidates: both sequences and a one-edit neighbour, near and far from the data.
+    other = space.parse("grasp:b push:b")
+    cand_states = torch.cat([states[:3], torch.tensor([[3.0, 3.0]], dtype=torch.float64)])
+    cands = [(s, q) for s in cand_states for q in (good, bad, other)]
+    Xc = torch.stack([torch.cat([s, space.encode([q])[0]]) for s, q in cands]).unsqueeze(-2)
+    return model, Xc
+
+
+@pytest.mark.parametrize(("kappa", "max_batch_size"), [(None, 4096), (1.0, 4096), (1.0, 5)])
+def test_expected_deviation_of_the_mixture_posterior_against_quadrature(kappa, max_batch_size):
+    model, X = mixture_model()
+    with torch.no_grad():
+        post = model.posterior(X)
+        mean, variance = post.mean.reshape(-1), post.variance.reshape(-1)
+    # The candidates span the regimes: a confident success, a confident
+    # failure, and the prior far from the data.
+    assert mean.max() > 0.5 and mean.min() < -0.5 and variance.max() > 10 * variance.min()
+    best, q_max = 0.6, 1.5
+    expected = torch.tensor(
+        [
+            reference_ed(float(m), float(v), best, q_max)
+            for m, v in zip(mean, variance, strict=True)
+        ],
+        dtype=torch.float64,
+    )
+    batch = dict(q_max=q_max, max_batch_size=max_batch_size)
+    calls = counting(model)
+    ed, mu, var = expected_deviation_and_posterior(model, X, best, **batch)
+    assert calls == [min(n, max_batch_size) for n in range(X.shape[0], 0, -max_batch_size)]
+    assert torch.allclose(mu, mean) and torch.allclose(var, variance)
+    assert torch.allclose(ed, expected, atol=1e-7)
+    acq = ExpectedDeviation(model, best_f=best, q_max=q_max)(X).detach()
+    assert torch.allclose(acq, expected, atol=1e-6)
+    safe = safe_expected_deviation(model, X, best, kappa=kappa, **batch)
+    if kappa is None:
+        assert torch.allclose(safe, expected, atol=1e-7)
+    else:
+        inside = mean - kappa * variance.sqrt() > 0
+        assert inside.any() and not inside.all()
+        assert torch.allclose(safe[inside], expected[inside], atol=1e-7)
+        assert torch.isneginf(safe[~inside]).all()
+
+
+def test_the_defaults_are_q_max_1_and_no_safe_set():
+    model, X = mixture_model()
+    with torch.no_grad():
+        post = model.posterior(X)
+    mean, variance = post.mean.reshape(-1), post.variance.reshape(-1)
+    expected = [
+        reference_ed(float(m), float(v), 0.6, 1.0) for m, v in zip(mean, variance, strict=True)
+    ]
+    got = safe_expected_deviation(model, X, 0.6)
+    assert got.tolist() == pytest.approx(expected, abs=1e-7)
+
+
+def test_the_safe_set_excludes_a_lower_bound_of_exactly_zero():
+    # mu - kappa sigma = 0.5 - 1 * 0.5 = 0 exactly: not above zero, so excluded.
+    mean = torch.tensor([0.5, 0.5], dtype=torch.float64).reshape(2, 1, 1)
+    variance = torch.tensor([0.25, 0.0625], dtype=torch.float64).reshape(2, 1, 1)
+    safe = safe_expected_deviation(
+        mock(mean, variance), torch.zeros(2, 1, 1).double(), 0.4, kappa=1.0
+    )
+    assert torch.isneginf(safe[0]) and torch.isfinite(safe[1])
+
+
+def test_nan_and_non_finite_values_are_reported():
+    nan = mock(torch.full((2, 1, 1), float("nan")), torch.ones(2, 1, 1))
+    with pytest.raises(RuntimeError, match=r"^expected deviation is NaN for some candidates$"):
+        expected_deviation_and_posterior(nan, torch.zeros(2, 1, 1), 0.5)
+    space = ActionSpace(["a"], ["x", "y"], max_length=2)
+    inf = _FunctionModel(
+        lambda X: torch.full(X.shape[:-1], float("inf"), dtype=X.dtype),
+        lambda X: torch.ones(X.shape[:-1], dtype=X.dtype),
+    )
+    with pytest.raises(
+        RuntimeError, match=r"^the acquisition function returned non-finite values$"
+    ):
+        optimize_neighborhood(
+            ExpectedDeviation(inf, best_f=0.0), space, torch.zeros(1).double(), space.parse("a:x")
+        )
+
+
+def test_a_posterior_transform_reaches_botorch():
+    """Keyword arguments go to BoTorch: here a scaling of the posterior by 2."""
+    from botorch.acquisition.objective import ScalarizedPosteriorTransform
+
+    mean = torch.tensor([0.3, 0.6], dtype=torch.float64)
+    variance = torch.tensor([0.04, 0.01], dtype=torch.float64)
+
+    class Transformed(_FunctionModel):
+        def posterior(self, X, posterior_transform=None, **kwargs):
+            post = super().posterior(X)
+            return post if posterior_transform is None else posterior_transform(post)
+
+    model = Transformed(lambda X: mean[X[..., 0].long()], lambda X: variance[X[..., 0].long()])
+    transform = ScalarizedPosteriorTransform(weights=torch.tensor([2.0], dtype=torch.float64))
+    X = torch.tensor([0.0, 1.0], dtype=torch.float64).reshape(2, 1, 1)
+    ed = ExpectedDeviation(model, best_f=0.9, posterior_transform=transform)(X)
+    edeg = ExpectedDegradation(model, best_f=0.9, posterior_transform=transform)(X)
+    for i in range(2):
+        m, v = 2 * float(mean[i]), 4 * float(variance[i])
+        assert float(ed[i]) == pytest.approx(reference_ed(m, v, 0.9, 1.0), abs=1e-7)
+        assert float(edeg[i]) == pytest.approx(quadrature(m, math.sqrt(v), 0.9)[1], abs=1e-7)
+
+
+@pytest.mark.parametrize("dtype", DTYPES)
+def test_neighborhood_inputs(dtype):
+    from ilrl.acquisition import neighborhood_inputs
+
+    space = ActionSpace(["a", "b"], ["x", "y"], max_length=3)
+    start = space.parse("a:x b:y")
+    state = torch.tensor([0.25, 0.75], dtype=dtype)
+    X = neighborhood_inputs(space, state, start)
+    cands = [start, *space.neighbors(start)]
+    assert X.shape == (len(cands), 1, 2 + space.dim) and X.dtype == dtype
+    assert (X[:, 0, :2] == state).all()
+    assert space.decode(X[:, 0, 2:]) == cands  # the start first, by default
+    without = neighborhood_inputs(space, state, start, include_start=False)
+    assert space.decode(without[:, 0, 2:]) == cands[1:]
+    with pytest.raises(
+        ValueError, match=r"^state must be a 1-d tensor of features, got shape \(1, 2\)$"
+    ):
+        neighborhood_inputs(space, state[None], start)
+
+
+def test_optimize_neighborhood_without_the_start():
+    """The start is the best candidate, but excluded: the best neighbour wins."""
+    space = ActionSpace(["a"], ["x", "y", "z"], max_length=2)
+    start = space.parse("a:x")
+    code = space.encode(start)[0]
+    second = space.encode(space.parse("a:z"))[0]
+
+    def mean_fn(X):
+        seq = X[..., 1:]
+        return 0.2 + 0.6 * (seq == code).all(-1).to(X.dtype) + 0.3 * (seq == second).all(-1)
+
+    model = _FunctionModel(mean_fn, lambda X: torch.full(X.shape[:-1], 1e-4, dtype=X.dtype))
+    acq = ExpectedDeviation(model, best_f=0.5)
+    state = torch.zeros(1, dtype=torch.float64)
+    assert optimize_neighborhood(acq, space, state, start)[0] == start
+    best, _ = optimize_neighborhood(acq, space, state, start, include_start=False)
+    assert best == space.parse("a:z")

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pytest.importorskip("pybullet")
-pytest.importorskip("hmmlearn")
+pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
+pytest.importorskip("hmmlearn", exc_type=ModuleNotFoundError)
 
 from ilrl.experiments import default_config, run_experiment
 from ilrl.experiments.sweep import (
@@ -179,10 +179,20 @@ def test_a_sweep_runs_every_pair_and_a_rerun_skips_the_finished(tmp_path: Path):
 
     # The same sweep again: every run is found complete, none runs.
     stamps = {r.seed: (r.out / "summary.json").stat().st_mtime_ns for r in result.runs}
+    tables = {name: (out / name).read_text() for name in ("sweep.md", "sweep.csv")}
+    runs_before = read_csv(out / "runs.csv")
     again = run_sweep("single-box", out, seeds=[0, 1], **kw)
     assert len(again.skipped) == 4 and again.executed == []
     assert {r.seed: (r.out / "summary.json").stat().st_mtime_ns for r in again.runs} == stamps
-    assert (out / "sweep.md").read_text() == (out / "sweep.md").read_text()
+    # The no-op rerun writes the same table, byte for byte; runs.csv differs
+    # only in each run's status (found complete: skipped).
+    for name, text in tables.items():
+        assert (out / name).read_text() == text, name
+    assert [r["status"] for r in read_csv(out / "runs.csv")] == ["skipped"] * 4
+    strip = [{k: v for k, v in r.items() if k != "status"} for r in runs_before]
+    assert [{k: v for k, v in r.items() if k != "status"} for r in read_csv(out / "runs.csv")] == (
+        strip
+    )
     # One more seed: only its runs run.
     more = run_sweep("single-box", out, seeds=[0, 1, 2], **{**kw, "workers": 1})
     assert [(r.learner, r.seed) for r in more.executed] == [("always-demo", 2), ("pure-rl", 2)]
@@ -296,7 +306,7 @@ def test_the_ray_backend_without_ray_names_the_extra(tmp_path: Path, monkeypatch
 
 @pytest.mark.slow
 def test_the_ray_backend_gives_the_local_runs(tmp_path: Path):
-    pytest.importorskip("ray", reason="the Ray backend needs the 'ray' extra")
+    pytest.importorskip("ray", exc_type=ModuleNotFoundError)
     out = tmp_path / "ray"
     result = run_sweep(
         "single-box", out, seeds=[0, 1], learners=["ilrl"], episodes=5, backend="ray", workers=2

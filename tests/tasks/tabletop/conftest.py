@@ -2,25 +2,29 @@ from __future__ import annotations
 
 import pytest
 
-pytest.importorskip("pybullet")
-pytest.importorskip("gymnasium")
-pytest.importorskip("hmmlearn")
-
-from ilrl.tasks.tabletop import PrimitiveLibrary, TabletopGeometry, TabletopStackEnv
+# The test modules skip themselves without the 'sim' or 'demos' extra
+# (importorskip), so that a missing extra is a skip (or, in CI, a failure) and
+# never a crash of pytest while it loads this conftest.
 
 
 @pytest.fixture
 def env():
+    from ilrl.tasks.tabletop import TabletopStackEnv
+
     e = TabletopStackEnv()
     yield e
     e.close()
 
 
 @pytest.fixture(scope="session")
-def library() -> PrimitiveLibrary:
+def library():
+    from ilrl.tasks.tabletop import PrimitiveLibrary
+
     return PrimitiveLibrary.default()
 
 
 @pytest.fixture(scope="session")
-def geometry() -> TabletopGeometry:
+def geometry():
+    from ilrl.tasks.tabletop import TabletopGeometry
+
     return TabletopGeometry()
