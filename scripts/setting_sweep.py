@@ -53,10 +53,10 @@ def run_one(job: tuple[str, int, int, str, float, dict]) -> dict:
     }
     for outcome in learner.run(episodes):
         ep = outcome.episode
-        if ep.decision.value != "autonomous":
+        if ep.asked_teacher:
             counts["teacher_requests"] += 1
             counts["last_teacher_episode"] = ep.episode
-        counts["demonstrations"] += ep.decision.value == "demonstration"
+        counts["demonstrations"] += ep.demonstrated
         counts["collisions"] += ep.collision
         counts["failures"] += not ep.success
         counts["failures_after_50"] += ep.episode > 50 and not ep.success

@@ -25,8 +25,9 @@ import numpy as np
 
 from ilrl.actions import ActionSequence, ActionSpace, Step
 from ilrl.motion import Trajectory
+from ilrl.records import DemonstrationRecord, Episode
 from ilrl.seeding import episode_rng
-from ilrl.store import DemonstrationRecord, Episode, ExperienceStore
+from ilrl.store import ExperienceStore
 from ilrl.tasks.tabletop.vocabulary import action_space
 
 EXPERIMENT = "kill-test"
@@ -43,29 +44,27 @@ def make_episode(seed: int, number: int) -> tuple[Episode, DemonstrationRecord |
     """The episode ``number`` of a run with ``seed``: a function of the two only."""
     rng = episode_rng(seed, number)
     space = action_space()
-    decision = str(rng.choice(["autonomous", "proposal_accepted", "demonstration"]))
+    decision = str(rng.choice(["act", "propose", "demonstrate"]))
     executed = _sequence(rng, space)
-    proposal = None
-    if decision == "proposal_accepted":
-        proposal = executed
-    elif decision == "demonstration" and rng.random() < 0.5:
-        proposal = _sequence(rng, space)
+    proposal, approved = None, None
+    if decision == "propose":
+        approved = bool(rng.random() < 0.5)
+        proposal = executed if approved else _sequence(rng, space)
     episode = Episode(
         episode=number,
         state=tuple(rng.random(6)),
         decision=decision,
+        approved=approved,
         proposal=proposal,
         executed=executed,
         reward=float(rng.uniform(-1, 1)),
         success=bool(rng.random() < 0.8),
-        collision=bool(rng.random() < 0.05),
-        work=float(rng.random()),
         decision_score=None if number == 1 else float(rng.random()),
         time_s=float(rng.exponential(2.0)),
-        extras={"phase_s": {"model": float(rng.random()), "sim": float(rng.random())}},
+        metrics={"collision": bool(rng.random() < 0.05), "work": float(rng.random())},
     )
     demo = None
-    if decision == "demonstration":
+    if episode.demonstrated:
         T = int(rng.integers(50, 400))
         trajectory = Trajectory(
             t=np.cumsum(rng.uniform(0.005, 0.02, T)),

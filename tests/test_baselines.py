@@ -64,8 +64,8 @@ def make(name, library, seed=0, env_id=SINGLE, **options):
 
 
 def strip_time(ep):
-    return (ep.episode, ep.state, ep.decision, ep.proposal, ep.executed, ep.reward,
-            ep.success, ep.collision, ep.work, ep.decision_score)  # fmt: skip
+    return (ep.episode, ep.state, ep.decision, ep.approved, ep.proposal, ep.executed, ep.reward,
+            ep.success, ep.metrics, ep.decision_score)  # fmt: skip
 
 
 def run(learner, n):
@@ -75,7 +75,7 @@ def run(learner, n):
 def test_always_demo_asks_for_a_demonstration_in_every_episode(library):
     learner = make("always-demo", library)
     eps = run(learner, 4)
-    assert [e.decision for e in eps] == ["demonstration"] * 4
+    assert [e.outcome for e in eps] == ["demonstration"] * 4
     assert all(e.proposal is None for e in eps)
     assert learner.teacher.demonstrated == 4 and learner.teacher.judged == 0
     assert learner.model.num_train == 4  # every executed demonstration is recorded
@@ -85,8 +85,8 @@ def test_always_demo_asks_for_a_demonstration_in_every_episode(library):
 def test_pure_rl_never_asks_after_the_first_episode(library):
     learner = make("pure-rl", library, seed=1, env_id=STACK)
     eps = run(learner, 8)
-    assert eps[0].decision == "demonstration"
-    assert [e.decision for e in eps[1:]] == ["autonomous"] * 7
+    assert eps[0].outcome == "demonstration"
+    assert [e.outcome for e in eps[1:]] == ["autonomous"] * 7
     assert learner.teacher.demonstrated == 1 and learner.teacher.judged == 0
     assert all(e.decision_score is not None for e in eps[1:])
 
@@ -111,7 +111,7 @@ def test_pure_rl_executes_the_expected_improvement_argmax(library):
     expected = check.space.decode(X[int(ei.argmax()), 0, state.shape[0] :])[0]
     assert len(torch.nonzero(ei == ei.max())) == 1  # no tie to break
     second = run(learner, 1)[0]
-    assert second.decision == "autonomous" and second.executed == expected
+    assert second.outcome == "autonomous" and second.executed == expected
 
 
 def _env_seed(seed, episode):
@@ -124,13 +124,13 @@ def test_confidence_never_proposes(library):
     # A threshold above any posterior deviation: it acts whenever it knows a good sequence.
     bold = make("confidence", library, seed=3, max_std=10.0)
     eps = run(bold, 5)
-    assert eps[0].decision == "demonstration"
-    assert [e.decision for e in eps[1:]] == ["autonomous"] * 4
+    assert eps[0].outcome == "demonstration"
+    assert [e.outcome for e in eps[1:]] == ["autonomous"] * 4
     assert bold.teacher.judged == 0
     # Below any deviation: it asks for a demonstration every time, never proposing.
     shy = make("confidence", library, seed=3, max_std=1e-9)
     eps = run(shy, 4)
-    assert [e.decision for e in eps] == ["demonstration"] * 4
+    assert [e.outcome for e in eps] == ["demonstration"] * 4
     assert shy.teacher.judged == 0 and all(e.proposal is None for e in eps)
     # The recorded score is the deviation that was compared with the threshold.
     assert all(e.decision_score > 1e-9 for e in eps[1:])
@@ -141,8 +141,8 @@ def test_confidence_acts_exactly_when_the_deviation_is_below_the_threshold(libra
     eps = run(learner, 10)
     assert learner.teacher.judged == 0
     for e in eps[1:]:
-        assert e.decision in ("autonomous", "demonstration")
-        assert (e.decision == "autonomous") == (e.decision_score < Confidence().max_std)
+        assert e.outcome in ("autonomous", "demonstration")
+        assert (e.outcome == "autonomous") == (e.decision_score < Confidence().max_std)
 
 
 def test_confidence_settings_are_checked():

@@ -31,7 +31,7 @@ sys.meta_path.insert(0, BlockPybullet())
 #: Files that skip at module level, in a conftest, and inside a test, without pybullet.
 FILES = [
     "tests/experiments/test_run.py",
-    "tests/envs",
+    "tests/tasks/tabletop",
     "tests/test_cli.py::test_quiet_prints_nothing",
 ]
 

@@ -45,7 +45,7 @@ def fake_run(out: Path, experiment: str = "single-box", seed: int = 0) -> None:
 @pytest.mark.parametrize("max_length", [3, 12])
 def test_demo_prints_the_space_the_encoding_and_the_neighbourhood(max_length, capsys):
     """``ilrl demo`` (``make demo``), against the vocabulary and a brute-force count."""
-    from ilrl.actions import PRIMITIVES, REFERENCES
+    from ilrl.tasks.tabletop.vocabulary import PRIMITIVES, REFERENCES
 
     assert main(["demo", "--max-length", str(max_length)]) == 0
     lines = capsys.readouterr().out.splitlines()
@@ -216,7 +216,7 @@ def test_terminal_teacher_through_stdin(tmp_path: Path, capsys, monkeypatch):
     with ExperienceStore.open(out / STORE_FILENAME, read_only=True) as store:
         episodes = list(store.episodes())
         assert 2 <= len(episodes) < 3
-        assert episodes[0].decision == "demonstration"
+        assert episodes[0].outcome == "demonstration"
         assert str(store.demonstration(1).intended) == SEQUENCE
         assert str(episodes[0].executed) == SEQUENCE
         assert store.meta.config["teacher"] == "terminal"

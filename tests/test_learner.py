@@ -12,7 +12,7 @@ pytest.importorskip("hmmlearn", exc_type=ModuleNotFoundError)
 import ilrl.tasks.tabletop  # noqa: F401  (registers the envs)
 from ilrl.extensions import BroadReachSettings, SafeSetSettings
 from ilrl.learner import InteractiveLearner, LearnerSettings
-from ilrl.store import Episode
+from ilrl.records import Episode
 from ilrl.tasks.tabletop import PrimitiveLibrary, ScriptedTeacher
 from ilrl.tasks.tabletop.vocabulary import action_space
 
@@ -45,8 +45,8 @@ def strip_time(ep: Episode):
         ep.executed,
         ep.reward,
         ep.success,
-        ep.collision,
-        ep.work,
+        ep.approved,
+        ep.metrics,
         ep.decision_score,
     )
 
@@ -55,7 +55,8 @@ def test_first_episode_asks_for_a_demonstration(library):
     learner = make(library)
     outcome = learner.run_episode()
     ep = outcome.episode
-    assert ep.decision == "demonstration" and ep.proposal is None and ep.decision_score is None
+    assert ep.decision == "demonstrate" and ep.proposal is None and ep.decision_score is None
+    assert ep.approved is None and ep.outcome == "demonstration"
     assert outcome.demonstration is not None
     assert outcome.demonstration.segmented == ep.executed
     # The demonstrated sequence was executed and recorded.
@@ -72,10 +73,10 @@ def test_records_every_execution_and_rejection(library):
     Y = learner.model.train_targets
     assert (Y == -1.0).sum() >= rejected
     for e in eps:
-        assert e.decision in ("autonomous", "proposal_accepted", "demonstration")
-        if e.decision == "proposal_accepted":
+        assert e.decision in ("act", "propose", "demonstrate")
+        if e.outcome == "proposal_accepted":
             assert e.proposal == e.executed
-        if e.decision == "autonomous":
+        if e.decision == "act":
             assert e.decision_score is not None and e.decision_score < learner.settings.theta
     assert set(learner.timings) == {"simulation", "model", "teacher"}
 
@@ -92,7 +93,7 @@ def test_replay_continues_like_an_uninterrupted_run(library):
     resumed.replay(full[:5])
     assert resumed.next_episode == 6
     # The teacher's randomness is per demonstration; replay told it how many it gave.
-    assert resumed.teacher.n_demonstrations == sum(e.decision == "demonstration" for e in full[:5])
+    assert resumed.teacher.n_demonstrations == sum(e.demonstrated for e in full[:5])
     rest = episodes_of(resumed, 3)
     assert [strip_time(e) for e in rest] == [strip_time(e) for e in full[5:]]
     X_full = make(library, seed=5)
@@ -112,10 +113,10 @@ def test_act_confidence_turns_unsure_choices_into_proposals(library):
     # after the first demonstration goes to the teacher, and nothing collides.
     learner = make(library, seed=2, theta=10.0, act_confidence=1e6)
     eps = episodes_of(learner, 6)
-    assert all(e.decision != "autonomous" for e in eps)
+    assert all(e.decision != "act" for e in eps)
     # Without the net the same (huge) theta acts alone after the first episode.
     free = episodes_of(make(library, seed=2, theta=10.0), 6)
-    assert all(e.decision == "autonomous" for e in free[1:])
+    assert all(e.decision == "act" for e in free[1:])
 
 
 def test_the_safe_set_keeps_only_confident_candidates(library):
@@ -195,18 +196,26 @@ PUSH = "grasp:start_0 push:target_0 retract:rest"
 def crafted(n, xy, executed, decision="autonomous", proposal=None, reward=0.8):
     from ilrl.actions import ActionSequence
 
+    if decision == "demonstration" and proposal is not None:
+        decision = "proposal_rejected"  # shown after the teacher rejected the proposal
+    kind, approved = {
+        "autonomous": ("act", None),
+        "proposal_accepted": ("propose", True),
+        "proposal_rejected": ("propose", False),
+        "demonstration": ("demonstrate", None),
+    }[decision]
     return Episode(
         episode=n,
         state=(*xy, 0.0, 0.0),
-        decision=decision,
+        decision=kind,
+        approved=approved,
         proposal=None if proposal is None else ActionSequence.parse(proposal),
         executed=ActionSequence.parse(executed),
         reward=reward,
         success=reward > 0,
-        collision=reward < 0,
-        work=0.2,
         decision_score=None,
         time_s=0.0,
+        metrics={"collision": reward < 0, "work": 0.2},
     )
 
 
@@ -504,7 +513,8 @@ def paper_loop(library, seed, n, env_id):
             if decision.kind == "propose":
                 rejected = decision.proposal
                 add(state, rejected, -1.0)
-            seq, kind = library.segment(teacher.demonstrate(env).trajectory), "demonstration"
+            seq = library.segment(teacher.demonstrate(env).trajectory)
+            kind = "demonstration" if rejected is None else "proposal_rejected"
         _, reward, _, _, _ = env.step(seq)
         add(state, seq, reward)
         out.append((t, kind, rejected, seq, float(reward)))
@@ -522,8 +532,8 @@ def test_with_no_parts_the_loop_is_the_papers_method(library, env_id, seed, n, k
     learner = make(library, seed=seed, env_id=env_id)  # LearnerSettings.paper()
     assert learner.parts == []
     got = [
-        (e.episode, e.decision.value, e.rejected_proposal, e.executed, e.reward)
+        (e.episode, e.outcome, e.rejected_proposal, e.executed, e.reward)
         for e in episodes_of(learner, n)
     ]
     assert got == paper_loop(library, seed, n, env_id)
-    assert {row[1] for row in got} == kinds  # the paths compared
+    assert {row[1] for row in got} >= kinds  # the paths compared

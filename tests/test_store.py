@@ -4,7 +4,6 @@ import contextlib
 import csv
 import importlib.util
 import io
-import json
 import os
 import random
 import select
@@ -22,13 +21,12 @@ from hypothesis import strategies as st
 
 from ilrl import __version__
 from ilrl.actions import ActionSequence
+from ilrl.decision import Decision
 from ilrl.motion import Trajectory
+from ilrl.records import DemonstrationRecord, Episode
 from ilrl.store import (
     APPLICATION_ID,
     SCHEMA_VERSION,
-    Decision,
-    DemonstrationRecord,
-    Episode,
     ExperienceStore,
     NewerSchemaError,
     NotAStoreError,
@@ -49,19 +47,29 @@ SEQ = ActionSequence.parse("grasp:start_0 displace:target_0 retract:rest")
 PUSH = ActionSequence.parse("grasp:start_0 push:target_0 retract:rest")
 
 
-def episode(n: int, **overrides) -> Episode:
+#: What each outcome is recorded as: (decision, approved).
+OUTCOMES = {
+    "autonomous": ("act", None),
+    "proposal_accepted": ("propose", True),
+    "proposal_rejected": ("propose", False),
+    "demonstration": ("demonstrate", None),
+}
+
+
+def episode(n: int, outcome: str = "autonomous", **overrides) -> Episode:
+    decision, approved = OUTCOMES[outcome]
     fields = dict(
         episode=n,
         state=(0.1, 0.2, 0.3, 0.4, 0.0, 0.0),
-        decision="autonomous",
+        decision=decision,
+        approved=approved,
         proposal=None,
         executed=SEQ,
         reward=0.75,
         success=True,
-        collision=False,
-        work=0.25,
         decision_score=0.125,
         time_s=1.5,
+        metrics={"collision": False, "work": 0.25},
     )
     fields.update(overrides)
     return Episode(**fields)
@@ -159,10 +167,10 @@ class TestCreateAndOpen:
 
     def test_reopen_roundtrip(self, store: ExperienceStore, path: Path):
         eps = [
-            episode(1, decision="demonstration", decision_score=None),
-            episode(2, decision="proposal_accepted", proposal=PUSH, executed=PUSH),
-            episode(3, reward=-1.0, success=False, collision=True, extras={"k": (1, 2)}),
-            episode(4, decision="demonstration", proposal=PUSH, reward=0.5),
+            episode(1, "demonstration", decision_score=None),
+            episode(2, "proposal_accepted", proposal=PUSH, executed=PUSH),
+            episode(3, reward=-1.0, success=False, metrics={"collision": True, "k": (1, 2)}),
+            episode(4, "proposal_rejected", proposal=PUSH, reward=0.5),
         ]
         demos = {1: demo_record(seed=1), 4: demo_record(T=33, seed=4)}
         for ep in eps:
@@ -173,7 +181,10 @@ class TestCreateAndOpen:
             assert list(again) == eps
             assert again.last_episode == eps[-1] and again.next_episode == 5
             assert again.episode(2) == eps[1]
-            assert eps[2].extras == {"k": [1, 2]}  # normalised through JSON
+            assert eps[2].metrics == {"collision": True, "k": [1, 2]}  # normalised through JSON
+            assert [e.outcome for e in again.episodes()] == [
+                "demonstration", "proposal_accepted", "autonomous", "proposal_rejected",
+            ]  # fmt: skip
             stored = dict(again.demonstrations())
             assert stored.keys() == {1, 4}
             assert stored[4] == demos[4] and again.demonstration(1) == demos[1]
@@ -265,7 +276,7 @@ class TestRefusals:
 
     def test_damaged_file(self, store: ExperienceStore, path: Path):
         for n in range(1, 40):
-            store.append(episode(n, extras={"pad": "x" * 2000}))
+            store.append(episode(n, metrics={"pad": "x" * 400, "more": "y" * 400}))
         store.close()
         data = bytearray(path.read_bytes())
         assert len(data) > 8 * 4096
@@ -279,6 +290,10 @@ class TestRefusals:
     def test_unknown_decision_on_reading(self, store: ExperienceStore, path: Path):
         store.append(episode(1))
         conn = sqlite3.connect(path)
+        with pytest.raises(sqlite3.IntegrityError, match="CHECK constraint"):
+            conn.execute("UPDATE episodes SET decision = 'telepathy'")
+        # A writer that ignores the schema's checks (another program, a damaged file).
+        conn.execute("PRAGMA ignore_check_constraints = 1")
         conn.execute("UPDATE episodes SET decision = 'telepathy'")
         conn.commit()
         conn.close()
@@ -286,7 +301,7 @@ class TestRefusals:
             list(store.episodes())
 
     def test_a_pickled_blob_is_never_unpickled(self, store: ExperienceStore, path: Path):
-        store.append(episode(1, decision="demonstration"), demo_record())
+        store.append(episode(1, "demonstration"), demo_record())
         buffer = io.BytesIO()
         np.save(buffer, np.array([object()], dtype=object), allow_pickle=True)
         conn = sqlite3.connect(path)
@@ -321,9 +336,13 @@ class TestAppend:
 
     def test_demonstration_pairing(self, store: ExperienceStore):
         with pytest.raises(StoreError, match="pass its DemonstrationRecord"):
-            store.append(episode(1, decision="demonstration"))
-        with pytest.raises(StoreError, match="only a 'demonstration' episode"):
+            store.append(episode(1, "demonstration"))
+        with pytest.raises(StoreError, match="holds a demonstration"):
+            store.append(episode(1, "proposal_rejected", proposal=PUSH))
+        with pytest.raises(StoreError, match="only an episode in which the teacher demonstrated"):
             store.append(episode(1), demo_record())
+        with pytest.raises(StoreError, match="only an episode in which the teacher demonstrated"):
+            store.append(episode(1, "proposal_accepted", proposal=SEQ), demo_record())
         assert len(store) == 0
 
     def test_failure_inside_the_transaction_rolls_back(self, store: ExperienceStore):
@@ -332,10 +351,10 @@ class TestAppend:
 
         store._before_commit = fail
         with pytest.raises(RuntimeError, match="boom"):
-            store.append(episode(1, decision="demonstration"), demo_record())
+            store.append(episode(1, "demonstration"), demo_record())
         store._before_commit = None
         assert len(store) == 0 and list(store.demonstrations()) == []
-        store.append(episode(1, decision="demonstration"), demo_record())
+        store.append(episode(1, "demonstration"), demo_record())
         assert len(store) == 1 and len(list(store.demonstrations())) == 1
 
 
@@ -348,17 +367,19 @@ class TestEpisodeValidation:
             ({"decision": "ask"}, ValueError, "must be one of"),
             ({"reward": float("nan")}, ValueError, "reward must be finite"),
             ({"reward": True}, TypeError, "reward must be a real number"),
-            ({"work": "0.1"}, TypeError, "work must be a real number"),
+            ({"metrics": {"x": float("nan")}}, ValueError, "no NaN"),
             ({"time_s": -1.0}, ValueError, "time_s must be >= 0"),
             ({"success": 1}, TypeError, "success must be a bool"),
             ({"state": ()}, ValueError, "at least one feature"),
             ({"state": "abc"}, TypeError, "sequence of floats"),
             ({"state": (0.1, float("inf"))}, ValueError, r"state\[1\] must be finite"),
-            ({"proposal": PUSH}, ValueError, "autonomous episode has no proposal"),
-            ({"decision": "proposal_accepted", "proposal": PUSH}, ValueError, "accepted"),
-            ({"decision": "proposal_accepted"}, ValueError, "accepted"),
-            ({"extras": {"x": object()}}, ValueError, "JSON"),
-            ({"extras": [1]}, TypeError, "mapping"),
+            ({"proposal": PUSH}, ValueError, "only a proposal episode has a proposal"),
+            ({"approved": True}, ValueError, "only a proposal is approved or rejected"),
+            ({"decision": "propose", "approved": True, "proposal": PUSH}, ValueError, "approved"),
+            ({"decision": "propose", "approved": True}, ValueError, "needs its proposal"),
+            ({"decision": "propose", "approved": None, "proposal": SEQ}, TypeError, "bool"),
+            ({"metrics": {"x": object()}}, ValueError, "JSON"),
+            ({"metrics": [1]}, TypeError, "mapping"),
             ({"executed": None}, TypeError, "executed must be an ActionSequence"),
         ],
     )
@@ -370,15 +391,15 @@ class TestEpisodeValidation:
         ep = episode(
             np.int64(2),
             state=np.array([0.5, 0.25]),
-            decision=Decision.DEMONSTRATION,
+            decision=Decision.DEMONSTRATE,
             success=np.bool_(True),
             executed=str(SEQ),
             reward=np.float32(0.5),
         )
         assert ep.episode == 2 and type(ep.episode) is int
-        assert ep.state == (0.5, 0.25) and ep.decision is Decision.DEMONSTRATION
+        assert ep.state == (0.5, 0.25) and ep.decision is Decision.DEMONSTRATE
         assert ep.success is True and ep.executed == SEQ and ep.reward == 0.5
-        assert str(Decision.AUTONOMOUS) == "autonomous"
+        assert str(Decision.ACT) == "act" and ep.outcome == "demonstration"
 
 
 finite = st.floats(allow_nan=False, allow_infinity=False)
@@ -388,27 +409,28 @@ finite = st.floats(allow_nan=False, allow_infinity=False)
 @given(
     state=st.lists(finite, min_size=1, max_size=8),
     reward=finite,
-    work=finite,
     score=st.none() | finite,
     time_s=st.floats(min_value=0, max_value=1e9),
     flags=st.tuples(st.booleans(), st.booleans()),
-    extras=st.dictionaries(st.text(max_size=5), st.integers() | st.text(max_size=5) | finite),
+    metrics=st.dictionaries(
+        st.text(max_size=5), st.integers() | st.text(max_size=5) | finite | st.booleans()
+    ),
 )
 def test_every_value_roundtrips_exactly(
-    tmp_path_factory, state, reward, work, score, time_s, flags, extras
+    tmp_path_factory, state, reward, score, time_s, flags, metrics
 ):
     path = tmp_path_factory.mktemp("h") / "experience.sqlite"
     ep = episode(
         1,
         state=state,
         reward=reward,
-        work=work,
         decision_score=score,
         time_s=time_s,
         success=flags[0],
-        collision=flags[1],
-        extras=extras,
+        metrics=metrics,
     )
+    if flags[1]:
+        ep = episode(1, "proposal_accepted", proposal=SEQ, state=state, metrics=metrics)
     with ExperienceStore.create(path, experiment="x", seed=0) as s:
         s.append(ep)
     with ExperienceStore.open(path, read_only=True) as s:
@@ -417,34 +439,38 @@ def test_every_value_roundtrips_exactly(
 
 class TestExport:
     def test_records_and_csv(self, store: ExperienceStore, tmp_path: Path):
-        store.append(episode(1, decision="demonstration", decision_score=None), demo_record())
-        store.append(episode(2, decision="proposal_accepted", proposal=PUSH, executed=PUSH))
-        store.append(episode(3, reward=0.1 + 0.2, extras={"phase_s": {"sim": 0.5}}))
+        store.append(episode(1, "demonstration", decision_score=None), demo_record())
+        store.append(episode(2, "proposal_accepted", proposal=PUSH, executed=PUSH))
+        store.append(episode(3, reward=0.1 + 0.2, metrics={"work": 0.5, "reason": "ok"}))
+        store.append(episode(4, "proposal_rejected", proposal=PUSH), demo_record())
         records = store.to_records()
-        assert [r["episode"] for r in records] == [1, 2, 3]
+        assert [r["episode"] for r in records] == [1, 2, 3, 4]
         assert records[0]["state_3"] == 0.4 and records[0]["decision_score"] is None
         assert records[1]["proposal"] == str(PUSH) and records[0]["proposal"] is None
-        out = store.export_csv(tmp_path / "episodes.csv")
+        names = ("start_x", "start_y", "target_x", "target_y", "n_boxes", "box")
+        out = store.export_csv(tmp_path / "episodes.csv", state_names=names)
         with out.open(newline="") as f:
             rows = list(csv.DictReader(f))
         assert list(rows[0]) == [
-            "episode", *(f"state_{i}" for i in range(6)), "decision", "proposal",
-            "executed", "reward", "success", "collision", "work", "decision_score",
-            "time_s", "extras",
+            "episode", *names, "decision", "approved", "proposal", "executed", "reward",
+            "success", "collision", "work", "reason", "decision_score", "time_s",
         ]  # fmt: skip
         assert rows[0]["decision_score"] == "" and rows[0]["proposal"] == ""
-        assert rows[1]["decision"] == "proposal_accepted" and rows[1]["success"] == "1"
+        assert rows[1]["decision"] == "propose" and rows[1]["approved"] == "1"
+        assert rows[1]["success"] == "1" and rows[0]["approved"] == ""
+        # Rejected, then demonstrated: the file says both.
+        assert (rows[3]["decision"], rows[3]["approved"]) == ("propose", "0")
+        assert rows[3]["proposal"] == str(PUSH) and rows[3]["executed"] == str(SEQ)
         assert float(rows[2]["reward"]) == 0.1 + 0.2  # exact
-        assert json.loads(rows[2]["extras"]) == {"phase_s": {"sim": 0.5}}
+        assert (rows[2]["collision"], rows[2]["work"], rows[2]["reason"]) == ("", "0.5", "ok")
+        with pytest.raises(ValueError, match="give 6 state names"):
+            store.export_csv(tmp_path / "x.csv", state_names=("a", "b"))
         assert ActionSequence.parse(rows[1]["executed"]) == PUSH
         assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
 
     def test_empty_csv(self, store: ExperienceStore, tmp_path: Path):
         out = store.export_csv(tmp_path / "episodes.csv")
-        assert out.read_text().splitlines() == [
-            "episode,decision,proposal,executed,reward,success,collision,work,"
-            "decision_score,time_s,extras"
-        ]
+        assert out.read_text().splitlines() == ["episode,decision,reward"]
 
 
 def test_meta_differences(store: ExperienceStore):
@@ -546,7 +572,7 @@ class _Survivors:
             episodes = list(s.episodes())
             demos = dict(s.demonstrations())
         assert [e.episode for e in episodes] == list(range(1, len(episodes) + 1))
-        assert demos.keys() == {e.episode for e in episodes if e.decision is Decision.DEMONSTRATION}
+        assert demos.keys() == {e.episode for e in episodes if e.demonstrated}
         for ep in episodes:
             want, want_demo = child.make_episode(self.seed, ep.episode)
             assert ep == want and demos.get(ep.episode) == want_demo

@@ -16,7 +16,7 @@ rejects it. Without any positive experience it asks for a demonstration.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from enum import Enum
 
 import torch
 from botorch.models.model import Model
@@ -25,27 +25,45 @@ from torch import Tensor
 from ilrl.actions import ActionSequence, ActionSpace
 
 __all__ = [
-    "ACT",
-    "DEMONSTRATE",
-    "PROPOSE",
+    "Assessment",
     "Decision",
     "best_known_sequence",
     "decide",
     "decision_scores",
 ]
 
-ACT: Literal["act"] = "act"
-PROPOSE: Literal["propose"] = "propose"
-DEMONSTRATE: Literal["demonstrate"] = "demonstrate"
+
+class Decision(str, Enum):
+    """What the learner does in an episode: the one vocabulary of eq. (4), plans and records.
+
+    Eq. (4)'s :class:`Assessment`, a planning policy's
+    :class:`~ilrl.learner.Plan` and a stored :class:`~ilrl.records.Episode`
+    all say it with these three values; whether the teacher approved a
+    proposal is the episode's ``approved``.
+    """
+
+    #: Act alone: execute a sequence without asking.
+    ACT = "act"
+    #: Propose a sequence to the teacher, who approves or rejects it (and then demonstrates).
+    PROPOSE = "propose"
+    #: Ask the teacher for a demonstration directly.
+    DEMONSTRATE = "demonstrate"
+
+    def __str__(self) -> str:
+        return self.value
+
+
+ACT, PROPOSE, DEMONSTRATE = Decision.ACT, Decision.PROPOSE, Decision.DEMONSTRATE
 
 
 @dataclass(frozen=True)
-class Decision:
+class Assessment:
     """The outcome of eq. (4) for one episode.
 
     Attributes:
-        kind: ``"act"`` (on its own), ``"propose"`` (to the teacher) or
-            ``"demonstrate"`` (ask for a demonstration: no positive experience).
+        kind: :attr:`Decision.ACT` (on its own), :attr:`Decision.PROPOSE` (to
+            the teacher) or :attr:`Decision.DEMONSTRATE` (ask for a
+            demonstration: no positive experience).
         score: The eq. (4) score of the chosen example (``None`` without one).
         example_index: Index of the chosen example among the positives.
         example_state: Its state, a ``d_s`` tensor.
@@ -54,7 +72,7 @@ class Decision:
             known sequence for the current state when proposing.
     """
 
-    kind: Literal["act", "propose", "demonstrate"]
+    kind: Decision
     score: float | None = None
     example_index: int | None = None
     example_state: Tensor | None = None
@@ -192,7 +210,7 @@ def decide(
     alpha: float = 1.0,
     q_max: float = 1.0,
     state_weights: Tensor | None = None,
-) -> Decision:
+) -> Assessment:
     """Decide between acting, proposing and asking for a demonstration (eq. 4).
 
     Args:
@@ -208,7 +226,7 @@ def decide(
             :func:`decision_scores`).
 
     Returns:
-        The :class:`Decision`.
+        The :class:`Assessment`.
     """
     if theta <= 0 or alpha < 0:
         raise ValueError(f"need theta > 0 and alpha >= 0, got theta={theta}, alpha={alpha}")
@@ -227,7 +245,7 @@ def decide(
             f"state_weights must be {state_dim} non-negative weights, got {state_weights.tolist()}"
         )
     if positives.shape[0] == 0:
-        return Decision(kind=DEMONSTRATE)
+        return Assessment(kind=DEMONSTRATE)
     index, score = _best_score(
         model,
         positives,
@@ -245,6 +263,6 @@ def decide(
         example_sequence=example_sequence,
     )
     if score < theta:
-        return Decision(kind=ACT, proposal=example_sequence, **common)
+        return Assessment(kind=ACT, proposal=example_sequence, **common)
     proposal = best_known_sequence(model, space, state, positives)
-    return Decision(kind=PROPOSE, proposal=proposal, **common)
+    return Assessment(kind=PROPOSE, proposal=proposal, **common)

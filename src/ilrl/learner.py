@@ -4,13 +4,13 @@ In every episode the learner observes the task, and its *planning policy*
 chooses what to do. ilrl's policy (:class:`Eq4Policy`) decides with eq. (4)
 whether it knows enough to act alone, and then
 
-- **acts** (``autonomous``): maximises expected deviation (eq. 5) over the
+- **acts** (``act``): maximises expected deviation (eq. 5) over the
   one-edit neighbourhood of the chosen good sequence and executes the winner;
-- **proposes** its best known sequence to the teacher: approved
-  (``proposal_accepted``), it is executed; rejected, the learner records
-  ``(state, proposal, -1)``, asks for a demonstration, segments it into a
-  sequence and executes that (``demonstration``);
-- **asks for a demonstration** directly when it has no positive experience.
+- **proposes** (``propose``) its best known sequence to the teacher: approved,
+  it is executed; rejected, the learner records ``(state, proposal, -1)``,
+  asks for a demonstration, segments it into a sequence and executes that;
+- **asks for a demonstration** (``demonstrate``) directly when it has no
+  positive experience.
 
 Parts (:mod:`ilrl.extensions.safe_set`, :mod:`ilrl.extensions.broad_reach`)
 add to this loop: candidate sources and candidate filters of the autonomous
@@ -39,7 +39,7 @@ import math
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal, Protocol
+from typing import Any, Protocol
 
 import numpy as np
 import torch
@@ -47,11 +47,19 @@ from torch import Tensor
 
 from ilrl.acquisition import expected_deviation_and_posterior, neighborhood_inputs
 from ilrl.actions import ActionSequence, ActionSpace
-from ilrl.decision import ACT, DEMONSTRATE, PROPOSE, Decision, best_known_sequence, decide
+from ilrl.decision import (
+    ACT,
+    DEMONSTRATE,
+    PROPOSE,
+    Assessment,
+    Decision,
+    best_known_sequence,
+    decide,
+)
 from ilrl.extensions import BroadReachSettings, LearnerPart, SafeSetSettings
 from ilrl.models import MixtureQModel
+from ilrl.records import DemonstrationRecord, Episode, metrics_from_info
 from ilrl.seeding import int_seed
-from ilrl.store import DemonstrationRecord, Episode
 from ilrl.tasks.layout import StateLayout, state_layout_of
 from ilrl.teaching import Segmenter, Teacher
 
@@ -198,23 +206,26 @@ class Plan:
     """A learner's choice for one episode, before the teacher is involved.
 
     Attributes:
-        kind: ``"act"`` (execute ``sequence``), ``"propose"`` (show ``sequence``
-            to the teacher) or ``"demonstrate"`` (ask for a demonstration).
-        sequence: The sequence to execute or propose (``None`` for ``"demonstrate"``).
+        kind: A :class:`~ilrl.decision.Decision` (or its value): ``act``
+            (execute ``sequence``), ``propose`` (show ``sequence`` to the
+            teacher) or ``demonstrate`` (ask for a demonstration).
+        sequence: The sequence to execute or propose (``None`` for ``demonstrate``).
         score: The decision's score, recorded with the episode (``None``: none).
     """
 
-    kind: Literal["act", "propose", "demonstrate"]
+    kind: Decision
     sequence: ActionSequence | None = None
     score: float | None = None
 
     def __post_init__(self) -> None:
-        if self.kind not in (ACT, PROPOSE, DEMONSTRATE):
+        try:
+            object.__setattr__(self, "kind", Decision(self.kind))
+        except ValueError:
             raise ValueError(
                 f"a plan's kind must be 'act', 'propose' or 'demonstrate', got {self.kind!r}"
-            )
-        if self.kind != DEMONSTRATE and self.sequence is None:
-            raise ValueError(f"a plan to {self.kind} needs a sequence")
+            ) from None
+        if self.kind is not DEMONSTRATE and self.sequence is None:
+            raise ValueError(f"a plan to {self.kind.value} needs a sequence")
 
 
 @dataclass(frozen=True)
@@ -415,7 +426,7 @@ class InteractiveLearner:
             self._add(state, ep.executed, ep.reward)
             for part in self.parts:
                 part.record(ep, state)
-            demonstrations += ep.decision == "demonstration"
+            demonstrations += ep.demonstrated
             self.next_episode += 1
         if demonstrations and hasattr(self.teacher, "n_demonstrations"):
             self.teacher.n_demonstrations += demonstrations
@@ -426,7 +437,7 @@ class InteractiveLearner:
         return self.model.success_gp.train_X
 
     # ---------------------------------------------------------------- choice
-    def decide(self, state: Tensor) -> Decision:
+    def decide(self, state: Tensor) -> Assessment:
         """Eq. (4) for ``state`` (model features), with the parts' distance weights."""
         s = self.settings
         t0 = time.perf_counter()
@@ -527,40 +538,37 @@ class InteractiveLearner:
         plan = self.plan(state)
         demonstration: DemonstrationRecord | None = None
         proposal: ActionSequence | None = None
-        path = plan.kind
-        if path == ACT:
+        approved: bool | None = None
+        if plan.kind is ACT:
             assert plan.sequence is not None
-            executed, kind = plan.sequence, "autonomous"
-        if path == DEMONSTRATE:
+            executed = plan.sequence
+        elif plan.kind is DEMONSTRATE:
             executed, demonstration = self._demonstration()
-            kind = "demonstration"
-        elif path == PROPOSE:
+        else:
             proposal = plan.sequence
             assert proposal is not None
             t0 = time.perf_counter()
             approved = bool(self.teacher.judge(self.env, proposal))
             self.timings["teacher"] += time.perf_counter() - t0
             if approved:
-                executed, kind = proposal, "proposal_accepted"
+                executed = proposal
             else:
                 self.record(state, proposal, -1.0)
                 executed, demonstration = self._demonstration()
-                kind = "demonstration"
         reward, info = self._execute(executed)
         self.record(state, executed, reward)
         record = Episode(
             episode=episode,
             state=tuple(float(v) for v in np.asarray(obs, dtype=np.float64).reshape(-1)),
-            decision=kind,
+            decision=plan.kind,
+            approved=approved,
             proposal=proposal,
             executed=executed,
             reward=reward,
             success=bool(info.get("success", False)),
-            collision=bool(info.get("collision", False)),
-            work=float(info.get("work", 0.0)),
             decision_score=plan.score,
             time_s=time.perf_counter() - t_start,
-            extras={"collapsed": bool(info.get("collapsed", False))},
+            metrics=metrics_from_info(info),
         )
         for part in self.parts:
             part.record(record, state)

@@ -12,23 +12,25 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ilrl.files import atomic_output
-from ilrl.store import Decision
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 __all__ = ["DECISION_COLORS", "DECISION_LABELS", "new_figure", "save_figure", "show"]
 
-#: Colour per decision (Figs. 5 and 6).
+#: Colour per episode outcome (:attr:`ilrl.records.Episode.outcome`; Figs. 5 and 6).
 DECISION_COLORS = {
-    Decision.DEMONSTRATION: "#c0392b",
-    Decision.PROPOSAL_ACCEPTED: "#f0a30a",
-    Decision.AUTONOMOUS: "#2e8b57",
+    "demonstration": "#c0392b",
+    "proposal_rejected": "#8e44ad",
+    "proposal_accepted": "#f0a30a",
+    "autonomous": "#2e8b57",
 }
+#: Label per episode outcome.
 DECISION_LABELS = {
-    Decision.DEMONSTRATION: "demonstration",
-    Decision.PROPOSAL_ACCEPTED: "proposal accepted",
-    Decision.AUTONOMOUS: "autonomous",
+    "demonstration": "demonstration",
+    "proposal_rejected": "proposal rejected, then demonstrated",
+    "proposal_accepted": "proposal accepted",
+    "autonomous": "autonomous",
 }
 
 

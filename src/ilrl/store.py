@@ -19,19 +19,21 @@ Episode numbers
     Episodes are numbered from 1, as in the paper ("demonstrations asked in
     episodes 1, 3 and 7"), and must be appended consecutively: 1, 2, 3, ...
 
-Schema (version 1)
+Schema (version 2)
     ``PRAGMA application_id`` is ``0x494C524C`` ("ILRL") and
     ``PRAGMA user_version`` the schema version; the ``meta`` table (``key``,
     ``value`` text) repeats both (``application`` = ``ilrl.experience``,
     ``schema_version``) and holds ``experiment``, ``seed``, ``config`` (JSON),
     ``ilrl_version`` and ``created`` (ISO 8601, UTC).
 
-    ``episodes``: one row per committed episode: ``episode`` (integer primary
-    key), ``state`` (JSON list of floats), ``decision`` (text), ``proposal``
-    and ``executed`` (the :class:`~ilrl.actions.ActionSequence` text form;
-    ``proposal`` may be NULL), ``reward``, ``success``, ``collision`` (0/1),
-    ``work``, ``decision_score`` (NULL when none), ``time_s``, ``extras``
-    (JSON object).
+    ``episodes``: one row per committed episode (:class:`~ilrl.records.Episode`):
+    ``episode`` (integer primary key), ``state`` (JSON list of floats),
+    ``decision`` (``act``, ``propose`` or ``demonstrate``), ``approved``
+    (0/1 for a proposal, else NULL), ``proposal`` and ``executed`` (the
+    :class:`~ilrl.actions.ActionSequence` text form; ``proposal`` may be
+    NULL), ``reward``, ``success`` (0/1), ``decision_score`` (NULL when
+    none), ``time_s``, and ``metrics``: the task's per-episode metrics, a JSON
+    object (for the tabletop ``collision``, ``collapsed``, ``work``, ...).
 
     ``demonstrations``: one row per demonstration, keyed by ``episode``
     (a foreign key into ``episodes``): ``intended`` and ``segmented``
@@ -45,15 +47,15 @@ Schema (version 1)
 Example:
     >>> import tempfile, pathlib
     >>> from ilrl.actions import ActionSequence
-from ilrl.files import atomic_output, fsync_directory
+    >>> from ilrl.records import Episode
     >>> path = pathlib.Path(tempfile.mkdtemp()) / "experience.sqlite"
     >>> with ExperienceStore.create(path, experiment="single-box", seed=0) as store:
     ...     store.append(Episode(
     ...         episode=store.next_episode, state=(0.2, 0.3, 0.8, 0.7, 0.0, 0.0),
-    ...         decision="autonomous", proposal=None,
+    ...         decision="act", approved=None, proposal=None,
     ...         executed=ActionSequence.parse("grasp:start_0 push:target_0 retract:rest"),
-    ...         reward=0.9, success=True, collision=False, work=0.1,
-    ...         decision_score=0.05, time_s=1.5))
+    ...         reward=0.9, success=True, decision_score=0.05, time_s=1.5,
+    ...         metrics={"collision": False, "work": 0.1}))
     >>> with ExperienceStore.open(path) as store:
     ...     len(store), store.next_episode
     (1, 2)
@@ -65,14 +67,12 @@ import contextlib
 import csv
 import io
 import json
-import math
 import os
 import secrets
 import sqlite3
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from datetime import datetime, timezone
-from enum import Enum
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -82,15 +82,12 @@ import numpy as np
 from ilrl.actions import ActionSequence
 from ilrl.files import atomic_output, fsync_directory
 from ilrl.motion import Trajectory
+from ilrl.records import FIRST_EPISODE, DemonstrationRecord, Episode, _json_object, _text
 
 __all__ = [
     "APPLICATION_ID",
-    "FIRST_EPISODE",
     "SCHEMA_VERSION",
     "STORE_FILENAME",
-    "Decision",
-    "DemonstrationRecord",
-    "Episode",
     "ExperienceStore",
     "NewerSchemaError",
     "NotAStoreError",
@@ -107,8 +104,6 @@ APPLICATION_ID = 0x494C524C
 _MAGIC = "ilrl.experience"
 #: The file name of a run's store inside its output directory.
 STORE_FILENAME = "experience.sqlite"
-#: The number of a run's first episode.
-FIRST_EPISODE = 1
 
 _SQLITE_HEADER = b"SQLite format 3\x00"
 
@@ -120,16 +115,15 @@ CREATE TABLE meta (
 CREATE TABLE episodes (
     episode        INTEGER PRIMARY KEY,
     state          TEXT    NOT NULL,
-    decision       TEXT    NOT NULL,
+    decision       TEXT    NOT NULL CHECK (decision IN ('act', 'propose', 'demonstrate')),
+    approved       INTEGER CHECK (approved IN (0, 1)),
     proposal       TEXT,
     executed       TEXT    NOT NULL,
     reward         REAL    NOT NULL,
     success        INTEGER NOT NULL CHECK (success IN (0, 1)),
-    collision      INTEGER NOT NULL CHECK (collision IN (0, 1)),
-    work           REAL    NOT NULL,
     decision_score REAL,
     time_s         REAL    NOT NULL,
-    extras         TEXT    NOT NULL
+    metrics        TEXT    NOT NULL
 );
 CREATE TABLE demonstrations (
     episode    INTEGER PRIMARY KEY REFERENCES episodes (episode),
@@ -159,248 +153,6 @@ class NewerSchemaError(StoreError):
 class OlderSchemaError(StoreError):
     """The store was written by an older ilrl, whose episodes and settings this one does
     not read (there are no legacy modes: start a new run)."""
-
-
-class Decision(str, Enum):
-    """How the learner chose what to execute in an episode (paper eq. 4).
-
-    New kinds (for instance a baseline's that never asks) are added here; a
-    store holding a kind this ilrl does not know is refused on reading with a
-    clear error rather than misread.
-    """
-
-    #: The learner acted on its own, by expected deviation (paper eq. 5).
-    AUTONOMOUS = "autonomous"
-    #: The learner proposed a sequence and the teacher approved it.
-    PROPOSAL_ACCEPTED = "proposal_accepted"
-    #: The teacher demonstrated: directly, or after rejecting the proposal.
-    DEMONSTRATION = "demonstration"
-
-    def __str__(self) -> str:
-        return self.value
-
-
-def _finite(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TypeError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
-    out = float(value)
-    if not math.isfinite(out):
-        # SQLite stores NaN as NULL: refuse it here rather than lose it there.
-        raise ValueError(f"{name} must be finite, got {out}")
-    return out
-
-
-def _flag(name: str, value: object) -> bool:
-    if not isinstance(value, (bool, np.bool_)):
-        raise TypeError(f"{name} must be a bool, got {type(value).__name__} {value!r}")
-    return bool(value)
-
-
-def _sequence(name: str, value: object, *, optional: bool) -> ActionSequence | None:
-    if value is None and optional:
-        return None
-    if isinstance(value, str):
-        return ActionSequence.parse(value)
-    if not isinstance(value, ActionSequence):
-        kind = "an ActionSequence or None" if optional else "an ActionSequence"
-        raise TypeError(f"{name} must be {kind}, got {type(value).__name__} {value!r}")
-    return value
-
-
-def _json_object(name: str, value: object) -> dict[str, Any]:
-    if not isinstance(value, Mapping):
-        raise TypeError(f"{name} must be a mapping with str keys, got {type(value).__name__}")
-    try:
-        text = json.dumps(dict(value), sort_keys=True, allow_nan=False)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(
-            f"{name} must be JSON-serialisable (str keys; numbers, str, bool, None, lists, "
-            f"dicts; no NaN or infinity): {exc}"
-        ) from None
-    # Normalise through JSON (tuples become lists, ...) so that an episode
-    # equals the one read back from the store.
-    return json.loads(text)
-
-
-@dataclass(frozen=True)
-class Episode:
-    """One committed episode of a run: what was decided, executed and obtained.
-
-    Args:
-        episode: The episode number, from :data:`FIRST_EPISODE` (1).
-        state: The state features the decision was made in (:ref:`method-vocabulary`).
-        decision: A :class:`Decision` or its value, e.g. ``"autonomous"``.
-        proposal: The sequence proposed to the teacher; ``None`` when nothing
-            was proposed. For ``"proposal_accepted"`` it is the executed
-            sequence; for ``"demonstration"`` it is the rejected proposal (the
-            learner also records ``(state, proposal, -1)``), or ``None`` when
-            the teacher was asked for a demonstration directly.
-        executed: The sequence that was executed (for a demonstration, the
-            one segmentation recovered).
-        reward: The reward of the executed sequence (paper eq. 7).
-        success: Whether the task was achieved.
-        collision: Whether anything hit the obstacle.
-        work: The work ``W`` of paper eq. (6).
-        decision_score: The score of paper eq. (4) that decided, ``None`` when
-            there was none (no positive example yet).
-        time_s: Wall time the episode took, in seconds.
-        extras: Anything else worth keeping, JSON-serialisable (e.g. the time
-            per phase, the rejected proposal's reward).
-
-    Raises:
-        TypeError, ValueError: Naming the field that is wrong.
-    """
-
-    episode: int
-    state: tuple[float, ...]
-    decision: Decision
-    proposal: ActionSequence | None
-    executed: ActionSequence
-    reward: float
-    success: bool
-    collision: bool
-    work: float
-    decision_score: float | None
-    time_s: float
-    extras: dict[str, Any] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        set_ = object.__setattr__
-        if isinstance(self.episode, bool) or not isinstance(self.episode, (int, np.integer)):
-            raise TypeError(f"Episode.episode must be an int, got {self.episode!r}")
-        if self.episode < FIRST_EPISODE:
-            raise ValueError(
-                f"Episode.episode must be >= {FIRST_EPISODE} (episodes are numbered from "
-                f"{FIRST_EPISODE}), got {self.episode}"
-            )
-        set_(self, "episode", int(self.episode))
-        if isinstance(self.state, (str, bytes)) or not isinstance(
-            self.state, (Sequence, np.ndarray)
-        ):
-            raise TypeError(f"Episode.state must be a sequence of floats, got {self.state!r}")
-        state = tuple(_finite(f"Episode.state[{i}]", v) for i, v in enumerate(self.state))
-        if not state:
-            raise ValueError("Episode.state must hold at least one feature, got none")
-        set_(self, "state", state)
-        try:
-            set_(self, "decision", Decision(self.decision))
-        except ValueError:
-            raise ValueError(
-                f"Episode.decision must be one of {[d.value for d in Decision]}, got "
-                f"{self.decision!r}"
-            ) from None
-        set_(self, "proposal", _sequence("Episode.proposal", self.proposal, optional=True))
-        set_(self, "executed", _sequence("Episode.executed", self.executed, optional=False))
-        for name in ("reward", "work", "time_s"):
-            set_(self, name, _finite(f"Episode.{name}", getattr(self, name)))
-        if self.time_s < 0:
-            raise ValueError(f"Episode.time_s must be >= 0, got {self.time_s}")
-        if self.decision_score is not None:
-            set_(self, "decision_score", _finite("Episode.decision_score", self.decision_score))
-        set_(self, "success", _flag("Episode.success", self.success))
-        set_(self, "collision", _flag("Episode.collision", self.collision))
-        set_(self, "extras", _json_object("Episode.extras", self.extras))
-        if self.decision is Decision.AUTONOMOUS and self.proposal is not None:
-            raise ValueError(
-                f"episode {self.episode}: an autonomous episode has no proposal; got "
-                f"proposal {str(self.proposal)!r}"
-            )
-        if self.decision is Decision.PROPOSAL_ACCEPTED and self.proposal != self.executed:
-            raise ValueError(
-                f"episode {self.episode}: an accepted proposal is what is executed, but "
-                f"proposal={_text(self.proposal)!r} and executed={str(self.executed)!r}"
-            )
-
-    # Episodes hold a dict; equality is by value, hashing is not offered.
-    __hash__ = None  # type: ignore[assignment]
-
-    @property
-    def asked_teacher(self) -> bool:
-        """Whether the teacher was involved (a proposal or a demonstration)."""
-        return self.decision is not Decision.AUTONOMOUS
-
-    @property
-    def rejected_proposal(self) -> ActionSequence | None:
-        """The proposal the teacher rejected in this episode, if any."""
-        return self.proposal if self.decision is Decision.DEMONSTRATION else None
-
-
-def _text(seq: ActionSequence | None) -> str | None:
-    return None if seq is None else str(seq)
-
-
-@dataclass(frozen=True, eq=False)
-class DemonstrationRecord:
-    """A demonstration as stored: what the teacher meant, what was recovered, and the motion.
-
-    Args:
-        intended: The sequence the teacher meant to perform.
-        segmented: The sequence segmentation recovered from the trajectory.
-        trajectory: The demonstrated hand trajectory.
-        boundaries: Optional sample indices where segmentation put the starts
-            of the segments.
-    """
-
-    intended: ActionSequence
-    segmented: ActionSequence
-    trajectory: Trajectory
-    boundaries: tuple[int, ...] | None = None
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "intended", _sequence("intended", self.intended, optional=False))
-        object.__setattr__(
-            self, "segmented", _sequence("segmented", self.segmented, optional=False)
-        )
-        if not isinstance(self.trajectory, Trajectory):
-            raise TypeError(
-                f"DemonstrationRecord.trajectory must be an ilrl.motion.Trajectory, got "
-                f"{type(self.trajectory).__name__}"
-            )
-        if self.boundaries is not None:
-            bounds = []
-            for b in self.boundaries:
-                if isinstance(b, bool) or not isinstance(b, (int, np.integer)):
-                    raise TypeError(f"DemonstrationRecord.boundaries must be ints, got {b!r}")
-                if not 0 <= b < len(self.trajectory):
-                    raise ValueError(
-                        f"DemonstrationRecord.boundaries: index {b} is outside the "
-                        f"trajectory's {len(self.trajectory)} samples"
-                    )
-                bounds.append(int(b))
-            object.__setattr__(self, "boundaries", tuple(bounds))
-
-    @classmethod
-    def from_demonstration(
-        cls,
-        demonstration: Any,
-        segmented: ActionSequence,
-        boundaries: Sequence[int] | None = None,
-    ) -> DemonstrationRecord:
-        """Build a record from a teacher's demonstration (anything with
-        ``trajectory`` and ``intended`` attributes) and its segmentation."""
-        return cls(
-            intended=demonstration.intended,
-            segmented=segmented,
-            trajectory=demonstration.trajectory,
-            boundaries=None if boundaries is None else tuple(boundaries),
-        )
-
-    def __eq__(self, other: object) -> bool:
-        if not isinstance(other, DemonstrationRecord):
-            return NotImplemented
-        a, b = self.trajectory, other.trajectory
-        return (
-            self.intended == other.intended
-            and self.segmented == other.segmented
-            and self.boundaries == other.boundaries
-            and np.array_equal(a.t, b.t)
-            and np.array_equal(a.hand, b.hand)
-            and np.array_equal(a.gripper, b.gripper)
-            and a.references.keys() == b.references.keys()
-            and all(np.array_equal(a.references[k], b.references[k]) for k in a.references)
-        )
-
-    __hash__ = None  # type: ignore[assignment]
 
 
 @dataclass(frozen=True)
@@ -805,8 +557,8 @@ class ExperienceStore:
 
         Args:
             episode: The episode; its number must be :attr:`next_episode`.
-            demonstration: The demonstration, required exactly when
-                ``episode.decision`` is ``"demonstration"``.
+            demonstration: The demonstration, required exactly when the
+                teacher demonstrated (``episode.demonstrated``).
 
         Raises:
             StoreError: For a gap or a duplicate in the episode numbers, a state
@@ -816,16 +568,16 @@ class ExperienceStore:
             raise StoreError(f"{self._path} was opened read-only; open it with read_only=False")
         if not isinstance(episode, Episode):
             raise TypeError(f"append takes an Episode, got {type(episode).__name__}")
-        if episode.decision is Decision.DEMONSTRATION:
+        if episode.demonstrated:
             if not isinstance(demonstration, DemonstrationRecord):
                 raise StoreError(
-                    f"episode {episode.episode} is a demonstration: pass its "
+                    f"episode {episode.episode} holds a demonstration: pass its "
                     f"DemonstrationRecord to append (got {type(demonstration).__name__})"
                 )
         elif demonstration is not None:
             raise StoreError(
-                f"episode {episode.episode} has decision {episode.decision.value!r}; only a "
-                f"'demonstration' episode carries a demonstration"
+                f"episode {episode.episode} is {episode.outcome!r}; only an episode in which "
+                f"the teacher demonstrated carries a demonstration"
             )
         row = _episode_row(episode)
         demo_row = None if demonstration is None else _demonstration_row(episode, demonstration)
@@ -876,15 +628,14 @@ class ExperienceStore:
                 episode=number,
                 state=tuple(json.loads(row[1])),
                 decision=row[2],
-                proposal=None if row[3] is None else ActionSequence.parse(row[3]),
-                executed=ActionSequence.parse(row[4]),
-                reward=row[5],
-                success=bool(row[6]),
-                collision=bool(row[7]),
-                work=row[8],
-                decision_score=row[9],
-                time_s=row[10],
-                extras=json.loads(row[11]),
+                approved=None if row[3] is None else bool(row[3]),
+                proposal=None if row[4] is None else ActionSequence.parse(row[4]),
+                executed=ActionSequence.parse(row[5]),
+                reward=row[6],
+                success=bool(row[7]),
+                decision_score=row[8],
+                time_s=row[9],
+                metrics=json.loads(row[10]),
             )
         except (TypeError, ValueError) as exc:
             raise StoreError(
@@ -956,68 +707,70 @@ class ExperienceStore:
         return self._demonstration(row)
 
     # ---------------------------------------------------------------- export
-    def to_records(self) -> list[dict[str, Any]]:
+    def to_records(self, state_names: Sequence[str] | None = None) -> list[dict[str, Any]]:
         """One flat dict per episode, the columns of :meth:`export_csv`.
 
-        Keys: ``episode``, ``state_0`` ... ``state_{d-1}``, ``decision``,
+        Keys: ``episode``, one per state feature (``state_names``, default
+        ``state_0`` ...), ``decision``, ``approved`` (bool or ``None``),
         ``proposal`` (text or ``None``), ``executed`` (text), ``reward``,
-        ``success``, ``collision`` (bool), ``work``, ``decision_score``
-        (float or ``None``), ``time_s``, ``extras`` (dict).
+        ``success``, one per metric the task reported (``None`` where an
+        episode lacks it), ``decision_score`` (float or ``None``), ``time_s``.
+
+        Raises:
+            ValueError: If ``state_names`` does not name every feature.
         """
+        episodes = list(self.episodes())
+        dim = len(episodes[0].state) if episodes else 0
+        names = [f"state_{i}" for i in range(dim)] if state_names is None else list(state_names)
+        if episodes and len(names) != dim:
+            raise ValueError(f"give {dim} state names, one per feature; got {len(names)}")
+        metrics = list(dict.fromkeys(k for ep in episodes for k in ep.metrics))
         records = []
-        for ep in self.episodes():
+        for ep in episodes:
             record: dict[str, Any] = {"episode": ep.episode}
-            record.update({f"state_{i}": v for i, v in enumerate(ep.state)})
+            record.update(zip(names, ep.state, strict=True))
             record.update(
                 decision=ep.decision.value,
+                approved=ep.approved,
                 proposal=_text(ep.proposal),
                 executed=str(ep.executed),
                 reward=ep.reward,
                 success=ep.success,
-                collision=ep.collision,
-                work=ep.work,
-                decision_score=ep.decision_score,
-                time_s=ep.time_s,
-                extras=ep.extras,
             )
+            # A metric named like a fixed column keeps its own column.
+            record.update(
+                {k if k not in record else f"metric_{k}": ep.metrics.get(k) for k in metrics}
+            )
+            record.update(decision_score=ep.decision_score, time_s=ep.time_s)
             records.append(record)
         return records
 
-    def export_csv(self, path: str | os.PathLike[str]) -> Path:
+    def export_csv(
+        self, path: str | os.PathLike[str], state_names: Sequence[str] | None = None
+    ) -> Path:
         """Write the episodes as CSV, one row per episode (``episodes.csv``).
 
         Columns as :meth:`to_records`; booleans as ``0``/``1``, ``None`` as an
-        empty cell, floats in their shortest exact form, ``extras`` as JSON.
-        The file is written beside ``path`` and moved into place, so a reader
-        never sees half of it.
+        empty cell, floats in their shortest exact form. The file is written
+        beside ``path`` and moved into place, so a reader never sees half of it.
+
+        Args:
+            path: The CSV file.
+            state_names: The state features' names (the env's
+                :attr:`~ilrl.tasks.StateLayout.feature_names`).
 
         Returns:
             The path written.
         """
         path = _check_path(path)
-        records = self.to_records()
-        dim = len(self.last_episode.state) if records else 0  # type: ignore[union-attr]
-        header = ["episode", *(f"state_{i}" for i in range(dim)), *_CSV_TAIL]
+        records = self.to_records(state_names)
+        header = list(records[0]) if records else ["episode", "decision", "reward"]
         with atomic_output(path) as tmp, tmp.open("w", newline="", encoding="utf-8") as f:
             writer = csv.writer(f)
             writer.writerow(header)
             for record in records:
-                writer.writerow([_csv_cell(record[k]) for k in header])
+                writer.writerow([_csv_cell(record.get(k)) for k in header])
         return path
-
-
-_CSV_TAIL = (
-    "decision",
-    "proposal",
-    "executed",
-    "reward",
-    "success",
-    "collision",
-    "work",
-    "decision_score",
-    "time_s",
-    "extras",
-)
 
 
 def _csv_cell(value: Any) -> str:
@@ -1036,15 +789,14 @@ _EPISODE_FIELDS = (
     "episode",
     "state",
     "decision",
+    "approved",
     "proposal",
     "executed",
     "reward",
     "success",
-    "collision",
-    "work",
     "decision_score",
     "time_s",
-    "extras",
+    "metrics",
 )
 _COLUMNS = ", ".join(_EPISODE_FIELDS)
 _MARKS = ", ".join("?" for _ in _EPISODE_FIELDS)
@@ -1067,15 +819,14 @@ def _episode_row(ep: Episode) -> tuple[Any, ...]:
         ep.episode,
         json.dumps(list(ep.state)),
         ep.decision.value,
+        None if ep.approved is None else int(ep.approved),
         _text(ep.proposal),
         str(ep.executed),
         ep.reward,
         int(ep.success),
-        int(ep.collision),
-        ep.work,
         ep.decision_score,
         ep.time_s,
-        json.dumps(ep.extras, sort_keys=True, allow_nan=False),
+        json.dumps(ep.metrics, sort_keys=True, allow_nan=False),
     )
 
 

@@ -42,6 +42,20 @@ def read_csv(path: Path) -> list[dict[str, str]]:
         return list(csv.DictReader(f))
 
 
+def outcome(row: dict[str, str]) -> str:
+    """A CSV row's outcome, from its decision and approval columns."""
+    return {
+        ("act", ""): "autonomous",
+        ("propose", "1"): "proposal_accepted",
+        ("propose", "0"): "proposal_rejected",
+        ("demonstrate", ""): "demonstration",
+    }[row["decision"], row["approved"]]
+
+
+def demonstrated(row: dict[str, str]) -> bool:
+    return outcome(row) in ("demonstration", "proposal_rejected")
+
+
 def without_time(rows: list[dict[str, str]]) -> list[dict[str, str]]:
     return [{k: v for k, v in r.items() if k != "time_s"} for r in rows]
 
@@ -85,14 +99,14 @@ def test_fig5_plots_the_decisions_and_running_counts_of_the_csv(short_run: Path)
         color = "#{:02x}{:02x}{:02x}".format(*(round(255 * c) for c in patch.get_facecolor()[:3]))
         bars.setdefault(color, []).append(patch.get_x() + patch.get_width() / 2)
     for decision, color in DECISION_COLORS.items():
-        expected = [int(r["episode"]) for r in rows if r["decision"] == decision.value]
+        expected = [int(r["episode"]) for r in rows if outcome(r) == decision]
         assert sorted(bars.get(color, [])) == pytest.approx(expected), decision
     # The running counts, recomputed from the CSV.
     asked = demos = colls = 0
     expected_asked, expected_demos, expected_colls = [], [], []
     for r in rows:
-        asked += r["decision"] != "autonomous"
-        demos += r["decision"] == "demonstration"
+        asked += r["decision"] != "act"
+        demos += demonstrated(r)
         colls += r["collision"] == "1"
         expected_asked.append(asked)
         expected_demos.append(demos)
@@ -116,13 +130,12 @@ def test_fig6_plots_the_rewards_and_their_moving_average(short_run: Path):
     lines = _lines(plot_rewards(stored_episodes(short_run), window=3).axes[0])
     labels = {
         "demonstration": "demonstration",
+        "proposal_rejected": "proposal rejected, then demonstrated",
         "proposal_accepted": "proposal accepted",
         "autonomous": "autonomous",
     }
     for decision, label in labels.items():
-        points = [
-            (int(r["episode"]), float(r["reward"])) for r in rows if r["decision"] == decision
-        ]
+        points = [(int(r["episode"]), float(r["reward"])) for r in rows if outcome(r) == decision]
         x, y = lines.get(label, ([], []))
         assert x == [n for n, _ in points], label
         assert y == pytest.approx([reward for _, reward in points]), label
@@ -135,10 +148,11 @@ def test_fig6_plots_the_rewards_and_their_moving_average(short_run: Path):
 
 
 def test_fig2_draws_every_demonstration_and_counts_lifts_and_pushes(short_run: Path):
-    from ilrl.experiments.figures import plot_demonstrations, task_config
+    from ilrl.tasks.tabletop.figures import plot_demonstrations, task_config
 
-    rows = [r for r in read_csv(short_run / "episodes.csv") if r["decision"] == "demonstration"]
-    fig = plot_demonstrations(stored_episodes(short_run), task_config(default_config("single-box")))
+    rows = [r for r in read_csv(short_run / "episodes.csv") if demonstrated(r)]
+    config = task_config(default_config("single-box").env)
+    fig = plot_demonstrations(stored_episodes(short_run), config)
     (ax,) = fig.axes
     labels = sorted(int(t.get_text()) for t in ax.texts if t.get_text().isdigit())
     assert labels == [int(r["episode"]) for r in rows]
@@ -154,9 +168,10 @@ def test_summary_agrees_with_the_csv(short_run: Path):
     summary = json.loads((short_run / "summary.json").read_text())
     assert len(rows) == EPISODES == summary["episodes"]
     assert [int(r["episode"]) for r in rows] == list(range(1, EPISODES + 1))
-    decisions = [r["decision"] for r in rows]
-    asked = [int(r["episode"]) for r in rows if r["decision"] != "autonomous"]
-    demos = [int(r["episode"]) for r in rows if r["decision"] == "demonstration"]
+    decisions = [outcome(r) for r in rows]
+    asked = [int(r["episode"]) for r in rows if r["decision"] != "act"]
+    demos = [int(r["episode"]) for r in rows if demonstrated(r)]
+    assert list(rows[0])[1:7] == ["start_x", "start_y", "target_x", "target_y", "n_boxes", "box"]
     assert summary["teacher_requests"] == len(asked)
     assert summary["demonstrations"] == len(demos) >= 1  # the first episode has no experience
     assert summary["accepted_proposals"] == decisions.count("proposal_accepted")
@@ -278,18 +293,27 @@ def test_make_env_follows_the_env_config():
 
 def _episode(n: int, decision: str, reward: float, **kw) -> Episode:
     seq = ActionSequence.parse("grasp:start_0 push:target_0 retract:rest")
+    proposal = kw.pop("proposal", seq if decision == "proposal_accepted" else None)
+    if decision == "demonstration" and proposal is not None:
+        decision = "proposal_rejected"
+    kind, approved = {
+        "autonomous": ("act", None),
+        "proposal_accepted": ("propose", True),
+        "proposal_rejected": ("propose", False),
+        "demonstration": ("demonstrate", None),
+    }[decision]
     return Episode(
         episode=n,
         state=(0.2, 0.3, 0.8, 0.7, 0.5, 0.0),
-        decision=decision,
-        proposal=kw.pop("proposal", seq if decision == "proposal_accepted" else None),
+        decision=kind,
+        approved=approved,
+        proposal=proposal,
         executed=seq,
         reward=reward,
         success=kw.pop("success", reward > 0),
-        collision=kw.pop("collision", reward < 0),
-        work=0.1,
         decision_score=None,
         time_s=0.5,
+        metrics={"collision": kw.pop("collision", reward < 0), "work": 0.1},
     )
 
 
@@ -389,7 +413,7 @@ def test_policy_map_of_a_short_run(short_run: Path):
     assert pm.strategies[2] != pm.strategies[EPISODES]
     rows = read_csv(short_run / "episodes.csv")
     for k in pm.after:
-        assert pm.demonstrations[k] == sum(r["decision"] == "demonstration" for r in rows[:k])
+        assert pm.demonstrations[k] == sum(demonstrated(r) for r in rows[:k])
         for strategy, seq, proposal in zip(
             pm.strategies[k], pm.sequences[k], pm.proposals[k], strict=True
         ):
@@ -406,10 +430,10 @@ def test_policy_map_of_a_short_run(short_run: Path):
 
 
 def test_fig3_plots_the_policy_map(short_run: Path):
-    from ilrl.experiments.figures import STRATEGY_COLORS, plot_policy_map, task_config
+    from ilrl.tasks.tabletop.figures import STRATEGY_COLORS, plot_policy_map, task_config
 
     pm = policy_map(short_run, grid=4, after=(2, EPISODES))
-    fig = plot_policy_map(pm, task_config(default_config("single-box")))
+    fig = plot_policy_map(pm, task_config(default_config("single-box").env))
     panels = [ax for ax in fig.axes if ax.get_visible()]
     assert len(panels) == len(pm.after)
     for ax, k in zip(panels, pm.after, strict=True):

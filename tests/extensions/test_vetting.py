@@ -5,7 +5,7 @@ import torch
 
 from ilrl.actions import ActionSequence
 from ilrl.extensions.vetting import Vetting
-from ilrl.store import Episode
+from ilrl.records import Episode
 
 LIFT = ActionSequence.parse("grasp:start_0 displace:target_0 retract:rest")
 PUSH = ActionSequence.parse("grasp:start_0 push:target_0 retract:rest")
@@ -18,19 +18,32 @@ def state(cls=ONE_BOX, xy=(0.1, 0.2, 0.3, 0.4)) -> torch.Tensor:
     return torch.tensor([*xy, *cls], dtype=torch.float64)
 
 
+#: Episode outcomes as the learner records them: (decision, approved).
+OUTCOMES = {
+    "autonomous": ("act", None),
+    "proposal_accepted": ("propose", True),
+    "proposal_rejected": ("propose", False),
+    "demonstration": ("demonstrate", None),
+}
+
+
 def episode(n, executed, decision="autonomous", proposal=None, success=True, cls=ONE_BOX):
+    """An episode of outcome ``decision`` (a demonstration with a proposal: it was rejected)."""
+    if decision == "demonstration" and proposal is not None:
+        decision = "proposal_rejected"
+    kind, approved = OUTCOMES[decision]
     return Episode(
         episode=n,
         state=tuple(state(cls).tolist()),
-        decision=decision,
+        decision=kind,
+        approved=approved,
         proposal=proposal,
         executed=executed,
         reward=0.8 if success else -1.0,
         success=success,
-        collision=not success,
-        work=0.2,
         decision_score=None,
         time_s=0.0,
+        metrics={"collision": not success, "work": 0.2},
     )
 
 

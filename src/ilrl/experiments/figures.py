@@ -1,7 +1,8 @@
 r"""The figures every run gets, from its episodes (needs ``pip install ilrl[plot]``).
 
 - **Fig. 5** (:func:`plot_decisions`): the decision of every episode
-  (demonstration, proposal accepted, autonomous) and the running counts of
+  (demonstration, proposal rejected and then demonstrated, proposal accepted,
+  autonomous) and the running counts of
   teacher requests and demonstrations.
 - **Fig. 6** (:func:`plot_rewards`): the reward of every episode and its
   moving average over the last 50 episodes.
@@ -22,7 +23,7 @@ import numpy as np
 
 from ilrl.plotting import DECISION_COLORS, DECISION_LABELS, save_figure
 from ilrl.plotting import new_figure as _figure
-from ilrl.store import Decision, Episode
+from ilrl.records import Episode
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -56,9 +57,9 @@ def plot_decisions(episodes: Sequence[Episode]) -> Figure:
     n = np.array([e.episode for e in eps])
     fig = _figure((10, 4.6))
     top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=[1.1, 2])
-    rows = [Decision.DEMONSTRATION, Decision.PROPOSAL_ACCEPTED, Decision.AUTONOMOUS]
+    rows = list(DECISION_COLORS)
     for i, kind in enumerate(rows):
-        x = [e.episode for e in eps if e.decision is kind]
+        x = [e.episode for e in eps if e.outcome == kind]
         y = len(rows) - 1 - i
         top.bar(x, 0.8, width=0.9, bottom=y - 0.4, color=DECISION_COLORS[kind], linewidth=0)
     fail = [e.episode for e in eps if not e.success and not e.collision]
@@ -67,19 +68,21 @@ def plot_decisions(episodes: Sequence[Episode]) -> Figure:
         top.plot(fail, [-1] * len(fail), "x", color="#222222", ms=5, label="failed")
     if coll:
         top.plot(coll, [-1] * len(coll), "v", color="#000000", ms=6, label="collision")
-    top.set_yticks([2, 1, 0, -1])
-    top.set_yticklabels(["demonstration", "proposal\naccepted", "autonomous", "failed"])
+    top.set_yticks([3, 2, 1, 0, -1])
+    top.set_yticklabels(
+        ["demonstration", "rejected,\ndemonstrated", "proposal\naccepted", "autonomous", "failed"]
+    )
     top.tick_params(axis="y", labelsize=8)
-    top.set_ylim(-1.6, 2.6)
+    top.set_ylim(-1.6, 3.6)
     top.grid(axis="x", alpha=0.3)
-    asked = np.cumsum([e.decision is not Decision.AUTONOMOUS for e in eps])
-    demos = np.cumsum([e.decision is Decision.DEMONSTRATION for e in eps])
+    asked = np.cumsum([e.asked_teacher for e in eps])
+    demos = np.cumsum([e.demonstrated for e in eps])
     colls = np.cumsum([e.collision for e in eps])
     bottom.step(
         n,
         asked,
         where="post",
-        color=DECISION_COLORS[Decision.PROPOSAL_ACCEPTED],
+        color=DECISION_COLORS["proposal_accepted"],
         lw=2,
         label=f"teacher requests ({int(asked[-1]) if len(eps) else 0})",
     )
@@ -87,7 +90,7 @@ def plot_decisions(episodes: Sequence[Episode]) -> Figure:
         n,
         demos,
         where="post",
-        color=DECISION_COLORS[Decision.DEMONSTRATION],
+        color=DECISION_COLORS["demonstration"],
         lw=2,
         label=f"demonstrations ({int(demos[-1]) if len(eps) else 0})",
     )
@@ -126,7 +129,7 @@ def plot_rewards(episodes: Sequence[Episode], window: int = 50) -> Figure:
     fig = _figure((10, 3.8))
     ax = fig.add_subplot()
     for kind, color in DECISION_COLORS.items():
-        pts = [(e.episode, e.reward) for e in eps if e.decision is kind]
+        pts = [(e.episode, e.reward) for e in eps if e.outcome == kind]
         if pts:
             x, y = zip(*pts, strict=True)
             ax.plot(x, y, "o", ms=3.5, color=color, label=DECISION_LABELS[kind], alpha=0.85)

@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 from ilrl.actions import ActionSequence
-from ilrl.store import STORE_FILENAME, Decision, ExperienceStore, StoreError
+from ilrl.store import STORE_FILENAME, ExperienceStore, StoreError
 from ilrl.tasks.tabletop.figures import PolicyMap, classify
 
 __all__ = ["AFTER", "DEFAULT_START", "PolicyMap", "classify", "policy_map"]
@@ -159,7 +159,7 @@ def policy_map(
         for k in kept:
             learner = make_learner(env, _NoTeacher(), library, config, seed, learner=learner_name)
             learner.replay(episodes[:k])
-            out.demonstrations[k] = sum(e.decision is Decision.DEMONSTRATION for e in episodes[:k])
+            out.demonstrations[k] = sum(e.demonstrated for e in episodes[:k])
             strategies, sequences, proposals = [], [], []
             for obs in states:
                 # The learner's own choice, on its own (scaled) features.

@@ -68,7 +68,7 @@ from ilrl.experiments.config import (
 from ilrl.experiments.figures import FIGURES, POLICY_MAP, POLICY_MAP_DATA
 from ilrl.experiments.summary import summarize
 from ilrl.files import atomic_write_text
-from ilrl.store import STORE_FILENAME, Decision, ExperienceStore, StoreError
+from ilrl.store import STORE_FILENAME, ExperienceStore, StoreError
 
 __all__ = [
     "OUTPUT_FILES",
@@ -294,8 +294,8 @@ class _Progress:
 
     def _count(self, ep: Any) -> None:
         self.n += 1
-        self.asked += ep.decision is not Decision.AUTONOMOUS
-        self.demos += ep.decision is Decision.DEMONSTRATION
+        self.asked += ep.asked_teacher
+        self.demos += ep.demonstrated
         self.collisions += ep.collision
         self.reward += ep.reward
 
@@ -315,7 +315,7 @@ class _Progress:
             self.bar.update(1)
         elif self.mode == "lines":
             self.stream.write(
-                f"episode {ep.episode}: {ep.decision.value}, executed {ep.executed}, reward "
+                f"episode {ep.episode}: {ep.outcome}, executed {ep.executed}, reward "
                 f"{ep.reward:+.3f}{'' if ep.success else ' (failed)'}"
                 f"{' COLLISION' if ep.collision else ''}\n"
             )
@@ -428,8 +428,12 @@ def write_outputs(
     extra: dict[str, Any] | None = None,
     *,
     figures: bool = True,
+    state_names: Any = None,
 ) -> tuple[dict[str, Any], list[Path], str | None]:
     """Write ``config.toml``, ``episodes.csv``, ``summary.json`` and the figures.
+
+    ``episodes.csv`` names its state columns ``state_names`` (the env's
+    :attr:`~ilrl.tasks.StateLayout.feature_names`; default ``state_0`` ...).
 
     Returns:
         The summary, the files written, and why figures were skipped (``None``
@@ -437,7 +441,7 @@ def write_outputs(
     """
     episodes = list(store.episodes())
     config, teacher = stored_config(store)
-    files = [out / CONFIG_FILENAME, store.export_csv(out / CSV_FILENAME)]
+    files = [out / CONFIG_FILENAME, store.export_csv(out / CSV_FILENAME, state_names)]
     (out / CONFIG_FILENAME).write_text(config.to_toml())
     summary = {
         "experiment": store.meta.experiment,
@@ -547,6 +551,8 @@ def run_experiment(
         task = task_of(config)
         library = task.make_segmenter()
         env = make_env(config, render_mode="rgb_array" if teacher == "terminal" else None)
+        layout = getattr(env.unwrapped, "state_layout", None)
+        state_names = None if layout is None else layout.feature_names
         try:
             teacher_obj = make_teacher(
                 teacher,
@@ -602,7 +608,9 @@ def run_experiment(
             "episodes_run": n_stored - len(done),
             "interrupted": interrupted,
         }
-        summary, files, skipped = write_outputs(store, out, extra, figures=figures)
+        summary, files, skipped = write_outputs(
+            store, out, extra, figures=figures, state_names=state_names
+        )
         timings["outputs"] = time.perf_counter() - t0
         wall = time.perf_counter() - t_start
         breakdown = {

@@ -47,7 +47,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import Any
 
-from ilrl.store import Decision, Episode
+from ilrl.records import Episode
 
 __all__ = ["AFTER", "WINDOW", "summarize"]
 
@@ -70,17 +70,17 @@ def summarize(episodes: Iterable[Episode], *, after: int = AFTER, window: int = 
         window: The number of last episodes ``mean_reward_last_50`` averages.
     """
     eps = list(episodes)
-    teacher = [e.episode for e in eps if e.decision is not Decision.AUTONOMOUS]
-    demos = [e.episode for e in eps if e.decision is Decision.DEMONSTRATION]
+    teacher = [e.episode for e in eps if e.asked_teacher]
+    demos = [e.episode for e in eps if e.demonstrated]
     late = [e for e in eps if e.episode > after]
     out: dict[str, Any] = {
         "episodes": len(eps),
         "teacher_requests": len(teacher),
         "teacher_requests_first_50": sum(1 for n in teacher if n <= after),
         "demonstrations": len(demos),
-        "accepted_proposals": sum(1 for e in eps if e.decision is Decision.PROPOSAL_ACCEPTED),
+        "accepted_proposals": sum(1 for e in eps if e.outcome == "proposal_accepted"),
         "rejected_proposals": sum(1 for e in eps if e.rejected_proposal is not None),
-        "autonomous": sum(1 for e in eps if e.decision is Decision.AUTONOMOUS),
+        "autonomous": sum(1 for e in eps if e.outcome == "autonomous"),
         "collisions": sum(1 for e in eps if e.collision),
         "failures": sum(1 for e in eps if not e.success),
         "last_teacher_episode": max(teacher, default=None),

@@ -26,7 +26,7 @@ from ilrl.actions import ActionSequence
 
 if TYPE_CHECKING:
     from ilrl.learner import InteractiveLearner
-    from ilrl.store import Episode
+    from ilrl.records import Episode
 
 __all__ = ["LearnerPart"]
 

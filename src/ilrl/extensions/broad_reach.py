@@ -40,7 +40,7 @@ from ilrl.extensions.vetting import Vetting
 if TYPE_CHECKING:
     from ilrl.learner import InteractiveLearner
     from ilrl.models import MixtureQModel
-    from ilrl.store import Episode
+    from ilrl.records import Episode
 
 __all__ = ["BroadReach", "BroadReachSettings"]
 

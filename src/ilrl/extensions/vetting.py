@@ -53,11 +53,9 @@ from collections.abc import Sequence
 from torch import Tensor
 
 from ilrl.actions import ActionSequence
-from ilrl.store import Decision, Episode
+from ilrl.records import Episode
 
 __all__ = ["Vetting"]
-
-_TEACHER_DECISIONS = (Decision.DEMONSTRATION, Decision.PROPOSAL_ACCEPTED)
 
 
 class Vetting:
@@ -142,7 +140,7 @@ class Vetting:
             self.tainted.add(executed)
             return
         self.successes[executed] += 1
-        if episode.decision in _TEACHER_DECISIONS:
+        if episode.asked_teacher:  # shown or approved
             self.vetted[executed] += 1
             self.step_successes.update({str(step) for step in episode.executed})
             self.primitive_successes.update(set(episode.executed.primitives))

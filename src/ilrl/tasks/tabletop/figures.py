@@ -21,7 +21,7 @@ import numpy as np
 
 from ilrl.actions import ActionSequence
 from ilrl.plotting import new_figure as _figure
-from ilrl.store import Decision, Episode
+from ilrl.records import Episode
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -153,7 +153,7 @@ def plot_demonstrations(episodes: Iterable[Episode], config: TaskConfig) -> Figu
     """Fig. 2: where demonstrations were asked, and whether the box was lifted or pushed."""
     from ilrl.tasks.tabletop.drawing import MOVE_COLORS, draw_workspace, move_segments
 
-    demos = [e for e in episodes if e.decision is Decision.DEMONSTRATION]
+    demos = [e for e in episodes if e.demonstrated]
     fig = _figure((5.2, 5.9))
     ax = fig.add_subplot()
     tasks = [(episode_task(e, config), e.executed) for e in demos]

@@ -1,0 +1,314 @@
+"""What a run records: :class:`Episode` and :class:`DemonstrationRecord`.
+
+An episode holds what the learner decided (:class:`~ilrl.decision.Decision`),
+whether the teacher approved a proposal, the sequence executed and what it
+obtained: the reward, success, and the task's own per-episode metrics, taken
+generically from the env's ``info`` (:func:`metrics_from_info`), so that no
+task's vocabulary is a column. A demonstration record holds what the teacher
+meant, what segmentation recovered, and the motion. Both validate their
+fields and are what :class:`~ilrl.store.ExperienceStore` commits.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ilrl.actions import ActionSequence
+from ilrl.decision import Decision
+from ilrl.motion import Trajectory
+
+__all__ = [
+    "FIRST_EPISODE",
+    "MAX_TEXT_METRIC",
+    "DemonstrationRecord",
+    "Episode",
+    "metrics_from_info",
+]
+
+#: The number of a run's first episode.
+FIRST_EPISODE = 1
+
+
+def _finite(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__} {value!r}")
+    out = float(value)
+    if not math.isfinite(out):
+        # SQLite stores NaN as NULL: refuse it here rather than lose it there.
+        raise ValueError(f"{name} must be finite, got {out}")
+    return out
+
+
+def _flag(name: str, value: object) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name} must be a bool, got {type(value).__name__} {value!r}")
+    return bool(value)
+
+
+def _sequence(name: str, value: object, *, optional: bool) -> ActionSequence | None:
+    if value is None and optional:
+        return None
+    if isinstance(value, str):
+        return ActionSequence.parse(value)
+    if not isinstance(value, ActionSequence):
+        kind = "an ActionSequence or None" if optional else "an ActionSequence"
+        raise TypeError(f"{name} must be {kind}, got {type(value).__name__} {value!r}")
+    return value
+
+
+def _json_object(name: str, value: object) -> dict[str, Any]:
+    if not isinstance(value, Mapping):
+        raise TypeError(f"{name} must be a mapping with str keys, got {type(value).__name__}")
+    try:
+        text = json.dumps(dict(value), sort_keys=True, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"{name} must be JSON-serialisable (str keys; numbers, str, bool, None, lists, "
+            f"dicts; no NaN or infinity): {exc}"
+        ) from None
+    # Normalise through JSON (tuples become lists, ...) so that an episode
+    # equals the one read back from the store.
+    return json.loads(text)
+
+
+#: The most characters a text metric keeps (a reason, a label).
+MAX_TEXT_METRIC = 500
+
+
+def metrics_from_info(info: Mapping[str, Any]) -> dict[str, Any]:
+    """A task's per-episode metrics: the scalar entries of the env's ``info``.
+
+    Every entry of ``info`` that is a bool, an int, a finite float or a short
+    string is kept, except ``reward`` and ``success``, which the episode holds
+    itself; arrays, lists, objects and ``None`` are left out. By convention
+    ``collision`` (a bool) marks an unsafe outcome, which ilrl counts.
+    """
+    out: dict[str, Any] = {}
+    for key, value in info.items():
+        if not isinstance(key, str) or key in ("reward", "success"):
+            continue
+        if isinstance(value, (bool, np.bool_)):
+            out[key] = bool(value)
+        elif isinstance(value, (int, np.integer)):
+            out[key] = int(value)
+        elif isinstance(value, (float, np.floating)) and math.isfinite(value):
+            out[key] = float(value)
+        elif isinstance(value, str):
+            out[key] = value[:MAX_TEXT_METRIC]
+    return out
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One committed episode of a run: what was decided, executed and obtained.
+
+    Args:
+        episode: The episode number, from :data:`FIRST_EPISODE` (1).
+        state: The observation the decision was made in (its features are
+            named by the env's :class:`~ilrl.tasks.StateLayout`).
+        decision: A :class:`~ilrl.decision.Decision` or its value: ``"act"``,
+            ``"propose"`` or ``"demonstrate"``.
+        approved: For ``"propose"``, whether the teacher approved the proposal
+            (approved, it was executed; rejected, the teacher demonstrated and
+            the learner also recorded ``(state, proposal, -1)``); ``None``
+            otherwise.
+        proposal: The sequence proposed (``"propose"`` only, else ``None``).
+        executed: The sequence that was executed (for a demonstration, the
+            one segmentation recovered).
+        reward: The reward of the executed sequence (paper eq. 7).
+        success: Whether the task was achieved.
+        decision_score: The score of paper eq. (4) that decided, ``None`` when
+            there was none (no positive example yet).
+        time_s: Wall time the episode took, in seconds.
+        metrics: The task's per-episode metrics (:func:`metrics_from_info`),
+            e.g. the tabletop's ``collision``, ``collapsed``, ``work`` and
+            ``reason``.
+
+    Raises:
+        TypeError, ValueError: Naming the field that is wrong.
+    """
+
+    episode: int
+    state: tuple[float, ...]
+    decision: Decision
+    approved: bool | None
+    proposal: ActionSequence | None
+    executed: ActionSequence
+    reward: float
+    success: bool
+    decision_score: float | None
+    time_s: float
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        if isinstance(self.episode, bool) or not isinstance(self.episode, (int, np.integer)):
+            raise TypeError(f"Episode.episode must be an int, got {self.episode!r}")
+        if self.episode < FIRST_EPISODE:
+            raise ValueError(
+                f"Episode.episode must be >= {FIRST_EPISODE} (episodes are numbered from "
+                f"{FIRST_EPISODE}), got {self.episode}"
+            )
+        set_(self, "episode", int(self.episode))
+        if isinstance(self.state, (str, bytes)) or not isinstance(
+            self.state, (Sequence, np.ndarray)
+        ):
+            raise TypeError(f"Episode.state must be a sequence of floats, got {self.state!r}")
+        state = tuple(_finite(f"Episode.state[{i}]", v) for i, v in enumerate(self.state))
+        if not state:
+            raise ValueError("Episode.state must hold at least one feature, got none")
+        set_(self, "state", state)
+        try:
+            set_(self, "decision", Decision(self.decision))
+        except ValueError:
+            raise ValueError(
+                f"Episode.decision must be one of {[d.value for d in Decision]}, got "
+                f"{self.decision!r}"
+            ) from None
+        set_(self, "proposal", _sequence("Episode.proposal", self.proposal, optional=True))
+        set_(self, "executed", _sequence("Episode.executed", self.executed, optional=False))
+        for name in ("reward", "time_s"):
+            set_(self, name, _finite(f"Episode.{name}", getattr(self, name)))
+        if self.time_s < 0:
+            raise ValueError(f"Episode.time_s must be >= 0, got {self.time_s}")
+        if self.decision_score is not None:
+            set_(self, "decision_score", _finite("Episode.decision_score", self.decision_score))
+        set_(self, "success", _flag("Episode.success", self.success))
+        set_(self, "metrics", _json_object("Episode.metrics", self.metrics))
+        proposed = self.decision is Decision.PROPOSE
+        if proposed:
+            set_(self, "approved", _flag("Episode.approved", self.approved))
+            if self.proposal is None:
+                raise ValueError(f"episode {self.episode}: a proposal episode needs its proposal")
+            if self.approved and self.proposal != self.executed:
+                raise ValueError(
+                    f"episode {self.episode}: an approved proposal is what is executed, but "
+                    f"proposal={_text(self.proposal)!r} and executed={str(self.executed)!r}"
+                )
+        else:
+            if self.approved is not None:
+                raise ValueError(
+                    f"episode {self.episode}: only a proposal is approved or rejected; "
+                    f"an {self.decision.value!r} episode has approved=None, got {self.approved!r}"
+                )
+            if self.proposal is not None:
+                raise ValueError(
+                    f"episode {self.episode}: only a proposal episode has a proposal, not "
+                    f"an {self.decision.value!r} one; got proposal {str(self.proposal)!r}"
+                )
+
+    # Episodes hold a dict; equality is by value, hashing is not offered.
+    __hash__ = None  # type: ignore[assignment]
+
+    @property
+    def asked_teacher(self) -> bool:
+        """Whether the teacher was involved (a proposal or a demonstration)."""
+        return self.decision is not Decision.ACT
+
+    @property
+    def demonstrated(self) -> bool:
+        """Whether the teacher demonstrated: asked directly, or after a rejection."""
+        return self.decision is Decision.DEMONSTRATE or self.approved is False
+
+    @property
+    def rejected_proposal(self) -> ActionSequence | None:
+        """The proposal the teacher rejected in this episode, if any."""
+        return self.proposal if self.approved is False else None
+
+    @property
+    def outcome(self) -> str:
+        """``autonomous``, ``proposal_accepted``, ``proposal_rejected`` or ``demonstration``."""
+        if self.decision is Decision.ACT:
+            return "autonomous"
+        if self.decision is Decision.PROPOSE:
+            return "proposal_accepted" if self.approved else "proposal_rejected"
+        return "demonstration"
+
+    @property
+    def collision(self) -> bool:
+        """Whether the task reported an unsafe outcome (its ``collision`` metric)."""
+        return self.metrics.get("collision") is True
+
+
+def _text(seq: ActionSequence | None) -> str | None:
+    return None if seq is None else str(seq)
+
+
+@dataclass(frozen=True, eq=False)
+class DemonstrationRecord:
+    """A demonstration as stored: what the teacher meant, what was recovered, and the motion.
+
+    Args:
+        intended: The sequence the teacher meant to perform.
+        segmented: The sequence segmentation recovered from the trajectory.
+        trajectory: The demonstrated hand trajectory.
+        boundaries: Optional sample indices where segmentation put the starts
+            of the segments.
+    """
+
+    intended: ActionSequence
+    segmented: ActionSequence
+    trajectory: Trajectory
+    boundaries: tuple[int, ...] | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "intended", _sequence("intended", self.intended, optional=False))
+        object.__setattr__(
+            self, "segmented", _sequence("segmented", self.segmented, optional=False)
+        )
+        if not isinstance(self.trajectory, Trajectory):
+            raise TypeError(
+                f"DemonstrationRecord.trajectory must be an ilrl.motion.Trajectory, got "
+                f"{type(self.trajectory).__name__}"
+            )
+        if self.boundaries is not None:
+            bounds = []
+            for b in self.boundaries:
+                if isinstance(b, bool) or not isinstance(b, (int, np.integer)):
+                    raise TypeError(f"DemonstrationRecord.boundaries must be ints, got {b!r}")
+                if not 0 <= b < len(self.trajectory):
+                    raise ValueError(
+                        f"DemonstrationRecord.boundaries: index {b} is outside the "
+                        f"trajectory's {len(self.trajectory)} samples"
+                    )
+                bounds.append(int(b))
+            object.__setattr__(self, "boundaries", tuple(bounds))
+
+    @classmethod
+    def from_demonstration(
+        cls,
+        demonstration: Any,
+        segmented: ActionSequence,
+        boundaries: Sequence[int] | None = None,
+    ) -> DemonstrationRecord:
+        """Build a record from a teacher's demonstration (anything with
+        ``trajectory`` and ``intended`` attributes) and its segmentation."""
+        return cls(
+            intended=demonstration.intended,
+            segmented=segmented,
+            trajectory=demonstration.trajectory,
+            boundaries=None if boundaries is None else tuple(boundaries),
+        )
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, DemonstrationRecord):
+            return NotImplemented
+        a, b = self.trajectory, other.trajectory
+        return (
+            self.intended == other.intended
+            and self.segmented == other.segmented
+            and self.boundaries == other.boundaries
+            and np.array_equal(a.t, b.t)
+            and np.array_equal(a.hand, b.hand)
+            and np.array_equal(a.gripper, b.gripper)
+            and a.references.keys() == b.references.keys()
+            and all(np.array_equal(a.references[k], b.references[k]) for k in a.references)
+        )
+
+    __hash__ = None  # type: ignore[assignment]
