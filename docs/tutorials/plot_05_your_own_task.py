@@ -1,139 +1,209 @@
 """
-Bringing your own task
-======================
+Writing a task plugin
+=====================
 
-Nothing in the learner is specific to stacked boxes. It needs an
-:class:`~ilrl.actions.ActionSpace` of your primitives and reference points, a
-Gymnasium env whose ``step`` takes a whole :class:`~ilrl.actions.ActionSequence`,
-a teacher with ``judge`` and ``demonstrate``, and something that turns a
-demonstration's trajectory into a sequence.
+Nothing in the learner is specific to stacked boxes. A *task plugin* is a
+Python package that gives ilrl a task: a Gymnasium env whose ``step`` runs a
+whole :class:`~ilrl.actions.ActionSequence`, the
+:class:`~ilrl.tasks.StateLayout` of its state, a teacher, a segmenter, and a
+:class:`~ilrl.tasks.base.Task` that bundles them and is announced in the
+``ilrl.tasks`` entry-point group (:mod:`ilrl.tasks.registry`).
 
-Here is a small task without a simulator: a robot waters plants on a shelf.
-A plant needs water if it is dry; watering a plant needs the can to be
-filled first, and the can holds enough for two plants. Spilling (pouring with
-an empty can) is the "collision".
+This tutorial walks through the example plugin in ``examples/ilrl-sorting``
+of the repository: a sorting station written in NumPy, without a simulator.
+It imports the package's code rather than repeating it, and shows its source
+where it matters. Then it runs the learner on the task with the recommended
+settings, which the task does not tune, and with the paper's.
 """
 
 # %%
-# The action space
-# ----------------
-import gymnasium as gym
-import numpy as np
-
-from ilrl.actions import ActionSequence, ActionSpace
-from ilrl.demonstrations import Demonstration
-from ilrl.learner import InteractiveLearner, LearnerSettings
-from ilrl.motion import Trajectory
-
-PLANTS = ("left", "middle", "right")
-space = ActionSpace(["fill", "pour", "rest"], [*PLANTS, "tap", "home"], max_length=6)
-
-# %%
-# The environment
-# ---------------
-# The state is which plants are dry (three 0/1 features). One episode runs one
-# sequence; the reward is 1 minus a cost per step on success, 0 on failure and
-# -1 on a spill, as in the paper's eq. (7).
-
-
-class WateringEnv(gym.Env):
-    def __init__(self):
-        self.action_sequence_space = space
-        self.observation_space = gym.spaces.Box(0.0, 1.0, shape=(3,), dtype=np.float64)
-        self.action_space = gym.spaces.MultiDiscrete([4] * 12)  # unused: we pass sequences
-        self.dry = np.zeros(3)
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        self.dry = self.np_random.integers(0, 2, size=3).astype(np.float64)
-        if not self.dry.any():
-            self.dry[self.np_random.integers(3)] = 1.0
-        return self.dry.copy(), {}
-
-    def outcome(self, seq: ActionSequence) -> dict:
-        water, dry, spilled = 0, self.dry.copy(), False
-        for step in seq:
-            if step.primitive == "fill" and step.reference == "tap":
-                water = 2
-            elif step.primitive == "pour" and step.reference in PLANTS:
-                if water == 0:
-                    spilled = True
-                    break
-                water -= 1
-                dry[PLANTS.index(step.reference)] = 0.0
-        success = not spilled and not dry.any() and seq[-1].primitive == "rest"
-        reward = -1.0 if spilled else (1.0 - 0.05 * len(seq) if success else 0.0)
-        return {"success": success, "collision": spilled, "work": 0.05 * len(seq), "reward": reward}
-
-    def step(self, seq):
-        info = self.outcome(seq)
-        return self.dry.copy(), info["reward"], True, False, info
-
-
-# %%
-# A teacher and a segmenter
-# -------------------------
-# The scripted teacher plans the shortest correct sequence; its "trajectory"
-# is a token one (a real task would record motion and segment it with a
-# :class:`~ilrl.tasks.tabletop.PrimitiveLibrary` trained on its primitives).
-
-
-class GardenerTeacher:
-    def plan(self, env):
-        steps = []
-        for i, plant in enumerate(p for p, d in zip(PLANTS, env.dry, strict=True) if d):
-            if i % 2 == 0:
-                steps.append("fill:tap")
-            steps.append(f"pour:{plant}")
-        return space.parse(" ".join([*steps, "rest:home"]))
-
-    def judge(self, env, seq):
-        info = env.unwrapped.outcome(seq)
-        return info["success"] and not info["collision"]
-
-    def demonstrate(self, env):
-        plan = self.plan(env.unwrapped)
-        t = np.arange(len(plan), dtype=np.float64)
-        traj = Trajectory(t, np.zeros((len(plan), 3)), np.zeros(len(plan), dtype=bool))
-        return Demonstration(traj, plan, {"task": env.unwrapped.dry.tolist()})
-
-
-class PlanReader:
-    """Stands in for segmentation: here the teacher's plan is known exactly."""
-
-    def __init__(self, teacher):
-        self.teacher, self.env = teacher, None
-
-    def segment(self, trajectory):
-        return self.teacher.plan(self.env.unwrapped)
-
-
-# %%
-# Learning
+# The task
 # --------
-# The state has three 0/1 features, so distances between tasks are 0, 1, √2 or
-# √3: with θ = 0.25 the learner acts alone exactly when it has seen the same
-# task succeed.
-env = WateringEnv()
-teacher = GardenerTeacher()
-reader = PlanReader(teacher)
-reader.env = env
-learner = InteractiveLearner(env, teacher, reader, LearnerSettings(theta=0.25), seed=0)
-outcomes = list(learner.run(20))
-for outcome in outcomes:
-    ep = outcome.episode
-    print(f"{ep.episode:2d} dry={[int(v) for v in ep.state]} {ep.decision.value:18s} {ep.executed}")
+# A belt runs along ``x`` from 0 to 1.2 m. An item of one of three kinds
+# stands on it, and must go into the bin of its kind; bin ``k`` stands
+# beside the belt at ``x = 0.2, 0.6, 1.0`` m. A tote stands on the belt too and
+# must not be touched. Half the items are fragile.
+#
+# Four primitives, each aimed at a reference point (``item``, ``bin_0`` ..
+# ``bin_2``, ``rest``): ``grasp`` and ``place`` fly the hand (a held item is
+# lifted over the belt's edge, which costs work), ``slide`` drags the hand
+# along the belt (cheap, but it hits whatever is in the way, and a fragile
+# item tipped into a bin breaks), and ``retract`` opens the gripper and flies
+# back. So ``grasp:item slide:bin_k retract:rest`` sorts a sturdy item
+# cheaply where the tote is not between the item and its bin and collides
+# where it is, and ``grasp:item place:bin_k retract:rest`` works everywhere
+# at a higher cost.
+#
+# If the package is installed (``pip install -e examples/ilrl-sorting``), it
+# is imported from there; otherwise from the repository's copy.
+import importlib.util
+import sys
+from pathlib import Path
+
+from ilrl.experiments.summary import summarize
+from ilrl.learner import InteractiveLearner, LearnerSettings
+from ilrl.tasks.base import TeacherRequest
+
+if importlib.util.find_spec("ilrl_sorting") is None:  # not installed: the repository's copy
+    here = Path(__file__).resolve() if "__file__" in globals() else Path.cwd().resolve()
+    root = next(p for p in here.parents if (p / "examples" / "ilrl-sorting").is_dir())
+    sys.path.insert(0, str(root / "examples" / "ilrl-sorting" / "src"))
+
+from ilrl_sorting import TASK, SortingSegmenter, SortingTable, SortingTeacher, make_env
 
 # %%
-# What happened: the learner asks for a demonstration for each kind of task it
-# has not seen, proposes known sequences for tasks near those it knows, and
-# acts alone where eq. (4) scores a known good sequence below θ. Acting alone,
-# expected deviation sometimes tries a close variant (an extra, harmless step)
-# the model is confident costs little. Whenever the best score stays above θ
-# the episode goes to the teacher as a proposal, so with a real task tune θ
-# and α against the scale of your state and reward.
-counts = {k: 0 for k in ("demonstration", "proposal_accepted", "autonomous")}
-for outcome in outcomes:
-    counts[outcome.episode.decision.value] += 1
-spills = sum(o.episode.collision for o in outcomes)
-print(counts, "spills:", spills)
+# The state and its layout
+# ------------------------
+# The state has four features: the item's kind, the item's and the tote's
+# positions (m) and whether the item is fragile. The kind and the fragility
+# take a few values each and name a *task class*: states of different classes
+# need different sequences. The positions are continuous: nearby positions
+# mean similar situations. The env declares which is which, and nothing in the
+# learner names a feature index:
+#
+# .. literalinclude:: ../../examples/ilrl-sorting/src/ilrl_sorting/env.py
+#    :pyobject: state_layout
+#
+# The observation space holds the continuous features' true bounds: the
+# learner measures each in units of its range.
+env = make_env(SortingTable())
+print(env.state_layout)
+print("low:", env.observation_space.low, "high:", env.observation_space.high)
+
+# %%
+# The env
+# -------
+# A ``gymnasium.Env`` whose ``step`` takes a sequence (its text, or an
+# :class:`~ilrl.actions.ActionSequence`) and always ends the episode. Its
+# ``__init__`` declares what the learner reads: ``action_sequence_space``, an
+# :class:`~ilrl.actions.ActionSpace` of its primitives and reference points;
+# ``action_space``, the same sequences as arrays for Gymnasium's tools (so
+# ``gymnasium.utils.env_checker.check_env`` passes); ``observation_space``;
+# and ``state_layout``:
+#
+# .. literalinclude:: ../../examples/ilrl-sorting/src/ilrl_sorting/env.py
+#    :pyobject: SortingEnv.__init__
+#
+# ``reset(seed=...)`` draws the item and the tote from ``self.np_random``, and
+# ``simulate`` runs a sequence on the current task without ending the
+# episode; ``step`` is ``simulate`` once. ``info`` holds ``success``,
+# ``collision`` and ``work`` (J), which the learner records. The reward is the
+# paper's eq. (7): -1 on a collision, 0 on a failure, and on a success a
+# value in (0, 1) that falls with the work.
+#
+# Here is a sturdy item of kind 0 at 0.9 m, its bin at 0.2 m, with the tote at
+# several places on the belt:
+slide = "grasp:item slide:bin_0 retract:rest"
+lift = "grasp:item place:bin_0 retract:rest"
+print(f"{'tote at':>8}  {'slide':>20}  {'lift':>20}")
+for tote in (0.1, 0.3, 0.5, 0.7, 1.1):
+    env.reset(seed=0, options={"kind": 0, "item": 0.9, "tote": tote, "fragile": False})
+    cells = []
+    for seq in (slide, lift):
+        info = env.simulate(seq)
+        outcome = "collision" if info["collision"] else "success" if info["success"] else "fails"
+        cells.append(f"{outcome} {info['reward']:+.2f}")
+    print(f"{tote:>8}  {cells[0]:>20}  {cells[1]:>20}")
+
+# %%
+# The outcomes follow from the geometry and the state alone: the slide
+# collides exactly where the tote lies between the item and its bin, and
+# nothing in the env looks at the episode's number.
+#
+# The teacher and the segmenter
+# -----------------------------
+# A teacher answers ``demonstrate(env)`` and ``judge(env, sequence)``
+# (:mod:`ilrl.teaching`). The scripted one plans from the geometry, as a
+# person looking at the belt would:
+#
+# .. literalinclude:: ../../examples/ilrl-sorting/src/ilrl_sorting/teaching.py
+#    :pyobject: SortingTeacher.plan
+#
+# It demonstrates by performing its plan, so a demonstration's trajectory is
+# the hand's waypoints and its ``intended`` sequence is the plan; it approves
+# exactly the proposals that sort the item without a collision. The
+# segmenter reads a trajectory back into a sequence, from the hand's height
+# (on the belt or in the air), the gripper and the nearest reference point:
+teacher, segmenter = SortingTeacher(), SortingSegmenter()
+env.reset(seed=0, options={"kind": 0, "item": 0.9, "tote": 0.5, "fragile": False})
+demo = teacher.demonstrate(env)
+print("intended: ", demo.intended)
+print("segmented:", segmenter.segment(demo.trajectory))
+print("approves the slide:", teacher.judge(env, env.action_sequence_space.parse(slide)))
+
+# %%
+# The Task and its entry point
+# ----------------------------
+# The package bundles the parts in one :class:`~ilrl.tasks.base.Task`: its
+# experiments, the schema of its ``[env]`` table (a strict pydantic model
+# whose fields have defaults and ranges), and the factories:
+#
+# .. literalinclude:: ../../examples/ilrl-sorting/src/ilrl_sorting/__init__.py
+#    :start-at: TASK = Task(
+#    :end-at: longest_plan=
+#
+# and announces it in its ``pyproject.toml``, so that ``pip install`` is all
+# it takes for ilrl to find it:
+#
+# .. literalinclude:: ../../examples/ilrl-sorting/pyproject.toml
+#    :language: toml
+#    :start-at: [project.entry-points
+#    :end-at: sorting =
+#
+# ilrl builds an experiment's env, teacher and segmenter through the Task, as
+# here:
+experiment = TASK.experiment("sorting")
+for e in TASK.experiments:
+    print(f"{e.name}: {e.episodes} episodes, [env] {dict(e.env)} - {e.description}")
+
+
+def run(settings: LearnerSettings | None, seed: int = 0) -> dict:
+    """One run of the ``sorting`` experiment; ``settings=None``: the recommended ones."""
+    env = TASK.make_env(TASK.env_table(**experiment.env), max_length=12)
+    segmenter = TASK.make_segmenter()
+    teacher = TASK.make_teacher(TeacherRequest("scripted", env, segmenter, seed=seed))
+    learner = InteractiveLearner(env, teacher, segmenter, settings, seed=seed)
+    episodes = [outcome.episode for outcome in learner.run(experiment.episodes)]
+    marks = {"demonstration": "D", "proposal_accepted": "P", "autonomous": "."}
+    line = "".join("x" if ep.collision else marks[ep.decision.value] for ep in episodes)
+    hits = [
+        f"episode {ep.episode}: {tuple(round(v, 2) for v in ep.state)} {ep.executed}"
+        for ep in episodes
+        if ep.collision
+    ]
+    return {**summarize(episodes), "line": line, "hits": hits}
+
+
+# %%
+# Running it
+# ----------
+# The learner is built with no settings: ``LearnerSettings()``, ilrl's
+# recommended method, reads the env's layout to scale the positions and to
+# keep the safe set's evidence per task class. The sorting task sets nothing
+# of its own. Beside it, :meth:`~ilrl.learner.LearnerSettings.paper` is the
+# paper's method as written. Each run has 100 episodes, seed 0; in the lines
+# below an episode is ``D`` (a demonstration), ``P`` (an approved proposal),
+# ``.`` (the learner acted alone) or ``x`` (a collision).
+runs = {"recommended": run(None), "paper": run(LearnerSettings.paper())}
+keys = ("teacher_requests", "demonstrations", "last_teacher_episode", "collisions")
+print(f"{'':>12} " + " ".join(f"{k:>20}" for k in keys))
+for name, summary in runs.items():
+    print(f"{name:>12} " + " ".join(f"{summary[k]!s:>20}" for k in keys))
+for name, summary in runs.items():
+    print(f"\n{name}:\n{summary['line'][:50]}\n{summary['line'][50:]}")
+    for hit in summary["hits"]:
+        print("  collision in", hit)
+
+# %%
+# What the output shows: with the paper's settings eq. (4) sends every
+# episode, or nearly every one, to the teacher. With the recommended settings
+# the teacher is asked in the first episodes and rarely after. A collision is
+# listed with its state (kind, item, tote, fragile) and the sequence the
+# learner executed alone.
+#
+# One run on one seed is an anecdote. ``scripts/plugin_check.py`` runs a
+# task's experiment on many seeds with both settings and prints the medians;
+# seeds 40 to 59 are kept untuned for that check::
+#
+#     python scripts/plugin_check.py sorting --seeds 40-59 \
+#         --task ilrl_sorting:TASK --path examples/ilrl-sorting/src

@@ -36,7 +36,8 @@ hand is back at rest.
 
 Example:
     >>> env = SortingEnv()
-    >>> obs, info = env.reset(seed=0, options={"kind": 1, "item": 0.3, "tote": 0.9, "fragile": False})
+    >>> task = {"kind": 1, "item": 0.3, "tote": 0.9, "fragile": False}
+    >>> obs, info = env.reset(seed=0, options=task)
     >>> env.simulate("grasp:item slide:bin_1 retract:rest")["success"]
     True
     >>> env.simulate("grasp:item slide:bin_2 retract:rest")["collision"]  # the tote is in the way
@@ -255,7 +256,9 @@ class SortingEnv(gym.Env):
         render_mode: str | None = None,
     ) -> None:
         if render_mode is not None:
-            raise ValueError(f"the sorting station renders nothing; got render_mode={render_mode!r}")
+            raise ValueError(
+                f"the sorting station renders nothing; got render_mode={render_mode!r}"
+            )
         self.render_mode = render_mode
         self.geometry = geometry if geometry is not None else SortingGeometry()
         g = self.geometry

@@ -21,7 +21,7 @@ import numpy as np
 from ilrl.actions import ActionSequence, Step
 from ilrl.demonstrations import Demonstration
 from ilrl.motion import Trajectory
-from ilrl_sorting.env import AIR_Z, BELT_Z, SortingEnv
+from ilrl_sorting.env import AIR_Z, BELT_Z, FEATURES, SortingEnv
 
 __all__ = ["SortingSegmenter", "SortingTeacher", "lift_plan", "slide_plan"]
 
@@ -77,7 +77,7 @@ class SortingTeacher:
         trajectory = station.simulate(plan)["trajectory"]
         self.n_demonstrations += 1
         metadata = {
-            "task": dict(zip(("kind", "item_x", "tote_x", "fragile"), station.state.tolist())),
+            "task": dict(zip(FEATURES, station.state.tolist(), strict=True)),
             "teacher": type(self).__name__,
             "seed": self.seed,
         }
