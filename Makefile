@@ -8,20 +8,22 @@ PIP := $(PY) -m pip
 
 .PHONY: install test run demo lint mutate clean
 
-$(VENV)/.installed: pyproject.toml constraints/cpu.txt
+$(VENV)/.installed: pyproject.toml constraints/cpu.txt examples/ilrl-sorting/pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	# The CPU build of torch first: a bare `torch` would pull several GB of CUDA.
 	$(PIP) install -q -c constraints/cpu.txt torch
 	# ray too, so that the Ray backend of `ilrl sweep` is tested on a local instance.
 	$(PIP) install -q -c constraints/cpu.txt -e ".[dev,ray]"
+	# The example task plugin, so that the tests run it as an installed plugin would be.
+	$(PIP) install -q -c constraints/cpu.txt --no-deps -e examples/ilrl-sorting
 	touch $@
 
 install: $(VENV)/.installed
 
 lint: install
-	$(PY) -m ruff check src tests benchmarks docs scripts
-	$(PY) -m ruff format --check src tests benchmarks docs scripts
+	$(PY) -m ruff check src tests benchmarks docs scripts examples
+	$(PY) -m ruff format --check src tests benchmarks docs scripts examples
 
 # CI=true: a test that would skip for a missing extra fails instead (tests/conftest.py).
 # -p randomly: a random test order, its seed in the header ("Using --randomly-seed=N");

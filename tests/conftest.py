@@ -31,6 +31,8 @@ EXTRA_OF_MODULE = {
     "myst_parser": "docs",
     "furo": "docs",
     "ray": "ray",
+    # Not an extra: the example task plugin, which make install installs.
+    "ilrl_sorting": "examples/ilrl-sorting",
 }
 
 _COULD_NOT_IMPORT = re.compile(r"could not import '([\w.]+)'")
@@ -56,7 +58,8 @@ def missing_extra(report: pytest.CollectReport | pytest.TestReport) -> str | Non
     return (
         f"the '{extra}' extra is missing ({reason.removeprefix('Skipped: ')}); with CI set, "
         f"a missing extra fails the run instead of skipping its tests: "
-        f"pip install -e '.[{extra}]' (make test installs every extra)"
+        + (f"pip install -e {extra}" if "/" in extra else f"pip install -e '.[{extra}]'")
+        + " (make test installs every extra)"
     )
 
 

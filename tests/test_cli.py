@@ -125,6 +125,34 @@ def test_an_unknown_teacher_is_named_with_the_tasks_own(tmp_path: Path, capsys):
     assert rc == 2 and "unknown teacher 'robot'; choose one of scripted, terminal" in err
 
 
+def test_an_installed_plugins_experiment_runs_from_the_command_line(tmp_path: Path, capsys):
+    """The example plugin (examples/ilrl-sorting, which make install installs), by entry point."""
+    pytest.importorskip("ilrl_sorting", exc_type=ModuleNotFoundError)
+    rc, out, _ = run_cli(["tasks"], capsys)
+    assert rc == 0 and "sorting: " in out and "ilrl run sorting " in out
+    rc, _, err = run_cli(
+        [
+            "run",
+            "sorting",
+            "--episodes",
+            "6",
+            "--seed",
+            "3",
+            "--out",
+            str(tmp_path / "s"),
+            "--quiet",
+        ],
+        capsys,
+    )
+    assert rc == 0, err
+    with ExperienceStore.open(tmp_path / "s" / STORE_FILENAME, read_only=True) as store:
+        assert store.meta.config["task"] == "sorting" and len(store) == 6
+    header = (tmp_path / "s" / "episodes.csv").read_text().splitlines()[0].split(",")
+    assert header[1:5] == ["kind", "item_x", "tote_x", "fragile"]  # the plugin's layout names
+    summary = json.loads((tmp_path / "s" / "summary.json").read_text())
+    assert summary["episodes"] == 6 and summary["teacher_requests"] >= 1
+
+
 def test_tasks_lists_the_installed_plugins_and_their_experiments(capsys):
     rc, out, _ = run_cli(["tasks"], capsys)
     assert rc == 0

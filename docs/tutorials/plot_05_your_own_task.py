@@ -164,8 +164,8 @@ def run(settings: LearnerSettings | None, seed: int = 0) -> dict:
     teacher = TASK.make_teacher(TeacherRequest("scripted", env, segmenter, seed=seed))
     learner = InteractiveLearner(env, teacher, segmenter, settings, seed=seed)
     episodes = [outcome.episode for outcome in learner.run(experiment.episodes)]
-    marks = {"demonstration": "D", "proposal_accepted": "P", "autonomous": "."}
-    line = "".join("x" if ep.collision else marks[ep.decision.value] for ep in episodes)
+    marks = {"demonstration": "D", "proposal_rejected": "R", "proposal_accepted": "P"}
+    line = "".join("x" if ep.collision else marks.get(ep.outcome, ".") for ep in episodes)
     hits = [
         f"episode {ep.episode}: {tuple(round(v, 2) for v in ep.state)} {ep.executed}"
         for ep in episodes

@@ -349,7 +349,7 @@ def test_the_learner_reads_the_layout_with_no_settings(env):
     # Positions are measured in units of the belt, scaled by the continuous group's 0.5.
     np.testing.assert_allclose(learner.state_factors.numpy(), [1, 0.5 / 1.2, 0.5 / 1.2, 1])
     episodes = [outcome.episode for outcome in learner.run(6)]
-    assert episodes[0].decision == "demonstration" and episodes[0].success
+    assert episodes[0].outcome == "demonstration" and episodes[0].success
     assert all(ep.executed == ep.executed for ep in episodes)
     assert not any(ep.collision for ep in episodes)
 

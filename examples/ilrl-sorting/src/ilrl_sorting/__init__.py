@@ -25,21 +25,12 @@ from __future__ import annotations
 from typing import Any
 
 import gymnasium as gym
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import Field, model_validator
 
+from ilrl.tables import Table
 from ilrl.tasks.base import Experiment, Task, TeacherRequest
 from ilrl_sorting.env import FEATURES, SortingEnv, SortingGeometry, state_layout
 from ilrl_sorting.teaching import SortingSegmenter, SortingTeacher, lift_plan, slide_plan
-
-try:
-    from ilrl.experiments.config import Table
-except ImportError:  # an ilrl without Table yet: the same base class, spelled out
-
-    class Table(BaseModel):  # type: ignore[no-redef]
-        """An ``[env]`` table: strict types, no unknown keys, immutable."""
-
-        model_config = ConfigDict(strict=True, extra="forbid", frozen=True)
-
 
 __all__ = [
     "ENV_ID",
