@@ -156,7 +156,7 @@ def test_an_installed_plugins_experiment_runs_from_the_command_line(tmp_path: Pa
 def test_tasks_lists_the_installed_plugins_and_their_experiments(capsys):
     rc, out, _ = run_cli(["tasks"], capsys)
     assert rc == 0
-    assert out.startswith("tabletop: ")
+    assert "\ntabletop: " in f"\n{out}"
     assert "ilrl run single-box" in out and "ilrl run stack" in out
     assert "obstacle_height" in out and "teachers: scripted, terminal" in out
 

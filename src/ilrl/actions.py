@@ -60,7 +60,7 @@ class Step:
         if len(parts) != 2 or not parts[0] or not parts[1]:
             raise ValueError(
                 f"malformed step {text!r}: write a step as 'primitive{_SEPARATOR}reference', "
-                f"e.g. 'grasp{_SEPARATOR}start_0'"
+                f"e.g. 'open{_SEPARATOR}door'"
             )
         return cls(parts[0], parts[1])
 
@@ -130,7 +130,7 @@ class ActionSequence(Sequence[Step]):
         if not tokens:
             raise ValueError(
                 "an action sequence must hold at least one step, got empty text; write e.g. "
-                "'grasp:start_0 displace:target_0 retract:rest'"
+                "'open:door walk:hall close:door'"
             )
         return cls(Step.parse(token) for token in tokens)
 

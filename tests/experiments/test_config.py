@@ -48,6 +48,7 @@ class TestDefaults:
         assert (single.name, single.env.max_boxes) == ("single-box", 1)
         assert (stack.name, stack.episodes, stack.env.max_boxes) == ("stack", 150, 3)
         for cfg in (single, stack):
+            assert cfg.task == "tabletop"
             env, learner = cfg.env, cfg.learner
             assert env.obstacle_center == (0.5, 0.5) and env.obstacle_size == (0.2, 0.2)
             assert env.obstacle_height == 0.1
@@ -56,8 +57,7 @@ class TestDefaults:
             assert (learner.success_lengthscale, learner.failure_lengthscale) == (0.25, 0.25)
             assert (learner.state_scale, learner.safe_set.confidence) == (0.5, 2.0)
             assert learner.safe_set.enabled and learner.weighting == "precision"
-            assert cfg.task == "tabletop"
-        assert set(EXPERIMENTS) == {"single-box", "stack"}
+        assert {"single-box", "stack"} <= set(EXPERIMENTS)
 
     def test_unknown_experiment(self):
         with pytest.raises(ConfigError, match=r"unknown experiment 'stak' \(did you mean 'stack'"):

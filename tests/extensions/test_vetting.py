@@ -62,7 +62,7 @@ def test_nothing_reaches_before_the_teacher_has_shown_a_state_sensitive_sequence
 
 
 def test_a_rejection_blames_the_rejected_steps_and_clears_the_shown_ones():
-    v = Vetting(context=(4, 5), required=3)
+    v = Vetting(context=(4, 5), required=3, proven=3)
     feed(v, [episode(1, PUSH, "demonstration")])
     # The push worked before in this class; here it is rejected and a lift shown.
     feed(v, [episode(2, LIFT, "demonstration", proposal=PUSH)])
@@ -70,9 +70,10 @@ def test_a_rejection_blames_the_rejected_steps_and_clears_the_shown_ones():
     assert v.exonerated == {"displace:target_0"}
     assert v.is_tainted(state(), PUSH) and not v.is_tainted(state(), LIFT)
     feed(v, [episode(n, LIFT, "proposal_accepted", proposal=LIFT) for n in (3, 4)])
-    assert v.reaches(state(), LIFT)  # three vetted successes, an exonerated step
+    assert v.reaches(state(), LIFT)  # three vetted successes, its steps cleared
     assert not v.reaches(state(), PUSH)  # tainted here, and its push step is blamed
-    # The exoneration carries to other classes, the vetting does not.
+    # Proven primitives carry to other classes, the vetting does not.
+    assert v.is_proven("grasp") and v.is_proven("displace") and not v.is_proven("push")
     assert not v.reaches(state(TWO_BOXES_TOP), LIFT_TOP)
     feed(
         v,
@@ -203,15 +204,9 @@ def test_a_failure_after_successes_blames_the_least_proven_step():
     assert v.blamed == {"push:target_0"}
 
 
-def test_without_proven_primitives_a_failure_blames_nothing():
-    v = Vetting(context=(4, 5), required=1)
-    feed(v, [episode(1, PUSH, "demonstration"), episode(2, PUSH, success=False)])
-    assert v.blamed == set() and v.primitive_successes["push"] == 1
-
-
 @pytest.mark.parametrize("proven", [0, -1, 2.0, True])
 def test_proven_must_be_a_positive_integer(proven):
-    with pytest.raises(ValueError, match="proven must be None or an integer >= 1"):
+    with pytest.raises(ValueError, match="proven must be an integer >= 1"):
         Vetting(context=(4, 5), required=1, proven=proven)
 
 

@@ -34,9 +34,7 @@ the episodes alone:
 
 A sequence **reaches** across its context when it was vetted at least
 ``required`` times there, is not tainted there, has no blamed step, and each
-of its steps is cleared or has a proven primitive. With ``proven=None``
-(the first rule, kept to resume older runs) it needs one exonerated step
-instead. The learner then judges it with a second value model whose state
+of its steps is cleared or has a proven primitive. The learner then judges it with a second value model whose state
 kernel is much wider in the positions
 (:attr:`~ilrl.extensions.broad_reach.BroadReachSettings.scale`); every other sequence
 needs the local evidence of the ordinary model.
@@ -65,8 +63,7 @@ class Vetting:
         context: Indices of the state features that name a task class (features
             that take a few discrete values, such as the number of boxes).
         required: How many vetted successes in a context a sequence needs.
-        proven: How many shown or approved successes make a primitive proven
-            (``None``: no primitive is, the first rule).
+        proven: How many shown or approved successes make a primitive proven.
 
     Example:
         >>> vetting = Vetting(context=(4, 5), required=3)
@@ -75,13 +72,11 @@ class Vetting:
         >>> vetting.reaches(state, sequence)
     """
 
-    def __init__(self, context: Sequence[int], required: int, proven: int | None = None) -> None:
+    def __init__(self, context: Sequence[int], required: int, proven: int = 10) -> None:
         if isinstance(required, bool) or not isinstance(required, int) or required < 1:
             raise ValueError(f"required must be an integer >= 1, got {required!r}")
-        if proven is not None and (
-            isinstance(proven, bool) or not isinstance(proven, int) or proven < 1
-        ):
-            raise ValueError(f"proven must be None or an integer >= 1, got {proven!r}")
+        if isinstance(proven, bool) or not isinstance(proven, int) or proven < 1:
+            raise ValueError(f"proven must be an integer >= 1, got {proven!r}")
         context = tuple(context)
         if any(isinstance(i, bool) or not isinstance(i, int) or i < 0 for i in context):
             raise ValueError(f"context must hold feature indices (integers >= 0), got {context}")
@@ -129,7 +124,7 @@ class Vetting:
                 self.cleared |= shown
             self.tainted.add(key)
         if not episode.success:
-            if self.proven is not None and self.successes[executed] > 0:
+            if self.successes[executed] > 0:
                 # It worked elsewhere in this class and failed here, and no
                 # alternative was shown: suspect its least proven steps.
                 steps = {str(step) for step in episode.executed} - self.exonerated
@@ -157,8 +152,6 @@ class Vetting:
         steps = {str(step) for step in sequence}
         if steps & self.blamed:
             return False
-        if self.proven is None:
-            return bool(steps & self.exonerated)
         return all(str(step) in self.cleared or self.is_proven(step.primitive) for step in sequence)
 
     @property
@@ -173,8 +166,6 @@ class Vetting:
     def is_proven(self, primitive: str) -> bool:
         """Whether ``primitive`` took part in enough shown or approved successes
         and was never replaced by another."""
-        if self.proven is None:
-            return False
         return self.primitive_successes[primitive] >= self.proven and primitive not in self.suspect
 
     def reaching(self, state: Tensor) -> list[ActionSequence]:

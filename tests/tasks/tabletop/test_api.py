@@ -14,7 +14,8 @@ from gymnasium.utils.env_checker import check_env, data_equivalence
 import ilrl.tasks.tabletop
 from ilrl.actions import ActionSequence, ActionSpace
 from ilrl.motion import MotionModel, Trajectory
-from ilrl.tasks.tabletop import SequenceSpace, TabletopStackEnv
+from ilrl.tasks.spaces import SequenceSpace
+from ilrl.tasks.tabletop import TabletopStackEnv
 from ilrl.tasks.tabletop.vocabulary import REFERENCES
 
 

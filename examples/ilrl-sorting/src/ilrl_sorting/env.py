@@ -51,17 +51,16 @@ from typing import Any, ClassVar, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
-import torch
 from gymnasium import spaces
 
 from ilrl.actions import ActionSequence, ActionSpace
 from ilrl.motion import Trajectory
 from ilrl.tasks import StateLayout
+from ilrl.tasks.spaces import SequenceSpace
 
 __all__ = [
     "FEATURES",
     "PRIMITIVES",
-    "SequenceSpace",
     "SortingEnv",
     "SortingGeometry",
     "state_layout",
@@ -166,56 +165,6 @@ class SortingGeometry:
         """
         low, high = min(start, end) - 0.5 * width, max(start, end) + 0.5 * width
         return bool(low <= obstacle + 0.5 * size and obstacle - 0.5 * size <= high)
-
-
-class SequenceSpace(spaces.MultiDiscrete):
-    """Action sequences as a ``MultiDiscrete`` array, for Gymnasium's tools.
-
-    ``max_length`` primitive ids + 1, then as many reference ids + 1; 0 pads
-    after the last step. :meth:`sample` draws valid sequences only.
-
-    Args:
-        sequences: The ilrl vocabulary and maximum length.
-        seed: Seed of the sampler.
-    """
-
-    def __init__(self, sequences: ActionSpace, seed: int | None = None) -> None:
-        self.sequences = sequences
-        L = sequences.max_length
-        nvec = [len(sequences.primitives) + 1] * L + [len(sequences.references) + 1] * L
-        super().__init__(np.asarray(nvec, dtype=np.int64), dtype=np.int64, seed=seed)
-
-    def to_array(self, sequence: ActionSequence) -> np.ndarray:
-        """The array form of ``sequence``."""
-        return self.sequences.encode(sequence)[0].numpy().astype(np.int64) + 1
-
-    def to_sequence(self, action: Any) -> ActionSequence:
-        """The sequence an array encodes.
-
-        Raises:
-            ValueError: For a wrong shape, non-integer or out-of-range ids, or
-                padding before a step.
-        """
-        array = np.asarray(action)
-        if array.shape != self.shape:
-            raise ValueError(f"an action array must have shape {self.shape}, got {array.shape}")
-        if not np.all(np.isfinite(array)) or not np.array_equal(array, np.round(array)):
-            raise ValueError(f"an action array must hold integer ids, got {array.tolist()}")
-        array = array.astype(np.int64)
-        if np.any(array < 0) or np.any(array >= self.nvec):
-            raise ValueError(f"an action array holds an id out of range: {array.tolist()}")
-        return self.sequences.decode(torch.as_tensor(array - 1, dtype=torch.float64))[0]
-
-    def sample(self, mask: Any = None, probability: Any = None) -> np.ndarray:
-        """A random valid sequence as an array (masks are not supported)."""
-        if mask is not None or probability is not None:
-            raise NotImplementedError("SequenceSpace.sample takes no mask or probability")
-        L = self.sequences.max_length
-        n = int(self.np_random.integers(1, L + 1))
-        out = np.zeros(2 * L, dtype=np.int64)
-        out[:n] = self.np_random.integers(1, len(self.sequences.primitives) + 1, size=n)
-        out[L : L + n] = self.np_random.integers(1, len(self.sequences.references) + 1, size=n)
-        return out
 
 
 @dataclass

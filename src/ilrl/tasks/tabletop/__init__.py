@@ -15,6 +15,7 @@ Parts, each in its own module:
 - :mod:`~ilrl.tasks.tabletop.env`: :class:`TabletopStackEnv`, the Gymnasium env;
 - :mod:`~ilrl.tasks.tabletop.library`: the HMM primitive library (segmentation);
 - :mod:`~ilrl.tasks.tabletop.synthetic`: human-like demonstrations;
+- :mod:`~ilrl.tasks.tabletop.planning`: the planner behind the scripted teacher;
 - :mod:`~ilrl.tasks.tabletop.teachers`: the scripted and terminal teachers;
 - :mod:`~ilrl.tasks.tabletop.plugin`: the task plugin and its ``[env]`` schema.
 
@@ -59,7 +60,6 @@ __all__ = [
     "ScriptedTeacher",
     "Segment",
     "Segmentation",
-    "SequenceSpace",
     "StackTask",
     "SymbolicTabletop",
     "TabletopGeometry",
@@ -84,7 +84,7 @@ _HOMES = {
     "bullet": ("BulletSim",),
     "executor": ("ExecutionResult", "Executor"),
     "motion_profiles": ("ScriptedMotion",),
-    "env": ("SequenceSpace", "TabletopStackEnv"),
+    "env": ("TabletopStackEnv",),
     "task": ("Outcome", "StackTask", "TaskConfig", "TaskParams"),
     "library": (
         "FEATURES",
@@ -112,9 +112,9 @@ _HOMES = {
         "TeachingEnv",
         "TerminalTeacher",
         "describe_task",
-        "plan_sequence",
         "workspace_map",
     ),
+    "planning": ("plan_sequence",),
     "plugin": ("TASK",),
 }
 _MODULE_OF = {name: module for module, names in _HOMES.items() for name in names}

@@ -595,6 +595,7 @@ class PrimitiveLibrary:
         :class:`~ilrl.tasks.tabletop.synthetic.ViaPointMotion` robot (so that
         stop-and-go executions segment too). Deterministic in ``seed``.
         """
+        from ilrl.tasks.tabletop.planning import plan_sequence
         from ilrl.tasks.tabletop.synthetic import (
             HumanMotion,
             HumanStyle,
@@ -603,7 +604,6 @@ class PrimitiveLibrary:
             ViaPointMotion,
             perform,
         )
-        from ilrl.tasks.tabletop.teachers import plan_sequence
 
         rng = np.random.default_rng(seed)
         examples = []
