@@ -34,10 +34,10 @@ the episodes alone:
 
 A sequence **reaches** across its context when it was vetted at least
 ``required`` times there, is not tainted there, has no blamed step, and each
-of its steps is cleared or has a proven primitive. The learner then judges it with a second value model whose state
-kernel is much wider in the positions
-(:attr:`~ilrl.extensions.broad_reach.BroadReachSettings.scale`); every other sequence
-needs the local evidence of the ordinary model.
+of its steps is cleared or has a proven primitive. The learner then judges it
+with a second value model whose state kernel is much wider in the continuous
+features (:attr:`~ilrl.extensions.broad_reach.BroadReachSettings.scale`);
+every other sequence needs the local evidence of the ordinary model.
 
 Everything is derived from the episodes in order, so replaying stored
 episodes (``--resume``) rebuilds the same record.
