@@ -5,7 +5,7 @@ Writing a task plugin
 Nothing in the learner is specific to stacked boxes. A *task plugin* is a
 Python package that gives ilrl a task: a Gymnasium env whose ``step`` runs a
 whole :class:`~ilrl.actions.ActionSequence`, the
-:class:`~ilrl.tasks.StateLayout` of its state, a teacher, a segmenter, and a
+:class:`~ilrl.tasks.layout.StateLayout` of its state, a teacher, a segmenter, and a
 :class:`~ilrl.tasks.base.Task` that bundles them and is announced in the
 ``ilrl.tasks`` entry-point group (:mod:`ilrl.tasks.registry`).
 

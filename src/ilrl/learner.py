@@ -28,7 +28,7 @@ The env follows Gymnasium: ``reset(seed=...)`` returns the state vector,
 ``step`` accepts an :class:`~ilrl.actions.ActionSequence` and returns
 ``info`` with ``success``; ``env.unwrapped.action_sequence_space`` is the
 :class:`~ilrl.actions.ActionSpace`, and ``env.unwrapped.state_layout`` the
-:class:`~ilrl.tasks.StateLayout`. The teacher and the segmenter follow
+:class:`~ilrl.tasks.layout.StateLayout`. The teacher and the segmenter follow
 :mod:`ilrl.teaching`.
 """
 
@@ -88,7 +88,7 @@ class LearnerSettings:
     """The learner's parameters; the defaults are ilrl's recommended method.
 
     Every setting is expressed per feature group of the env's
-    :class:`~ilrl.tasks.StateLayout`, so none names a feature index: the same
+    :class:`~ilrl.tasks.layout.StateLayout`, so none names a feature index: the same
     defaults serve any task that declares its layout. They were tuned on the
     tabletop's seeds 0–39 and judged on other seeds and tasks (docs: results).
     :meth:`paper` gives the paper's method as written.
@@ -197,7 +197,7 @@ class LearnerSettings:
 
     @property
     def needs_layout(self) -> bool:
-        """Whether these settings need the env's :class:`~ilrl.tasks.StateLayout`."""
+        """Whether these settings need the env's :class:`~ilrl.tasks.layout.StateLayout`."""
         return self.state_scale is not None or self.broad_reach is not None
 
 
@@ -279,7 +279,7 @@ class InteractiveLearner:
     Args:
         env: A Gymnasium env whose ``step`` takes an action sequence (see the
             module docs); with the recommended settings it declares a
-            :class:`~ilrl.tasks.StateLayout` as ``state_layout``.
+            :class:`~ilrl.tasks.layout.StateLayout` as ``state_layout``.
         teacher: Judges proposals and gives demonstrations.
         segmenter: Turns a demonstration's trajectory into a sequence (e.g. a
             :class:`~ilrl.tasks.tabletop.PrimitiveLibrary`).

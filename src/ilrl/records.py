@@ -111,7 +111,7 @@ class Episode:
     Args:
         episode: The episode number, from :data:`FIRST_EPISODE` (1).
         state: The observation the decision was made in (its features are
-            named by the env's :class:`~ilrl.tasks.StateLayout`).
+            named by the env's :class:`~ilrl.tasks.layout.StateLayout`).
         decision: A :class:`~ilrl.decision.Decision` or its value: ``"act"``,
             ``"propose"`` or ``"demonstrate"``.
         approved: For ``"propose"``, whether the teacher approved the proposal

@@ -757,7 +757,7 @@ class ExperienceStore:
         Args:
             path: The CSV file.
             state_names: The state features' names (the env's
-                :attr:`~ilrl.tasks.StateLayout.feature_names`).
+                :attr:`~ilrl.tasks.layout.StateLayout.feature_names`).
 
         Returns:
             The path written.

@@ -433,7 +433,7 @@ def write_outputs(
     """Write ``config.toml``, ``episodes.csv``, ``summary.json`` and the figures.
 
     ``episodes.csv`` names its state columns ``state_names`` (the env's
-    :attr:`~ilrl.tasks.StateLayout.feature_names`; default ``state_0`` ...).
+    :attr:`~ilrl.tasks.layout.StateLayout.feature_names`; default ``state_0`` ...).
 
     Returns:
         The summary, the files written, and why figures were skipped (``None``

@@ -20,7 +20,7 @@ keeps the teacher's evidence that tells them apart; this part uses it:
 - eq. (4) measures the continuous features with ``scale`` too, so the safe
   set, not the distance, decides when a known class needs the teacher.
 
-It needs the safe set, and a :class:`~ilrl.tasks.StateLayout` whose context
+It needs the safe set, and a :class:`~ilrl.tasks.layout.StateLayout` whose context
 group names the task class (docs: concepts, "Broad reach").
 """
 
