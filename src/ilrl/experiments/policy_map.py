@@ -27,9 +27,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import torch
-
 from ilrl.actions import ActionSequence
 from ilrl.store import STORE_FILENAME, ExperienceStore, StoreError
 from ilrl.tasks.tabletop.figures import PolicyMap, classify
@@ -86,7 +83,7 @@ def policy_map(
         StoreError: If ``source`` is not a store (or holds no episode).
         ValueError: For an inadmissible start, a grid below 2 or bad stages.
     """
-    from ilrl.experiments.run import make_env, make_learner, stored_config, stored_learner
+    from ilrl.experiments.run import make_env, make_learner, stored_config, stored_learner, task_of
 
     if isinstance(grid, bool) or not isinstance(grid, int) or grid < 2:
         raise ValueError(f"--grid must be an integer of at least 2, got {grid!r}")
@@ -109,72 +106,20 @@ def policy_map(
             f"the stack must have 1 to {config.env.max_boxes} boxes in this run, got {n_boxes}"
         )
     kept = [k for k in stages if k <= len(episodes)] or [len(episodes)]
+    if config.task != "tabletop":
+        raise ValueError(
+            f"the policy map is the tabletop's Fig. 3; {store.path} holds a run of task "
+            f"{config.task!r}"
+        )
     env = make_env(config)
     try:
-        task_model = env.unwrapped.task_model
-        c = task_model.config
-        start_uv = np.asarray(start, dtype=float)
-        if start_uv.shape != (2,) or np.any(start_uv < 0) or np.any(start_uv > 1):
-            raise ValueError(f"the start must be (x, y) in [0, 1]^2, got {list(start)}")
-        why = task_model.inadmissible(start_uv)
-        if why is not None:
-            raise ValueError(f"the start {start_uv.tolist()} is not admissible: {why}")
-        axis = np.linspace(c.sample_margin, 1.0 - c.sample_margin, grid)
-        targets, skipped = [], []
-        for y in axis:
-            for x in axis:
-                uv = np.array([x, y])
-                why = task_model.inadmissible(uv, start_uv)
-                if why is None:
-                    targets.append(uv)
-                else:
-                    skipped.append(((float(x), float(y)), why))
-        rng = np.random.default_rng(0)
-        states = [
-            torch.as_tensor(
-                task_model.observation(
-                    task_model.sample(
-                        rng, {"start": start_uv, "target": t, "n_boxes": n_boxes, "box_index": 0}
-                    )
-                ),
-                dtype=torch.float64,
-            )
-            for t in targets
-        ]
-        from ilrl.tasks.tabletop import PrimitiveLibrary
+        from ilrl.tasks.tabletop.policy_map import grid_policy_map
 
-        library = PrimitiveLibrary.default()
-        out = PolicyMap(
-            start=(float(start_uv[0]), float(start_uv[1])),
-            n_boxes=n_boxes,
-            targets=np.asarray(targets).reshape(-1, 2),
-            after=kept,
-            strategies={},
-            sequences={},
-            proposals={},
-            demonstrations={},
-            skipped=skipped,
-            episodes=len(episodes),
-        )
-        for k in kept:
-            learner = make_learner(env, _NoTeacher(), library, config, seed, learner=learner_name)
-            learner.replay(episodes[:k])
-            out.demonstrations[k] = sum(e.demonstrated for e in episodes[:k])
-            strategies, sequences, proposals = [], [], []
-            for obs in states:
-                # The learner's own choice, on its own (scaled) features.
-                plan = learner.plan(learner.features(obs))
-                if plan.kind == "act":
-                    strategies.append(classify(plan.sequence))
-                    sequences.append(str(plan.sequence))
-                    proposals.append(None)
-                else:
-                    strategies.append("ask")
-                    sequences.append(None)
-                    proposals.append(None if plan.sequence is None else str(plan.sequence))
-            out.strategies[k] = strategies
-            out.sequences[k] = sequences
-            out.proposals[k] = proposals
-        return out
+        library = task_of(config).make_segmenter()
+
+        def new_learner() -> Any:
+            return make_learner(env, _NoTeacher(), library, config, seed, learner=learner_name)
+
+        return grid_policy_map(env, episodes, new_learner, start, grid, kept, n_boxes)
     finally:
         env.close()

@@ -442,7 +442,7 @@ def write_outputs(
     episodes = list(store.episodes())
     config, teacher = stored_config(store)
     files = [out / CONFIG_FILENAME, store.export_csv(out / CSV_FILENAME, state_names)]
-    (out / CONFIG_FILENAME).write_text(config.to_toml())
+    atomic_write_text(out / CONFIG_FILENAME, config.to_toml())
     summary = {
         "experiment": store.meta.experiment,
         "seed": store.meta.seed,
