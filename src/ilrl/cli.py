@@ -277,6 +277,7 @@ def _policy_map(args: argparse.Namespace) -> int:
     from ilrl.experiments.figures import POLICY_MAP, POLICY_MAP_DATA
     from ilrl.experiments.policy_map import policy_map
     from ilrl.experiments.run import RunError, stored_config
+    from ilrl.files import atomic_write_text
     from ilrl.store import STORE_FILENAME, ExperienceStore, StoreError
 
     run_dir = Path(args.dir)
@@ -301,7 +302,7 @@ def _policy_map(args: argparse.Namespace) -> int:
     except ImportError as exc:
         return _fail(prog, str(exc))
     data = png.with_name(POLICY_MAP_DATA) if args.out is None else png.with_suffix(".json")
-    data.write_text(json.dumps(pmap.to_dict(), indent=1) + "\n")
+    atomic_write_text(data, json.dumps(pmap.to_dict(), indent=1) + "\n")
     if not args.quiet:
         if dropped:
             print(
