@@ -109,6 +109,24 @@ class StateActionKernel(Kernel):
                 f"2 * max_length {2 * self.max_length}), got shape {tuple(x.shape)}"
             )
 
+    def state_covariance(self, s1: Tensor, s2: Tensor | None = None, diag: bool = False) -> Tensor:
+        """The RBF factor ``exp(-‖s - s'‖² / (2 ℓ²))`` between state rows (no outputscale).
+
+        The one RBF of the value model: :meth:`forward` and the mixture's
+        memoised cross-covariances both use it.
+
+        Args:
+            s1: States, ``... x n x d_s``.
+            s2: States, ``... x m x d_s`` (``None``: ``s1`` itself).
+            diag: Only the diagonal (``s1`` against ``s2`` row by row).
+
+        Returns:
+            ``... x n x m`` (``... x n`` with ``diag``).
+        """
+        a = s1.div(self.lengthscale)
+        b = a if s2 is None else s2.div(self.lengthscale)
+        return postprocess_rbf(self.covar_dist(a, b, square_dist=True, diag=diag))
+
     def forward(
         self,
         x1: Tensor,
@@ -127,9 +145,7 @@ class StateActionKernel(Kernel):
         x1, x2, full_batch = collapse_copies(x1, x2)
         d = self.state_dim
         same = x1 is x2
-        s1 = x1[..., :d].div(self.lengthscale)
-        s2 = s1 if same else x2[..., :d].div(self.lengthscale)
-        k_state = postprocess_rbf(self.covar_dist(s1, s2, square_dist=True, diag=diag))
+        k_state = self.state_covariance(x1[..., :d], None if same else x2[..., :d], diag=diag)
         a1 = x1[..., d:]
         a2 = a1 if same else x2[..., d:]
         k_seq = self.sequence_kernel.forward(a1, a2, diag=diag)

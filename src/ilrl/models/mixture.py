@@ -111,9 +111,9 @@ class MixturePosterior(Posterior):
 
 def _scaled_state_rbf(covar: ScaleKernel, S1: Tensor, S2: Tensor) -> Tensor:
     """``outputscale * exp(-||s - s'||^2 / (2 l^2))`` between state rows, in float64."""
-    ls = covar.base_kernel.lengthscale.detach().reshape(-1).to(torch.float64)
-    dist = torch.cdist(S1.to(torch.float64) / ls, S2.to(torch.float64) / ls)
-    return covar.outputscale.detach().to(torch.float64) * torch.exp(-0.5 * dist.square())
+    with torch.no_grad():
+        rbf = covar.base_kernel.state_covariance(S1.to(torch.float64), S2.to(torch.float64))
+    return covar.outputscale.detach().to(torch.float64) * rbf.to(torch.float64)
 
 
 def _memoised_cross(covar: ScaleKernel, cache: SequenceKernelCache):
