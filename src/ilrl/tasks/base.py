@@ -24,7 +24,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import IO, Any
 
 __all__ = ["Experiment", "Task", "TeacherRequest"]
@@ -137,9 +136,3 @@ class Task:
             if experiment.name == name:
                 return experiment
         raise KeyError(name)
-
-    @property
-    def source(self) -> str:
-        """Where the task's code lives (for ``ilrl tasks``)."""
-        module = getattr(self.make_env, "__module__", None) or "?"
-        return module.split(".")[0] if module != "?" else str(Path("?"))
