@@ -264,6 +264,43 @@ def test_terminal_typed_demonstration_with_typo_then_correction(library):
     assert library.segment(demo.trajectory) == demo.intended
 
 
+@pytest.mark.parametrize(
+    "typed",
+    [
+        "retract:rest",
+        "grasp:rest",
+        "retract:rest grasp:start_0 displace:target_0 retract:rest",
+    ],
+)
+def test_terminal_typed_sequence_without_motion_is_refused_and_asked_again(library, typed):
+    # Issue 16: each of these parses, but the hand starts at rest, so a step
+    # to rest has no motion; the library crashed (IndexError) performing it.
+    env = env_with(*BLOCKED, 1, 0)
+    good = "grasp:start_0 displace:target_0 retract:rest"
+    teacher, out = terminal(f"{typed}\n{good}\n", library=library)
+    demo = teacher.demonstrate(env)
+    text = out.getvalue()
+    if typed.split()[0] == typed:  # no motion at all: refused, and the teacher asked again
+        assert f"Cannot use {typed}: the robot cannot read its motion back" in text
+        assert demo.intended == S(good)
+    else:  # the still first step is not seen, the rest is
+        assert demo.intended == S(typed)
+        assert f"The motion reads as: {good}" in text
+    assert library.segment(demo.trajectory) == S(good)
+
+
+def test_library_generates_a_hold_when_the_hand_is_at_the_goal(library):
+    from ilrl.actions import Step
+    from ilrl.motion import Scene
+
+    env = env_with(*CLEAR, 1, 0)
+    refs = {k: np.asarray(v, dtype=float) for k, v in env.reference_positions().items()}
+    scene = Scene(refs["rest"], refs, 0.0, 0.05, 0)
+    piece = library.generate(Step("retract", "rest"), scene, np.random.default_rng(0))
+    assert len(piece) >= 2
+    assert np.allclose(piece.hand, refs["rest"])
+
+
 def test_terminal_demonstration_from_a_file(library, tmp_path):
     env = env_with(*CLEAR, 3, 0)
     recorded = ScriptedTeacher(seed=3).demonstrate(env)

@@ -911,7 +911,8 @@ class PrimitiveLibrary:
         ``scene.clearance_height``), it first rises straight up, and if the
         goal is below, it finishes by descending straight down, both as
         minimum-jerk moves. ``push`` slides at the start height on the
-        straight line. Ends are exact and at rest; the gripper switches at the
+        straight line. Ends are exact and at rest (a hand already at the goal stays
+        there for 0.3 s); the gripper switches at the
         last sample (``grasp`` closes, ``displace`` and ``push`` open).
 
         Args:
@@ -951,6 +952,8 @@ class PrimitiveLibrary:
             pieces.append(self._vertical(up, above))  # (almost) no way to go: no arc either
         if above is not goal:
             pieces.append(self._vertical(above, goal))
+        if not pieces:  # the hand is already at the goal: it stays there a moment
+            pieces.append(self._hold(p0))
         dt = 1.0 / self.output_rate
         hand = np.concatenate([pieces[0], *(piece[1:] for piece in pieces[1:])])
         hand[0], hand[-1] = p0, goal
@@ -1015,6 +1018,11 @@ class PrimitiveLibrary:
             hand[:, 2] += (half + np.sqrt(half**2 + e**2)) / 2 - e / 2
         hand[0], hand[-1] = p0, goal
         return hand
+
+    def _hold(self, at: np.ndarray) -> np.ndarray:
+        """The hand at rest at ``at`` for 0.3 s (divided by :attr:`tempo`)."""
+        n = max(int(np.ceil(0.3 / self.tempo * self.output_rate)), 2)
+        return np.repeat(np.asarray(at, dtype=float)[None, :], n + 1, axis=0)
 
     def _vertical(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """A straight minimum-jerk move from ``a`` to ``b`` (peak acceleration 1.5 m/s^2)."""

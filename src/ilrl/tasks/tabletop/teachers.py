@@ -399,7 +399,9 @@ class TerminalTeacher:
             except ValueError as error:
                 self._say(f"Not a valid sequence: {error}")
                 continue
-            return self._typed(u, sequence)
+            demo = self._typed(u, sequence, space)
+            if demo is not None:
+                return demo
 
     def _from_file(self, path: str, space: ActionSpace) -> Demonstration | None:
         try:
@@ -417,11 +419,29 @@ class TerminalTeacher:
         }
         return Demonstration(demo.trajectory, demo.intended, metadata)
 
-    def _typed(self, u: Any, sequence: ActionSequence) -> Demonstration:
+    def _typed(self, u: Any, sequence: ActionSequence, space: ActionSpace) -> Demonstration | None:
+        """Perform a typed sequence; ``None`` (with the reason said) if it cannot be used.
+
+        The motion is segmented as the learner will segment it, so a sequence
+        the robot cannot read back (e.g. ``retract:rest`` with the hand
+        already at rest: no motion at all) is refused here, and the teacher
+        is asked again, instead of failing inside the learner.
+        """
         refs = {k: np.asarray(v, dtype=float) for k, v in u.reference_positions().items()}
         scene = _scene(u, refs)
         rng = np.random.default_rng(self.seed)
-        trajectory, _ = perform(sequence, scene, self.library, rng)
+        try:
+            trajectory, _ = perform(sequence, scene, self.library, rng)
+            understood = space.validate(self.library.segment(trajectory))
+        except ValueError as error:
+            self._say(
+                f"Cannot use {sequence}: the robot cannot read its motion back ({error}). "
+                f"Leave out steps that do not move the hand (e.g. retract:rest when it is "
+                f"already at rest) and try again."
+            )
+            return None
+        if understood != sequence:
+            self._say(f"The motion reads as: {understood}")
         metadata = {"task": _task_dict(u.task), "teacher": "TerminalTeacher", "source": "typed"}
         return Demonstration(trajectory, sequence, metadata)
 
