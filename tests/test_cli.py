@@ -237,10 +237,10 @@ def test_terminal_teacher_through_stdin(tmp_path: Path, capsys, monkeypatch):
     out = tmp_path / "t"
     argv = ["run", "single-box", "--episodes", "3", "--teacher", "terminal", "--out", str(out)]
     rc, stdout, stderr = run_cli([*argv, "--no-figures"], capsys)
-    assert rc == 0
+    assert rc == 3  # the run is incomplete: not 0 (issue 16)
     assert "Demonstrate: type a sequence" in stdout
     assert "episode 1: demonstration" in stdout
-    assert "teacher quit" in stderr and "--resume --teacher terminal" in stderr
+    assert "teacher quit" in stderr and "--episodes 3 --resume --teacher terminal" in stderr
     with ExperienceStore.open(out / STORE_FILENAME, read_only=True) as store:
         episodes = list(store.episodes())
         assert 2 <= len(episodes) < 3

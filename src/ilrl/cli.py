@@ -49,10 +49,20 @@ r"""The ``ilrl`` command line.
 ``ilrl demo``
     A short demonstration of the sequence machinery.
 
-Exit status: 0 on success; 2 for a bad argument, a bad configuration file, a
-refused overwrite or a store that cannot be resumed (the message names the
-problem); 1 when runs of a sweep failed; 130 when interrupted with Ctrl-C (the
-committed episodes are kept, and ``--resume``, or the same sweep, continues).
+Exit status (:data:`EXIT_CODES`):
+
+- 0: success (the run holds every requested episode);
+- 1: a run crashed in an episode (the message names it; the committed
+  episodes and the outputs are kept), or runs of a sweep failed;
+- 2: a bad argument, a bad configuration file, a refused overwrite, a
+  directory another ilrl process is writing to, or a store that cannot be
+  resumed or replayed (the message names the file, table and key, or the
+  store and episode);
+- 3: the terminal teacher quit or its input ended before the last episode
+  (the outputs are written; ``--resume`` continues);
+- 130: interrupted with Ctrl-C, 143: stopped with SIGTERM (the committed
+  episodes are kept and the outputs written; ``--resume``, or the same
+  sweep, continues).
 """
 
 from __future__ import annotations
@@ -64,7 +74,18 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["build_parser", "main"]
+__all__ = ["EXIT_CODES", "build_parser", "main"]
+
+#: What each exit status of ``ilrl`` means.
+EXIT_CODES = {
+    0: "success",
+    1: "a run crashed (or runs of a sweep failed)",
+    2: "a bad argument, configuration, directory or store",
+    3: "the teacher quit before the last episode (resumable)",
+    130: "interrupted with Ctrl-C (resumable)",
+    143: "stopped with SIGTERM (resumable)",
+}
+_EPILOG = "exit status: " + "; ".join(f"{code} {what}" for code, what in EXIT_CODES.items())
 
 #: The names of :data:`ilrl.baselines.LEARNERS`, without importing torch to build the parser.
 _LEARNERS = ("ilrl", "always-demo", "pure-rl", "confidence")
@@ -102,6 +123,21 @@ def _int_at_least(low: int, what: str):
 
 _positive = _int_at_least(1, "positive")
 _non_negative = _int_at_least(0, "non-negative")
+
+
+def _episodes(text: str) -> int:
+    from ilrl.experiments.config import MAX_EPISODES
+
+    value = _positive(text)
+    if value > MAX_EPISODES:
+        raise argparse.ArgumentTypeError(f"at most {MAX_EPISODES} episodes, got {value}")
+    return value
+
+
+def _directory(text: str) -> Path:
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty path; give a directory, e.g. runs/my-run")
+    return Path(text)
 
 
 def _unit(text: str) -> float:
@@ -154,7 +190,10 @@ def _report(result: Any, quiet: bool) -> None:
     t = s["time_breakdown_s"]
     parts = ", ".join(f"{k} {_seconds(v)}" for k, v in t.items())
     lines.append(f"wall time {_seconds(s['wall_time_s'])}: {parts}")
-    lines.append("wrote " + ", ".join(p.name for p in result.files))
+    if result.files:
+        lines.append("wrote " + ", ".join(p.name for p in result.files))
+    else:
+        lines.append("nothing written: the outputs are those of the finished run")
     if "figures_skipped" in s:
         lines.append(f"figures skipped: {s['figures_skipped']}")
     print("\n".join(lines))
@@ -163,7 +202,8 @@ def _report(result: Any, quiet: bool) -> None:
 def _run(args: argparse.Namespace) -> int:
     prog = "ilrl run"
     from ilrl.experiments.config import ConfigError, load_config
-    from ilrl.experiments.run import RunError, run_experiment
+    from ilrl.experiments.run import RunCrash, RunError, run_experiment
+    from ilrl.store import StoreError
 
     out = args.out if args.out is not None else Path("runs") / f"{args.experiment}-seed{args.seed}"
     if args.config is not None:
@@ -186,21 +226,35 @@ def _run(args: argparse.Namespace) -> int:
             progress=not args.quiet,
             figures=not args.no_figures,
         )
-    except RunError as exc:
+    except RunCrash as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 1
+    except (RunError, StoreError) as exc:
         return _fail(prog, str(exc))
     _report(result, args.quiet)
     if result.interrupted:
-        if not args.quiet:
-            print(
-                f"stopped ({result.interrupted}) after episode {result.summary['episodes']}; "
-                f"continue with: ilrl run {args.experiment} --seed {args.seed} --out {out} "
-                f"--resume"
-                + ("" if args.teacher == "scripted" else f" --teacher {args.teacher}")
-                + ("" if args.learner == "ilrl" else f" --learner {args.learner}"),
-                file=sys.stderr,
-            )
-        return 130 if result.interrupted == "interrupted" else 0
+        total = result.summary.get("requested_episodes")
+        print(
+            f"stopped ({result.interrupted}) after episode {result.summary['episodes']}; "
+            f"continue with: {_resume_command(args, out, total)}",
+            file=sys.stderr,
+        )
+        return {"interrupted": 130, "terminated": 143}.get(result.interrupted, 3)
     return 0
+
+
+def _resume_command(args: argparse.Namespace, out: Path, total: Any) -> str:
+    import shlex
+
+    words = ["ilrl", "run", args.experiment, "--seed", str(args.seed), "--out", str(out)]
+    if isinstance(total, int):
+        words += ["--episodes", str(total)]
+    words.append("--resume")
+    if args.teacher != "scripted":
+        words += ["--teacher", args.teacher]
+    if args.learner != "ilrl":
+        words += ["--learner", args.learner]
+    return shlex.join(words)
 
 
 def _seeds(text: str) -> list[int]:
@@ -294,6 +348,10 @@ def _policy_map(args: argparse.Namespace) -> int:
         return _fail(prog, str(exc))
     dropped = sorted(set(args.after) - set(pmap.after))
     png = Path(args.out) if args.out is not None else store_path.parent / POLICY_MAP
+    if not png.parent.is_dir():
+        return _fail(prog, f"--out {png}: the directory {png.parent} does not exist; create it")
+    if png.is_dir():
+        return _fail(prog, f"--out {png} is a directory; give a file name, e.g. {png / POLICY_MAP}")
     try:
         from ilrl.plotting import save_figure
         from ilrl.tasks.tabletop.figures import plot_policy_map, task_config
@@ -368,11 +426,12 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run an experiment with a teacher; every episode is committed to "
         "DIR/experience.sqlite, and episodes.csv, summary.json and the figures are written "
         "at the end.",
+        epilog=_EPILOG,
     )
     run.add_argument("experiment", type=_experiment, metavar="EXPERIMENT", help=_EXPERIMENT_HELP)
     run.add_argument(
         "--episodes",
-        type=_positive,
+        type=_episodes,
         default=None,
         metavar="N",
         help="episodes in all (default: the experiment's, e.g. single-box 60, stack 150)",
@@ -380,7 +439,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--seed", type=_non_negative, default=0, metavar="S", help="default 0")
     run.add_argument(
         "--out",
-        type=Path,
+        type=_directory,
         default=None,
         metavar="DIR",
         help="the run's directory (default runs/EXPERIMENT-seedS)",
@@ -421,12 +480,15 @@ def build_parser() -> argparse.ArgumentParser:
         "DIR/<learner>/seed-<S>/, and write the median and 10th-90th percentile range of each "
         "metric across seeds (sweep.md, sweep.csv), runs.csv and sweep.png. Rerunning the same "
         "command skips the finished runs and resumes the others.",
+        epilog=_EPILOG,
     )
     sw.add_argument("experiment", type=_experiment, metavar="EXPERIMENT", help=_EXPERIMENT_HELP)
     sw.add_argument(
         "--seeds", type=_seeds, required=True, metavar="SEEDS", help="e.g. 0-19 or 0,3,5-7"
     )
-    sw.add_argument("--out", type=Path, required=True, metavar="DIR", help="the sweep's directory")
+    sw.add_argument(
+        "--out", type=_directory, required=True, metavar="DIR", help="the sweep's directory"
+    )
     sw.add_argument(
         "--learners",
         type=_learners,
@@ -436,7 +498,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sw.add_argument(
         "--episodes",
-        type=_positive,
+        type=_episodes,
         default=None,
         metavar="N",
         help="episodes per run (default: the experiment's)",
@@ -514,13 +576,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``ilrl`` command; returns the exit status."""
-    parser = build_parser()
-    args = parser.parse_args(argv)
     try:
+        parser = build_parser()
+        args = parser.parse_args(argv)  # may import the task plugins
         return args.func(args)
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (ilrl.experiments.run.Terminated)
+        code = getattr(exc, "exit_status", 130)
+        print("stopped (SIGTERM)" if code == 143 else "interrupted", file=sys.stderr)
+        return code
 
 
 if __name__ == "__main__":  # pragma: no cover

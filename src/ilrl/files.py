@@ -22,16 +22,28 @@ from pathlib import Path
 from typing import IO, Any
 
 __all__ = [
+    "LOCK_FILENAME",
     "TEMPORARY_SUFFIX",
+    "DirectoryBusy",
     "atomic_output",
     "atomic_write",
     "atomic_write_text",
+    "directory_lock",
     "fsync_directory",
     "remove_stale_temporaries",
 ]
 
 #: Every temporary file ends so, and starts with a dot and the destination's name.
 TEMPORARY_SUFFIX = ".tmp"
+#: The lock file :func:`directory_lock` holds inside a run's (or a sweep's) directory.
+LOCK_FILENAME = ".lock"
+#: What SQLite adds to a database's name for its side files (a store built at a
+#: temporary name has them too).
+_SQLITE_SIDECARS = ("-wal", "-shm", "-journal")
+
+
+class DirectoryBusy(RuntimeError):
+    """Another process holds the directory's lock; the message names its pid."""
 
 
 def _umask() -> int:
@@ -112,8 +124,69 @@ def remove_stale_temporaries(directory: str | os.PathLike[str]) -> list[Path]:
     are touched, and only regular files, never links.
     """
     removed = []
-    for entry in Path(directory).glob(".*" + TEMPORARY_SUFFIX):
-        if entry.is_file() and not entry.is_symlink():
-            entry.unlink(missing_ok=True)
-            removed.append(entry)
+    for suffix in ("", *_SQLITE_SIDECARS):
+        for entry in sorted(Path(directory).glob(".*" + TEMPORARY_SUFFIX + suffix)):
+            if entry.is_file() and not entry.is_symlink():
+                entry.unlink(missing_ok=True)
+                removed.append(entry)
     return removed
+
+
+def _holder(fd: int) -> str:
+    try:
+        text = os.pread(fd, 64, 0).decode("ascii", "replace").strip()
+    except OSError:  # pragma: no cover - unreadable lock file
+        text = ""
+    return f"pid {text}" if text.isdigit() else "a process whose pid it did not record"
+
+
+@contextmanager
+def directory_lock(directory: str | os.PathLike[str], what: str = "run") -> Iterator[Path]:
+    """Hold an exclusive lock on a directory while the block runs.
+
+    The lock is ``fcntl.flock`` on ``DIRECTORY/.lock`` (created if missing,
+    never through a symlink), which holds the holder's pid. The kernel drops
+    the lock when its holder exits, however it exits (even ``kill -9``), so a
+    stale lock file never blocks anyone. Without ``fcntl`` (Windows) no lock
+    is taken.
+
+    Args:
+        directory: The directory; created (with its parents) if missing.
+        what: What the directory holds, for the message (``"run"``, ``"sweep"``).
+
+    Yields:
+        The lock file's path.
+
+    Raises:
+        DirectoryBusy: If another process (or another open in this one) holds it.
+        OSError: If the lock file cannot be created (e.g. a symlink stands there).
+    """
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / LOCK_FILENAME
+    try:
+        import fcntl
+    except ModuleNotFoundError:  # pragma: no cover - Windows
+        yield path
+        return
+    flags = os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_CLOEXEC", 0)
+    try:
+        fd = os.open(path, flags, 0o644)
+    except OSError as exc:
+        raise OSError(
+            exc.errno,
+            f"cannot open the lock file {path}: {exc.strerror} (remove what stands there)",
+        ) from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise DirectoryBusy(
+                f"{directory} is in use: another ilrl {what} ({_holder(fd)}) is writing to it; "
+                f"wait for it to end (or stop it), or choose another --out"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
+        yield path
+    finally:
+        os.close(fd)  # releases the lock

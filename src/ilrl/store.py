@@ -15,6 +15,15 @@ Durability
     power cut, at the price of one fsync per episode, which is milliseconds
     against an episode's seconds of simulation.
 
+Copying a live run
+    While a run is going, committed episodes may still be in
+    ``experience.sqlite-wal`` (SQLite moves them into the main file from time
+    to time, and always when the store is closed: :meth:`ExperienceStore.close`
+    checkpoints the log). A copy of a live or killed run must take
+    ``experience.sqlite`` together with its ``-wal`` file (and ``-shm``), or be
+    made with ``sqlite3 experience.sqlite ".backup copy.sqlite"``; after a
+    clean end (or Ctrl-C) the ``.sqlite`` file alone holds every episode.
+
 Episode numbers
     Episodes are numbered from 1, as in the paper ("demonstrations asked in
     episodes 1, 3 and 7"), and must be appended consecutively: 1, 2, 3, ...
@@ -24,7 +33,9 @@ Schema (version 2)
     ``PRAGMA user_version`` the schema version; the ``meta`` table (``key``,
     ``value`` text) repeats both (``application`` = ``ilrl.experience``,
     ``schema_version``) and holds ``experiment``, ``seed``, ``config`` (JSON),
-    ``ilrl_version`` and ``created`` (ISO 8601, UTC).
+    ``ilrl_version`` and ``created`` (ISO 8601, UTC), all fixed at creation,
+    and ``run`` (JSON, :attr:`ExperienceStore.run_info`): what the run says
+    about itself as it goes (``requested_episodes``, ``crash``).
 
     ``episodes``: one row per committed episode (:class:`~ilrl.records.Episode`):
     ``episode`` (integer primary key), ``state`` (JSON list of floats),
@@ -300,6 +311,7 @@ class ExperienceStore:
         seed: int,
         config: Mapping[str, Any] | None = None,
         force: bool = False,
+        run_info: Mapping[str, Any] | None = None,
     ) -> ExperienceStore:
         """Create a new, empty store for a run.
 
@@ -315,6 +327,8 @@ class ExperienceStore:
                 ``ExperimentConfig.to_dict()``).
             force: Replace an existing file at ``path``. Without it an
                 existing file is never touched.
+            run_info: The first :attr:`run_info` (e.g. ``requested_episodes``),
+                written in the same transaction as the rest.
 
         Raises:
             FileExistsError: If ``path`` exists and ``force`` is false.
@@ -327,6 +341,7 @@ class ExperienceStore:
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seed must be a non-negative int, got {seed!r}")
         config_json = _json_object("config", {} if config is None else config)
+        info_json = _json_object("run_info", {} if run_info is None else run_info)
         if path.is_dir():
             raise IsADirectoryError(
                 f"{path} is a directory; give the store's file, e.g. {path / STORE_FILENAME}"
@@ -357,6 +372,8 @@ class ExperienceStore:
                     "ilrl_version": __version__,
                     "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
                 }
+                if info_json:
+                    meta["run"] = json.dumps(info_json, sort_keys=True)
                 conn.executemany("INSERT INTO meta (key, value) VALUES (?, ?)", meta.items())
                 conn.execute(f"PRAGMA application_id={APPLICATION_ID}")
                 conn.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
@@ -416,6 +433,15 @@ class ExperienceStore:
             raise FileNotFoundError(f"no experience store at {path}")
         with path.open("rb") as f:
             header = f.read(len(_SQLITE_HEADER))
+        if not read_only:
+            # SQLite would open a read-only file for reading, then fail on the first
+            # write (and leave -wal and -shm files behind): refuse before touching it.
+            for what, target in (("file", path), ("directory", path.parent)):
+                if not os.access(target, os.W_OK):
+                    raise StoreError(
+                        f"cannot write to {path}: its {what} {target} is read-only; make it "
+                        f"writable (chmod u+w) to continue the run, or copy the run elsewhere"
+                    )
         if header != _SQLITE_HEADER:
             what = "an empty file" if not header else "not an SQLite database"
             raise NotAStoreError(f"{path} is not an ilrl experience store: it is {what}")
@@ -495,9 +521,19 @@ class ExperienceStore:
         return self._conn
 
     def close(self) -> None:
-        """Close the store; further use raises :class:`StoreError`. Safe to call twice."""
+        """Close the store; further use raises :class:`StoreError`. Safe to call twice.
+
+        A writable store checkpoints its write-ahead log first
+        (``PRAGMA wal_checkpoint(TRUNCATE)``), so that after a clean close
+        ``experience.sqlite`` alone holds every episode.
+        """
         if self._conn is not None:
             conn, self._conn = self._conn, None
+            if not self._read_only:
+                # Move every committed episode from the -wal file into the store's
+                # own file, so that experience.sqlite alone holds the whole run.
+                with contextlib.suppress(sqlite3.Error):
+                    conn.execute("PRAGMA wal_checkpoint(TRUNCATE)")
             conn.close()
 
     @property
@@ -530,6 +566,50 @@ class ExperienceStore:
     def meta(self) -> StoreMeta:
         """The run's metadata, as written at creation."""
         return self._meta
+
+    @property
+    def run_info(self) -> dict[str, Any]:
+        """What the run has said about itself since creation (meta key ``run``, JSON).
+
+        Unlike :attr:`meta`, which is fixed at creation, this changes as the run
+        goes: ``requested_episodes`` (the episode count the run was asked for)
+        and ``crash`` (the episode that last crashed, with the error), for example.
+        """
+        row = self._db.execute("SELECT value FROM meta WHERE key = 'run'").fetchone()
+        if row is None:
+            return {}
+        try:
+            info = json.loads(row[0])
+        except ValueError as exc:
+            raise StoreError(f"{self._path}: meta 'run' is not JSON ({exc})") from None
+        if not isinstance(info, dict):
+            raise StoreError(f"{self._path}: meta 'run' is not a JSON object")
+        return info
+
+    def update_run_info(self, **changes: Any) -> None:
+        """Set keys of :attr:`run_info` (a value of ``None`` removes its key), in one commit.
+
+        Raises:
+            StoreError: If the store is read-only.
+        """
+        if self._read_only:
+            raise StoreError(f"{self._path} was opened read-only; open it with read_only=False")
+        info = self.run_info
+        for key, value in changes.items():
+            if value is None:
+                info.pop(key, None)
+            else:
+                info[key] = value
+        text = json.dumps(_json_object("run", info), sort_keys=True)
+        db = self._db
+        db.execute("BEGIN IMMEDIATE")
+        try:
+            db.execute("INSERT OR REPLACE INTO meta (key, value) VALUES ('run', ?)", (text,))
+            db.execute("COMMIT")
+        except BaseException:
+            with contextlib.suppress(sqlite3.Error):
+                db.execute("ROLLBACK")
+            raise
 
     def __len__(self) -> int:
         return int(self._db.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])

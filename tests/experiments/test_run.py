@@ -23,6 +23,7 @@ from ilrl.experiments import (
 from ilrl.experiments.figures import FIGURES, moving_average
 from ilrl.experiments.policy_map import classify, policy_map
 from ilrl.experiments.run import OUTPUT_FILES, make_env
+from ilrl.files import LOCK_FILENAME
 from ilrl.store import STORE_FILENAME, Episode, ExperienceStore
 from ilrl.tasks.tabletop.figures import FIGURES as TABLETOP_FIGURES
 from ilrl.tasks.tabletop.figures import episode_task, task_config
@@ -265,7 +266,7 @@ def test_force_replaces_only_the_runs_own_files(tmp_path: Path):
     assert (out / "notes.txt").read_text() == "mine"
     assert json.loads((out / "summary.json").read_text())["episodes"] == 1
     assert not (out / FIGURES["fig5"]).exists()
-    assert set(OUTPUT_FILES) >= {p.name for p in out.iterdir()} - {"notes.txt"}
+    assert set(OUTPUT_FILES) >= {p.name for p in out.iterdir()} - {"notes.txt", LOCK_FILENAME}
 
 
 # ------------------------------------------------------------------- pieces

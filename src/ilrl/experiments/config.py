@@ -205,6 +205,28 @@ class LearnerConfig(Table):
         )
 
 
+def _plan_problem(task_name: str, env: Table, learner: LearnerConfig) -> str | None:
+    """Why ``[learner] max_length`` cannot hold the task's longest plan (``None`` if it can).
+
+    A run whose teacher demonstrates a sequence longer than ``max_length``
+    would stop at that episode, and again at the same episode on every
+    resume, so such a configuration is refused before the run starts.
+    """
+    from ilrl.tasks.registry import installed_tasks
+
+    task = installed_tasks().get(task_name)
+    if task is None or task.longest_plan is None:
+        return None
+    longest = int(task.longest_plan(env))
+    if learner.max_length >= longest:
+        return None
+    return (
+        f"[learner] max_length: {learner.max_length} is shorter than the longest plan of task "
+        f"{task_name!r} under this [env] table ({longest} steps), so the teacher's "
+        f"demonstrations would not fit; give max_length = {longest} or more"
+    )
+
+
 def _validate(model: type[Table], data: Any, table: str) -> tuple[Table | None, list[str]]:
     if not isinstance(data, Mapping):
         return None, [f"{table}: expected a table [{table}] of settings, got {describe(data)}"]
@@ -243,6 +265,9 @@ class ExperimentConfig:
             raise ConfigError([f"learner: expected a LearnerConfig, got {describe(self.learner)}"])
         if not isinstance(self.env, Table):
             raise ConfigError([f"env: expected the task's [env] table, got {describe(self.env)}"])
+        problem = _plan_problem(self.task, self.env, self.learner)
+        if problem:
+            raise ConfigError([problem])
 
     def replace(self, **tables: Mapping[str, Any]) -> ExperimentConfig:
         """A copy with keys of the ``env`` and ``learner`` tables changed, validated again.
@@ -436,4 +461,9 @@ def load_config(path: str | os.PathLike[str], experiment: str) -> ExperimentConf
         found += more
     if found:
         raise ConfigError(found, str(path))
-    return ExperimentConfig(base.name, base.task, base.episodes, tables["env"], tables["learner"])
+    try:
+        return ExperimentConfig(
+            base.name, base.task, base.episodes, tables["env"], tables["learner"]
+        )
+    except ConfigError as exc:
+        raise ConfigError(exc.problems, str(path)) from None

@@ -53,27 +53,34 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import signal
+import sqlite3
 import sys
+import threading
 import time
+import traceback
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
 from ilrl.experiments.config import (
+    MAX_EPISODES,
     ConfigError,
     ExperimentConfig,
     default_config,
 )
 from ilrl.experiments.figures import FIGURES, POLICY_MAP, POLICY_MAP_DATA
 from ilrl.experiments.summary import summarize
-from ilrl.files import atomic_write_text
+from ilrl.files import DirectoryBusy, atomic_write_text, directory_lock, remove_stale_temporaries
 from ilrl.store import STORE_FILENAME, ExperienceStore, StoreError
 
 __all__ = [
     "OUTPUT_FILES",
+    "RunCrash",
     "RunError",
     "RunResult",
+    "Terminated",
     "make_env",
     "make_learner",
     "make_teacher",
@@ -110,6 +117,25 @@ class RunError(Exception):
     """A run that cannot start or continue as asked; the message says why and what to do."""
 
 
+class RunCrash(RunError):
+    """An episode raised an error; the committed episodes and the outputs were kept.
+
+    Attributes:
+        episode: The episode that crashed.
+    """
+
+    def __init__(self, message: str, episode: int) -> None:
+        super().__init__(message)
+        self.episode = episode
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM arrived during a run: it stops as after Ctrl-C (outputs written, resumable)."""
+
+    #: The exit status of ``ilrl`` (128 + SIGTERM).
+    exit_status = 143
+
+
 @dataclass
 class RunResult:
     """What :func:`run_experiment` did.
@@ -120,7 +146,8 @@ class RunResult:
         episodes_run: Episodes run in this session (not replayed ones).
         resumed_at: The first episode this session ran, if it resumed a run.
         interrupted: Why the run stopped before its last episode (``None`` if
-            it did not): ``"teacher quit"`` or ``"interrupted"``.
+            it did not): ``"teacher quit"``, ``"interrupted"`` (Ctrl-C) or
+            ``"terminated"`` (SIGTERM).
         files: The files written at the end.
     """
 
@@ -333,6 +360,14 @@ def _check_seed(seed: Any) -> int:
     return seed
 
 
+def _nothing_to_resume(out: Path) -> None:
+    raise RunError(
+        f"nothing to resume: {out} holds no {STORE_FILENAME}"
+        + ("" if out.is_dir() else f" ({out} does not exist)")
+        + "; start the run without --resume"
+    )
+
+
 def _open_for_resume(
     out: Path,
     config: ExperimentConfig | str,
@@ -343,11 +378,7 @@ def _open_for_resume(
 ) -> tuple[ExperienceStore, ExperimentConfig, int]:
     path = out / STORE_FILENAME
     if not path.exists():
-        raise RunError(
-            f"nothing to resume: {out} holds no {STORE_FILENAME}"
-            + ("" if out.is_dir() else f" ({out} does not exist)")
-            + "; start the run without --resume"
-        )
+        _nothing_to_resume(out)
     try:
         store = ExperienceStore.open(path)
     except StoreError as exc:
@@ -360,7 +391,10 @@ def _open_for_resume(
                     f"cannot resume {path}: it holds a {stored.name!r} run, not {config!r}"
                 )
             config = stored
-        n = config.episodes if episodes is None else episodes
+        stored_total = store.run_info.get("requested_episodes")
+        if not isinstance(stored_total, int) or isinstance(stored_total, bool):
+            stored_total = config.episodes  # a store from before the count was kept
+        n = max(stored_total, len(store)) if episodes is None else episodes
         requested = _run_config(config, teacher, learner)
         requested["episodes"] = store.meta.config.get("episodes", requested["episodes"])
         # The learner is compared here (a store from before learners were named
@@ -389,8 +423,15 @@ def _open_for_resume(
 
 
 def _create(
-    out: Path, config: ExperimentConfig, seed: int, teacher: str, force: bool, learner: str = "ilrl"
+    out: Path,
+    config: ExperimentConfig,
+    seed: int,
+    teacher: str,
+    force: bool,
+    learner: str = "ilrl",
+    total: int | None = None,
 ) -> ExperienceStore:
+    total = config.episodes if total is None else total
     if out.exists() and not out.is_dir():
         raise RunError(f"--out {out} is a file, not a directory")
     if out.is_dir():
@@ -413,9 +454,48 @@ def _create(
             seed=seed,
             config=_run_config(config, teacher, learner),
             force=force,
+            run_info={"requested_episodes": total},
         )
     except (OSError, StoreError) as exc:
         raise RunError(f"cannot create the run's store in {out}: {exc}") from None
+
+
+def check_stored(store: ExperienceStore, episodes: list[Any], env: Any) -> None:
+    """Check the stored episodes against the env before they are replayed.
+
+    Raises:
+        StoreError: For the first bad row: a missing episode, a state of
+            another width than the env's, or a sequence the env's action space
+            does not hold (an unknown primitive or reference, too many steps);
+            the message names the store, the episode and the cause.
+    """
+    from ilrl.actions import ActionSpace
+
+    u = getattr(env, "unwrapped", env)
+    space = getattr(u, "action_sequence_space", None)
+    layout = getattr(u, "state_layout", None)
+    width = getattr(layout, "size", None)
+    for expected, ep in enumerate(episodes, start=1):
+        where = f"{store.path}: episode {ep.episode}"
+        if ep.episode != expected:
+            raise StoreError(
+                f"{store.path}: episode {expected} is missing (the next stored one is "
+                f"{ep.episode}); the store was edited or damaged: start the run again "
+                f"with --force"
+            )
+        if isinstance(width, int) and len(ep.state) != width:
+            raise StoreError(
+                f"{where}: its state has {len(ep.state)} features, the env's have {width}; "
+                f"was the store edited, or written for other [env] settings?"
+            )
+        if isinstance(space, ActionSpace):
+            for name, seq in (("proposal", ep.proposal), ("executed", ep.executed)):
+                if seq is None:
+                    continue
+                try:
+                    space.validate(seq)
+                except ValueError as exc:
+                    raise StoreError(f"{where}: its {name} sequence is unusable: {exc}") from None
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> Path:
@@ -507,12 +587,19 @@ def run_experiment(
     Raises:
         RunError: For a refused overwrite, a store that cannot be resumed (not
             a store, another run, fewer episodes than stored), a bad seed,
-            episode count, teacher or learner.
+            episode count, teacher or learner, an empty ``out``, or a ``out``
+            another process is writing to (its lock ``out/.lock`` is held).
+        RunCrash: If an episode raised an error: the committed episodes and
+            the outputs are kept, and the store remembers the crash, so that
+            a resume warns that it will probably happen again.
+        StoreError: For a stored episode the env cannot replay (the message
+            names the store, the episode and the cause).
+        Terminated: For SIGTERM during set-up (during the episodes it stops
+            the run as Ctrl-C does: ``interrupted == "terminated"``).
     """
     t_start = time.perf_counter()
     # The heavy imports (the learner, torch) count as setup.
     from ilrl.learner import InteractiveLearner  # noqa: F401
-    from ilrl.teaching import TeacherQuit
 
     t_imports = time.perf_counter() - t_start
 
@@ -522,31 +609,170 @@ def run_experiment(
     if learner not in LEARNERS:
         raise RunError(f"unknown learner {learner!r}; choose one of {', '.join(LEARNERS)}")
     if episodes is not None and (
-        isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1
+        isinstance(episodes, bool)
+        or not isinstance(episodes, int)
+        or not 1 <= episodes <= MAX_EPISODES
     ):
-        raise RunError(f"the number of episodes must be a positive integer, got {episodes!r}")
+        raise RunError(
+            f"the number of episodes must be an integer in 1..{MAX_EPISODES}, got {episodes!r}"
+        )
     if resume and force:
         raise RunError("--resume continues the run in the directory, --force replaces it: not both")
+    if not os.fspath(out).strip():
+        # Path("") is the current directory: a run would scatter its files there.
+        raise RunError("--out is empty; give the run's directory, e.g. --out runs/my-run")
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise RunError(f"--out {out} is a file, not a directory")
+    if not resume and isinstance(config, str):
+        try:
+            config = default_config(config)
+        except ConfigError as exc:
+            raise RunError(str(exc)) from None
+    if not resume:
+        assert isinstance(config, ExperimentConfig)
+        _check_teacher(config, teacher)
+    if resume and not (out / STORE_FILENAME).exists():
+        _nothing_to_resume(out)
+    try:
+        lock = directory_lock(out, "run")
+        lock.__enter__()
+    except DirectoryBusy as exc:
+        raise RunError(str(exc)) from None
+    except OSError as exc:
+        raise RunError(f"cannot use --out {out}: {exc}") from None
+    try:
+        with _signals() as signals:
+            return _run_locked(
+                config,
+                out,
+                seed=seed,
+                episodes=episodes,
+                resume=resume,
+                force=force,
+                teacher=teacher,
+                learner=learner,
+                progress=progress,
+                figures=figures,
+                teacher_input=teacher_input,
+                teacher_output=teacher_output,
+                progress_stream=progress_stream,
+                t_start=t_start,
+                t_imports=t_imports,
+                signals=signals,
+            )
+    finally:
+        lock.__exit__(None, None, None)
+
+
+class _Signals:
+    """SIGTERM as Ctrl-C: raised as :class:`Terminated` while ``armed``, else remembered."""
+
+    def __init__(self) -> None:
+        self.armed = True
+        self.pending = False
+
+    def __call__(self, signum: int, frame: Any) -> None:
+        if self.armed:
+            self.armed = False
+            raise Terminated
+        self.pending = True
+
+
+@contextlib.contextmanager
+def _signals() -> Any:
+    """Handle SIGTERM as Ctrl-C is handled while a run goes (if nobody else handles it)."""
+    handler = _Signals()
+    installed = False
+    if threading.current_thread() is threading.main_thread():
+        if signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+            signal.signal(signal.SIGTERM, handler)
+            installed = True
+    try:
+        yield handler
+    finally:
+        if installed:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _finished_summary(out: Path) -> dict[str, Any] | None:
+    try:
+        data = json.loads((out / SUMMARY_FILENAME).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) and data.get("complete") is True else None
+
+
+def _crash_message(exc: BaseException, episode: int, committed: int, out: Path) -> str:
+    frames = traceback.extract_tb(exc.__traceback__)
+    where = f" (at {Path(frames[-1].filename).name}:{frames[-1].lineno})" if frames else ""
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    return (
+        f"episode {episode} crashed: {type(exc).__name__}: {text}{where}. The {committed} "
+        f"committed episodes and the outputs in {out} are kept; every episode is "
+        f"deterministic, so --resume would crash at episode {episode} again: change the "
+        f"settings and start anew (--force), or report the bug with this message"
+    )
+
+
+def _run_locked(
+    config: ExperimentConfig | str,
+    out: Path,
+    *,
+    seed: int,
+    episodes: int | None,
+    resume: bool,
+    force: bool,
+    teacher: str,
+    learner: str,
+    progress: bool,
+    figures: bool,
+    teacher_input: IO[str] | None,
+    teacher_output: IO[str] | None,
+    progress_stream: IO[str] | None,
+    t_start: float,
+    t_imports: float,
+    signals: _Signals,
+) -> RunResult:
+    from ilrl.teaching import TeacherQuit
+
+    remove_stale_temporaries(out)
     if resume:
         store, config, total = _open_for_resume(out, config, seed, teacher, episodes, learner)
     else:
-        if isinstance(config, str):
-            try:
-                config = default_config(config)
-            except ConfigError as exc:
-                raise RunError(str(exc)) from None
+        assert isinstance(config, ExperimentConfig)
         total = config.episodes if episodes is None else episodes
-        _check_teacher(config, teacher)
-        store = _create(out, config, seed, teacher, force, learner)
+        store = _create(out, config, seed, teacher, force, learner, total)
 
     timings = {"store": 0.0, "setup": 0.0, "replay": 0.0, "outputs": 0.0}
     interrupted = None
+    crash: tuple[BaseException, int] | None = None
     learner_obj = None
     progress_bar = None
     with contextlib.closing(store):
         done = list(store.episodes())
         resumed_at = store.next_episode if resume else None
+        if resume and len(done) >= total:
+            finished = _finished_summary(out)
+            if finished is not None and finished.get("episodes") == len(done):
+                # Nothing to run and the outputs are there: change nothing.
+                return RunResult(out=out, summary=finished, episodes_run=0, resumed_at=resumed_at)
+        if resume:
+            previous = store.run_info.get("crash")
+            if (
+                isinstance(previous, dict)
+                and previous.get("episode") == store.next_episode
+                and len(done) < total
+            ):
+                print(
+                    f"warning: episode {previous['episode']} crashed when this run was last "
+                    f"continued ({previous.get('error')}); it is deterministic and will "
+                    f"probably crash again: change the settings and start anew with --force, "
+                    f"or upgrade ilrl if it has been fixed",
+                    file=sys.stderr,
+                )
+        if store.run_info.get("requested_episodes") != total:
+            store.update_run_info(requested_episodes=total)
         t0 = time.perf_counter()
         task = task_of(config)
         library = task.make_segmenter()
@@ -554,6 +780,7 @@ def run_experiment(
         layout = getattr(env.unwrapped, "state_layout", None)
         state_names = None if layout is None else layout.feature_names
         try:
+            check_stored(store, done, env)
             teacher_obj = make_teacher(
                 teacher,
                 library,
@@ -591,16 +818,32 @@ def run_experiment(
                     learner_obj.run_episode()
             except TeacherQuit:
                 interrupted = "teacher quit"
+            except Terminated:
+                interrupted = "terminated"
             except KeyboardInterrupt:
                 interrupted = "interrupted"
+            except Exception as exc:  # reported below, after the outputs
+                crash = (exc, store.next_episode)
             finally:
+                signals.armed = False  # a SIGTERM from here on waits for the outputs
                 progress_bar.close()
         finally:
+            signals.armed = False
             env.close()
 
         t0 = time.perf_counter()
         run_times = dict(learner_obj.timings) if learner_obj is not None else {}
         n_stored = len(store)
+        if crash is not None:
+            exc, episode = crash
+            interrupted = "crashed"
+            # Best effort: the crash may have been the store's own.
+            with contextlib.suppress(StoreError, sqlite3.Error, OSError):
+                store.update_run_info(
+                    crash={"episode": episode, "error": f"{type(exc).__name__}: {exc}"[:500]}
+                )
+        elif store.run_info.get("crash") is not None:
+            store.update_run_info(crash=None)
         extra = {
             "requested_episodes": total,
             "complete": n_stored >= total,
@@ -625,6 +868,11 @@ def run_experiment(
         if skipped:
             summary["figures_skipped"] = skipped
         _write_json(out / SUMMARY_FILENAME, summary)
+    if crash is not None:
+        exc, episode = crash
+        raise RunCrash(_crash_message(exc, episode, n_stored, out), episode) from exc
+    if signals.pending and interrupted is None and n_stored < total:
+        interrupted = "terminated"
     return RunResult(
         out=out,
         summary=summary,

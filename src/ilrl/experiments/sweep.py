@@ -75,7 +75,7 @@ from typing import IO, TYPE_CHECKING, Any
 import numpy as np
 
 from ilrl.experiments.config import ConfigError, ExperimentConfig, default_config
-from ilrl.files import atomic_write_text
+from ilrl.files import LOCK_FILENAME, DirectoryBusy, atomic_write_text, directory_lock
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -386,7 +386,7 @@ def _check_dir(out: Path, identity: dict[str, Any], force: bool) -> None:
             f"{out} holds a different sweep:\n" + "\n".join(diffs) + "\nrefusing to mix them; "
             "rerun with the stored settings, replace its runs with --force, or choose another --out"
         )
-    if out.is_dir() and any(out.iterdir()) and not force:
+    if out.is_dir() and any(p.name != LOCK_FILENAME for p in out.iterdir()) and not force:
         raise SweepError(
             f"{out} is not empty and holds no {SWEEP_FILENAME}: not a sweep's directory; "
             f"choose another --out (or use it anyway with --force)"
@@ -765,60 +765,69 @@ def run_sweep(
     out = Path(out)
     identity = _identity(config)
     _check_dir(out, identity, force)
-    out.mkdir(parents=True, exist_ok=True)
-    description = {**identity, "learners": learners, "seeds": seeds, "figures": figures}
-    _write_text(out / SWEEP_FILENAME, json.dumps(description, indent=2) + "\n")
-
-    runs: dict[tuple[str, int], SweepRun] = {}
-    tasks: list[RunTask] = []
-    for learner in learners:
-        for seed in seeds:
-            run_dir = out / learner / f"seed-{seed}"
-            task = RunTask(
-                learner, seed, str(run_dir), config.to_dict(), config.episodes, figures, force
-            )
-            summary = _finished(run_dir, task)
-            if summary is not None:
-                runs[learner, seed] = SweepRun(learner, seed, run_dir, "skipped", None, summary)
-            else:
-                runs[learner, seed] = SweepRun(learner, seed, run_dir, "pending", "not run")
-                tasks.append(task)
-
-    bar = _SweepProgress(
-        len(runs),
-        len(runs) - len(tasks),
-        f"sweep {config.name}",
-        (progress_stream or sys.stderr) if progress else None,
-    )
-
-    def report(task: RunTask, result: dict[str, Any]) -> None:
-        run = runs[task.learner, task.seed]
-        run.status = result["status"]
-        run.error = result.get("error")
-        run.summary = result.get("summary")
-        bar.update(run)
-
-    interrupted = False
     try:
-        if tasks and backend == "local":
-            log = str(out / WORKER_LOG)
-            _run_local(tasks, workers or os.cpu_count() or 1, runner, report, log)
-        elif tasks:
-            _run_ray(tasks, workers, ray_address, runner, report)
-    except KeyboardInterrupt:
-        interrupted = True
-    finally:
-        bar.close()
-    ordered = list(runs.values())
-    for run in ordered:
-        if run.status == "pending":  # never reported: the sweep stopped before it ended
-            run.status, run.error = "interrupted", "the sweep was interrupted before it ended"
-    result = SweepResult(out=out, runs=ordered, table=[], interrupted=interrupted)
-    result.table = sweep_table(_rows(ordered), learners=learners)
-    title = f"{config.name}, {config.episodes} episodes"
-    result.files, result.figure_skipped = write_table(out, ordered, result.table, title=title)
-    result.wall_time_s = time.perf_counter() - t_start
-    return result
+        lock = directory_lock(out, "sweep")
+        lock.__enter__()
+    except DirectoryBusy as exc:
+        raise SweepError(str(exc)) from None
+    except OSError as exc:
+        raise SweepError(f"cannot use --out {out}: {exc}") from None
+    with contextlib.ExitStack() as held:
+        held.callback(lock.__exit__, None, None, None)
+        out.mkdir(parents=True, exist_ok=True)
+        description = {**identity, "learners": learners, "seeds": seeds, "figures": figures}
+        _write_text(out / SWEEP_FILENAME, json.dumps(description, indent=2) + "\n")
+
+        runs: dict[tuple[str, int], SweepRun] = {}
+        tasks: list[RunTask] = []
+        for learner in learners:
+            for seed in seeds:
+                run_dir = out / learner / f"seed-{seed}"
+                task = RunTask(
+                    learner, seed, str(run_dir), config.to_dict(), config.episodes, figures, force
+                )
+                summary = _finished(run_dir, task)
+                if summary is not None:
+                    runs[learner, seed] = SweepRun(learner, seed, run_dir, "skipped", None, summary)
+                else:
+                    runs[learner, seed] = SweepRun(learner, seed, run_dir, "pending", "not run")
+                    tasks.append(task)
+
+        bar = _SweepProgress(
+            len(runs),
+            len(runs) - len(tasks),
+            f"sweep {config.name}",
+            (progress_stream or sys.stderr) if progress else None,
+        )
+
+        def report(task: RunTask, result: dict[str, Any]) -> None:
+            run = runs[task.learner, task.seed]
+            run.status = result["status"]
+            run.error = result.get("error")
+            run.summary = result.get("summary")
+            bar.update(run)
+
+        interrupted = False
+        try:
+            if tasks and backend == "local":
+                log = str(out / WORKER_LOG)
+                _run_local(tasks, workers or os.cpu_count() or 1, runner, report, log)
+            elif tasks:
+                _run_ray(tasks, workers, ray_address, runner, report)
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            bar.close()
+        ordered = list(runs.values())
+        for run in ordered:
+            if run.status == "pending":  # never reported: the sweep stopped before it ended
+                run.status, run.error = "interrupted", "the sweep was interrupted before it ended"
+        result = SweepResult(out=out, runs=ordered, table=[], interrupted=interrupted)
+        result.table = sweep_table(_rows(ordered), learners=learners)
+        title = f"{config.name}, {config.episodes} episodes"
+        result.files, result.figure_skipped = write_table(out, ordered, result.table, title=title)
+        result.wall_time_s = time.perf_counter() - t_start
+        return result
 
 
 _write_text = atomic_write_text
