@@ -266,3 +266,12 @@ def test_encode_neighbors_matches_neighbors(max_length):
         assert with_self.dtype == torch.float32
         assert torch.equal(with_self[0], space.encode(seq)[0].float())
         assert torch.equal(with_self[1:].double(), expected)
+
+
+@pytest.mark.parametrize("dtype", [torch.bool, torch.complex64, torch.complex128])
+def test_decode_refuses_bool_and_complex_encodings(dtype):
+    # Issue 16: complex and bool tensors were accepted and silently cast.
+    space = ActionSpace(["grasp", "push"], ["a", "b"], max_length=2)
+    X = space.encode([ActionSequence.parse("grasp:a")]).to(dtype)
+    with pytest.raises(TypeError, match="real-valued encoding"):
+        space.decode(X)

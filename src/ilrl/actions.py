@@ -327,6 +327,10 @@ class ActionSpace:
         """
         if not isinstance(X, Tensor):
             raise TypeError(f"decode takes a torch.Tensor, got {type(X).__name__}")
+        if X.dtype == torch.bool or X.is_complex():
+            raise TypeError(
+                f"decode takes a real-valued encoding (integer or float), got dtype {X.dtype}"
+            )
         if X.dim() == 1:
             X = X.unsqueeze(0)
         if X.dim() != 2 or X.shape[-1] != self.dim:

@@ -358,3 +358,15 @@ def test_optimize_neighborhood_without_the_start():
     assert optimize_neighborhood(acq, space, state, start)[0] == start
     best, _ = optimize_neighborhood(acq, space, state, start, include_start=False)
     assert best == space.parse("a:z")
+
+
+@pytest.mark.parametrize("key", ["best_f", "q_max"])
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf")])
+def test_expected_deviation_refuses_non_finite_reference_values(key, value):
+    # Issue 16: a NaN or infinite best_f or q_max gave NaN silently.
+    from ilrl.acquisition import ExpectedDeviation
+
+    model = MockModel(MockPosterior(mean=torch.zeros(1, 1), variance=torch.ones(1, 1)))
+    kwargs = {"best_f": 0.5, "q_max": 1.0, key: value}
+    with pytest.raises(ValueError, match=f"{key} must be finite"):
+        ExpectedDeviation(model, **kwargs)

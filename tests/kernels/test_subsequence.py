@@ -269,3 +269,15 @@ class TestSubsequenceStringKernelGPyTorch(BaseKernelTestCase, unittest.TestCase)
 
     def create_data_double_batch(self):
         return random_ids(3, 2, 50, 2, alphabet=4, dtype=torch.get_default_dtype())
+
+
+@pytest.mark.parametrize("big", [2**53, 2**62, 2**63 - 1])
+def test_ids_beyond_the_exact_range_are_refused(big):
+    # Issue 16: ids of 2**63 or more were cast silently, so different sequences got k = 1.
+    from ilrl.kernels.subsequence import MAX_ID
+
+    x1 = torch.tensor([[big, 1]], dtype=torch.int64)
+    x2 = torch.tensor([[big - 1, 1]], dtype=torch.int64)
+    with pytest.raises(ValueError, match=rf"at most {MAX_ID}"):
+        sequence_covariance(x1, x2, 0.5, max_order=2)
+    assert sequence_covariance(x1 * 0 + MAX_ID, x1 * 0 + MAX_ID, 0.5, max_order=2).item() > 0

@@ -344,3 +344,12 @@ def test_rsample_shapes_and_moments_in_a_batch():
     assert draws.shape == (200_000, 2, 2, 1)
     assert torch.allclose(draws.mean(0), post.mean, atol=0.01)
     assert torch.allclose(draws.var(0), post.variance, atol=0.01, rtol=0.02)
+
+
+@pytest.mark.parametrize("key", ["prior_mean", "success_threshold", "success_weight"])
+@pytest.mark.parametrize("value", [float("nan"), float("inf")])
+def test_non_finite_settings_are_refused(key, value):
+    # Issue 16: prior_mean=nan gave NaN posteriors silently.
+    X = inputs([[0.2, 0.2]], [SEQ_A])
+    with pytest.raises(ValueError, match=f"{key} must be finite"):
+        model_of(X, torch.tensor([[1.0]], dtype=torch.float64), **{key: value})

@@ -75,10 +75,20 @@ def expected_deviation(
     return ei - (q_max - (best_f - edeg)).square()
 
 
+def _finite(name: str, value: float | Tensor) -> Tensor:
+    """``value`` as a tensor; a NaN or infinite value is refused (it would give NaN silently)."""
+    tensor = torch.as_tensor(value)
+    if tensor.is_complex() or tensor.dtype == torch.bool:
+        raise TypeError(f"{name} must be a real number, got a {tensor.dtype} value")
+    if not torch.isfinite(tensor).all():
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return tensor
+
+
 class _ReferenceValueAcquisition(AnalyticAcquisitionFunction):
     def __init__(self, model: Model, best_f: float | Tensor, **kwargs) -> None:
         super().__init__(model=model, **kwargs)
-        self.register_buffer("best_f", torch.as_tensor(best_f))
+        self.register_buffer("best_f", _finite("best_f", best_f))
 
     def _terms(self, X: Tensor) -> tuple[Tensor, Tensor]:
         mean, sigma = self._mean_and_sigma(X)
@@ -125,7 +135,7 @@ class ExpectedDeviation(_ReferenceValueAcquisition):
         self, model: Model, best_f: float | Tensor, q_max: float | Tensor = 1.0, **kwargs
     ) -> None:
         super().__init__(model=model, best_f=best_f, **kwargs)
-        self.register_buffer("q_max", torch.as_tensor(q_max))
+        self.register_buffer("q_max", _finite("q_max", q_max))
 
     @t_batch_mode_transform(expected_q=1)
     def forward(self, X: Tensor) -> Tensor:

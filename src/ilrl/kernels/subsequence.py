@@ -60,6 +60,10 @@ class DecayInterval(Interval):
         return torch.where(transformed_tensor >= 1.0, torch.full_like(raw, _RAW_AT_ONE), raw)
 
 
+#: The largest symbol id the kernels take: ids pass through float64, exact up to 2**53.
+MAX_ID = 2**53 - 1
+
+
 def validate_ids(x: Tensor, name: str = "x") -> None:
     """Check that ``x`` holds id sequences: integers ``>= 0``, right-padded with ``-1``.
 
@@ -68,8 +72,8 @@ def validate_ids(x: Tensor, name: str = "x") -> None:
         name: How to call ``x`` in the error message.
 
     Raises:
-        ValueError: On non-integer or non-finite ids, ids below ``-1``, or a
-            padding entry followed by an id.
+        ValueError: On non-integer or non-finite ids, ids below ``-1`` or above
+            :data:`MAX_ID`, or a padding entry followed by an id.
     """
     if x.dim() < 1:
         raise ValueError(f"{name} must have at least one dimension (the sequence), got a scalar")
@@ -92,6 +96,14 @@ def validate_ids(x: Tensor, name: str = "x") -> None:
         raise ValueError(
             f"{name} holds id {float(xd[idx])!r} at index {idx}: ids must be >= 0, "
             "and -1 is the padding"
+        )
+    high = xd > MAX_ID
+    if bool(high.any()):
+        idx = tuple(int(i) for i in high.nonzero()[0])
+        raise ValueError(
+            f"{name} holds id {xd[idx].item()!r} at index {idx}: ids must be at most "
+            f"{MAX_ID} (2**53 - 1, the largest a float64 holds exactly; larger ids would be "
+            "rounded, so different ids would match); renumber the symbols"
         )
     pad = xd == -1
     gap = pad[..., :-1] & ~pad[..., 1:]

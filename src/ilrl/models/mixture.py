@@ -29,6 +29,7 @@ and so does the mixture, whatever the weights. The mixture's moments are
 from __future__ import annotations
 
 import copy
+import math
 from typing import Any
 
 import torch
@@ -207,6 +208,14 @@ class MixtureQModel(Model):
         fit: bool = False,
     ) -> None:
         super().__init__()
+        for name, value in (
+            ("prior_mean", prior_mean),
+            ("success_threshold", success_threshold),
+            ("success_weight", success_weight),
+            ("failure_weight", failure_weight),
+        ):
+            if not math.isfinite(value):
+                raise ValueError(f"{name} must be finite, got {value}")
         if state_dim < 0 or max_length < 1:
             raise ValueError(
                 f"need state_dim >= 0 and max_length >= 1, got {state_dim}, {max_length}"

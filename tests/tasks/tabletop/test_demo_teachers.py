@@ -347,3 +347,21 @@ def test_workspace_map_marks_the_places():
     for mark in "STabr#":
         assert mark in art
     assert Footprint((0, 0), (1, 1)).contains(np.array([0.5, -1.0]))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"time_step": 0}, "time_step must be"),
+        ({"time_step": float("nan")}, "time_step must be"),
+        ({"render_size": (0, 0)}, "render_size must be"),
+        ({"render_size": (64.5, 64)}, "render_size must be"),
+    ],
+)
+def test_env_settings_are_validated_early(kwargs, match):
+    # Issue 16: time_step=0 and render_size=(0, 0) failed late (OverflowError, ZeroDivisionError).
+    pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
+    from ilrl.tasks.tabletop import TabletopStackEnv
+
+    with pytest.raises(ValueError, match=match):
+        TabletopStackEnv(**kwargs)

@@ -109,6 +109,17 @@ class TabletopStackEnv(gym.Env):
                 f"got {render_mode!r}"
             )
         self.render_mode = render_mode
+        if not (isinstance(time_step, (int, float)) and 1e-5 <= time_step <= 0.1):
+            raise ValueError(
+                f"time_step must be a number of seconds in [1e-5, 0.1], got {time_step!r}"
+            )
+        size = tuple(render_size)
+        if len(size) != 2 or not all(
+            isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 4096 for v in size
+        ):
+            raise ValueError(
+                f"render_size must be (width, height), two integers in 1..4096, got {render_size!r}"
+            )
         overrides: dict[str, Any] = {}
         if max_boxes is not None:
             overrides["max_boxes"] = max_boxes
