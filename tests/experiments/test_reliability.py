@@ -39,6 +39,10 @@ def finished(tmp_path_factory) -> Path:
 def copy_run(run: Path, to: Path) -> Path:
     shutil.copytree(run, to)
     (to / LOCK_FILENAME).unlink(missing_ok=True)
+    for sidecar in ("-wal", "-shm"):  # a reader of the finished run may have left them, empty
+        path = to / (STORE_FILENAME + sidecar)
+        if path.exists() and (sidecar == "-shm" or path.stat().st_size == 0):
+            path.unlink()
     return to
 
 
