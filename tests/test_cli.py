@@ -153,6 +153,13 @@ def test_an_installed_plugins_experiment_runs_from_the_command_line(tmp_path: Pa
     assert summary["episodes"] == 6 and summary["teacher_requests"] >= 1
 
 
+def test_the_command_starts_without_torch():
+    """So that --help, a bad argument and Ctrl-C at start-up answer at once."""
+    code = "import sys, ilrl.cli; print('torch' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
 def test_tasks_lists_the_installed_plugins_and_their_experiments(capsys):
     rc, out, _ = run_cli(["tasks"], capsys)
     assert rc == 0

@@ -281,3 +281,20 @@ def test_ids_beyond_the_exact_range_are_refused(big):
     with pytest.raises(ValueError, match=rf"at most {MAX_ID}"):
         sequence_covariance(x1, x2, 0.5, max_order=2)
     assert sequence_covariance(x1 * 0 + MAX_ID, x1 * 0 + MAX_ID, 0.5, max_order=2).item() > 0
+
+
+def test_sequences_that_would_overflow_are_refused_not_nan():
+    """At decay 1 the sums grow like C(2n, n): 600 steps overflow float64, 500 do not."""
+    from ilrl.kernels.subsequence import sequence_covariance
+
+    def pair(n):
+        x = torch.zeros(1, n, dtype=torch.float64)
+        return x, torch.cat([x[:, :-1], torch.ones(1, 1, dtype=torch.float64)], -1)
+
+    k = sequence_covariance(*pair(500), 1.0, max_order=None, normalize=True)
+    assert torch.isfinite(k).all() and 0 < float(k) < 1
+    with pytest.raises(ValueError, match=r"600 steps at decay 1 .* would overflow"):
+        sequence_covariance(*pair(600), 1.0, max_order=None, normalize=True)
+    # A smaller decay or order keeps the sums finite, and is computed.
+    assert torch.isfinite(sequence_covariance(*pair(600), 0.5, max_order=None)).all()
+    assert torch.isfinite(sequence_covariance(*pair(600), 1.0, max_order=3)).all()

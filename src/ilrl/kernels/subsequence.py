@@ -16,6 +16,7 @@ backward pass. Identical rows are computed once.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -365,6 +366,7 @@ def sequence_covariance(
     decay64 = decay_t.to(device="cpu", dtype=torch.float64)
     if bool(((decay64 <= 0) | (decay64 > 1) | ~torch.isfinite(decay64)).any()):
         raise ValueError(f"decay must lie in (0, 1], got {decay64.detach().tolist()}")
+    _check_no_overflow(x1, x2, float(decay64.max()), order)
 
     tail = 1 if diag else 2
     if decay64.numel() == 1:
@@ -388,6 +390,42 @@ def sequence_covariance(
     res = torch.stack(parts).reshape(*batch, *parts[0].shape)
     target = torch.broadcast_shapes(full_batch, decay64.shape)
     return res.expand(*target, *res.shape[res.dim() - tail :]).to(device=x1.device, dtype=out_dtype)
+
+
+#: The largest unnormalised kernel value the float64 DP may reach (float64 ends near 1.8e308).
+_LARGEST_VALUE = 1e300
+
+
+@functools.lru_cache(maxsize=256)
+def _log_bound(n: int, decay: float, max_order: int) -> float:
+    """``log sum_k C(n, k)^2 decay^(2k)``, ``k = 1 .. min(max_order, n)``."""
+    log_decay = math.log(decay)
+    terms = [
+        2 * (math.lgamma(n + 1) - math.lgamma(k + 1) - math.lgamma(n - k + 1)) + 2 * k * log_decay
+        for k in range(1, min(max_order, n) + 1)
+    ]
+    top = max(terms)
+    return top + math.log(sum(math.exp(t - top) for t in terms))
+
+
+def _check_no_overflow(x1: Tensor, x2: Tensor, decay: float, max_order: int) -> None:
+    """Refuse inputs whose unnormalised kernel could overflow float64 (and turn into NaN).
+
+    ``k(x, x') <= sum_k C(n, k)^2 decay^(2k)`` over subsequence lengths ``k <=
+    max_order``, ``n`` the longest sequence: every pair of index tuples counts
+    at most once, with a span weight of at most ``decay^k`` each.
+    """
+    width = int(x1.shape[-1])
+    if width == 0 or _log_bound(width, decay, max_order) <= math.log(_LARGEST_VALUE):
+        return  # not even sequences that fill the encoding can overflow
+    n = max(int((x1 >= 0).sum(-1).max()) if x1.numel() else 0,
+            int((x2 >= 0).sum(-1).max()) if x2.numel() else 0)  # fmt: skip
+    if n and _log_bound(n, decay, max_order) > math.log(_LARGEST_VALUE):
+        raise ValueError(
+            f"sequences of {n} steps at decay {decay:g} (max_order {max_order}) would overflow "
+            f"the string kernel's float64 sums; use shorter sequences, a smaller decay or a "
+            f"smaller max_order"
+        )
 
 
 def _check_max_order(max_order: int | None) -> int | None:
