@@ -281,7 +281,7 @@ def test_the_task_object():
     assert isinstance(TASK, Task) and TASK.name == "sorting"
     assert [e.name for e in TASK.experiments] == ["sorting", "sorting-sturdy"]
     assert TASK.experiment("sorting").episodes == 100
-    assert TASK.teachers == ("scripted",) and TASK.source == "ilrl_sorting"
+    assert TASK.teachers == ("scripted",) and TASK.make_env.__module__ == "ilrl_sorting"
     table = TASK.env_table(**TASK.experiment("sorting-sturdy").env)
     assert table.fragile_fraction == 0.0 and TASK.longest_plan(table) == 3
     env = TASK.make_env(table, max_length=5)
