@@ -390,7 +390,8 @@ def test_the_recommended_settings_learn_the_task(recommended_runs):
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
-    reason="the issue's bar, not met yet: on seeds 0-5 the recommended settings collide once "
+    reason="zero collisions on a task no one tuned on (docs: results, 'Any task') is not met "
+    "yet: on seeds 0-5 the recommended settings collide once "
     "in seeds 0, 2, 3 and 5, each time sliding a sturdy item of kind 1 alone; in 0, 2 and 5 "
     "slide:bin_1 had never failed (only slides into other bins were blamed: steps are blamed "
     "per reference point, and every kind has its own bin), in 3 it passed the strict bound",
