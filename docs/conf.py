@@ -269,8 +269,11 @@ def _is_table(obj) -> bool:
 
 def _skip_table_fields(app, what, name, obj, skip, options):
     """A settings table's keys are listed by :func:`_table_keys`, not as attributes."""
+    # pydantic's own class attributes: ilrl's tables document their keys instead.
+    if name in ("model_config", "model_fields", "model_computed_fields"):
+        return True
     owner = getattr(app.env, "_ilrl_table", None)
-    if owner is not None and (name in owner.model_fields or name.startswith("model_")):
+    if owner is not None and name in owner.model_fields:
         return True
     return None
 
