@@ -299,6 +299,11 @@ class TestRefusals:
         conn.close()
         with pytest.raises(StoreError, match=r"episode 1 cannot be read.*newer ilrl"):
             list(store.episodes())
+        # Opened again, SQLite's own check finds the broken row, and says which.
+        store.append(episode(2))
+        store.close()
+        with pytest.raises(StoreError, match=r"is damaged: CHECK constraint.*\(episode 1\)$"):
+            ExperienceStore.open(path)
 
     def test_a_pickled_blob_is_never_unpickled(self, store: ExperienceStore, path: Path):
         store.append(episode(1, "demonstration"), demo_record())

@@ -253,6 +253,26 @@ def _sibling(path: Path) -> Path:
     return path.with_name(f".{path.name}.{secrets.token_hex(6)}.tmp")
 
 
+#: The CHECK constraints of the ``episodes`` table, as a query for the rows that break them.
+_BROKEN_EPISODES = (
+    "SELECT episode FROM episodes WHERE decision NOT IN ('act', 'propose', 'demonstrate') "
+    "OR (approved IS NOT NULL AND approved NOT IN (0, 1)) OR success NOT IN (0, 1) "
+    "ORDER BY episode LIMIT 5"
+)
+
+
+def _broken_rows(conn: sqlite3.Connection) -> str:
+    """Which episodes break the schema's checks (written behind SQLite's back), if any."""
+    try:
+        rows = [int(r[0]) for r in conn.execute(_BROKEN_EPISODES).fetchall()]
+    except (sqlite3.Error, TypeError, ValueError):
+        return ""
+    if not rows:
+        return ""
+    which = ", ".join(str(n) for n in rows)
+    return f" (episode{'s' if len(rows) > 1 else ''} {which})"
+
+
 def _written_by(conn: sqlite3.Connection) -> str:
     try:
         row = conn.execute("SELECT value FROM meta WHERE key = 'ilrl_version'").fetchone()
@@ -474,7 +494,7 @@ class ExperienceStore:
             check = conn.execute("PRAGMA quick_check").fetchall()
             if check != [("ok",)]:
                 problems = "; ".join(str(row[0]) for row in check[:5])
-                raise StoreError(f"{path} is damaged: {problems}")
+                raise StoreError(f"{path} is damaged: {problems}{_broken_rows(conn)}")
             _configure(conn, read_only=read_only)
             return cls(conn, path, read_only=read_only)
         except sqlite3.DatabaseError as exc:

@@ -300,8 +300,7 @@ def test_any_edited_episode_row_resumes_or_is_refused_naming_the_store_and_episo
     message = check(result, {0, 1, 2})
     if result.returncode == 2:
         assert "\n" not in message and str(path) in message, message
-        # The episode, or (a CHECK constraint broken behind SQLite's back, which its
-        # integrity check reports per table) the table.
-        assert re.search(r"episode -?\d+|CHECK constraint failed in episodes$", message), message
+        # The episode (for a CHECK constraint broken behind SQLite's back too).
+        assert re.search(r"episodes? -?\d+", message), message
     elif result.returncode == 1:  # a crash in an episode after the replay, named
         assert re.match(r"ilrl run: error: episode \d+ crashed: ", message), message
