@@ -14,6 +14,7 @@ Example:
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
 from collections.abc import Callable, Iterator
@@ -30,6 +31,7 @@ __all__ = [
     "atomic_write_text",
     "directory_lock",
     "fsync_directory",
+    "hold_directory",
     "remove_stale_temporaries",
 ]
 
@@ -190,3 +192,23 @@ def directory_lock(directory: str | os.PathLike[str], what: str = "run") -> Iter
         yield path
     finally:
         os.close(fd)  # releases the lock
+
+
+def hold_directory(
+    directory: str | os.PathLike[str], what: str, error: type[Exception]
+) -> contextlib.ExitStack:
+    """Take :func:`directory_lock` now, with its failures as ``error``; close it to release.
+
+    For a caller that checks the lock before its block begins, and reports a
+    busy directory (or one that cannot be used) in its own error type: an
+    ``error`` is raised with the holder's pid, or with why the directory
+    cannot be used.
+    """
+    stack = contextlib.ExitStack()
+    try:
+        stack.enter_context(directory_lock(directory, what))
+    except DirectoryBusy as exc:
+        raise error(str(exc)) from None
+    except OSError as exc:
+        raise error(f"cannot use --out {directory}: {exc}") from None
+    return stack

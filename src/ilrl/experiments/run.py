@@ -72,7 +72,7 @@ from ilrl.experiments.config import (
 )
 from ilrl.experiments.figures import FIGURES, POLICY_MAP, POLICY_MAP_DATA
 from ilrl.experiments.summary import summarize
-from ilrl.files import DirectoryBusy, atomic_write_text, directory_lock, remove_stale_temporaries
+from ilrl.files import atomic_write_text, hold_directory, remove_stale_temporaries
 from ilrl.store import STORE_FILENAME, ExperienceStore, StoreError
 
 __all__ = [
@@ -634,35 +634,25 @@ def run_experiment(
         _check_teacher(config, teacher)
     if resume and not (out / STORE_FILENAME).exists():
         _nothing_to_resume(out)
-    try:
-        lock = directory_lock(out, "run")
-        lock.__enter__()
-    except DirectoryBusy as exc:
-        raise RunError(str(exc)) from None
-    except OSError as exc:
-        raise RunError(f"cannot use --out {out}: {exc}") from None
-    try:
-        with _signals() as signals:
-            return _run_locked(
-                config,
-                out,
-                seed=seed,
-                episodes=episodes,
-                resume=resume,
-                force=force,
-                teacher=teacher,
-                learner=learner,
-                progress=progress,
-                figures=figures,
-                teacher_input=teacher_input,
-                teacher_output=teacher_output,
-                progress_stream=progress_stream,
-                t_start=t_start,
-                t_imports=t_imports,
-                signals=signals,
-            )
-    finally:
-        lock.__exit__(None, None, None)
+    with hold_directory(out, "run", RunError), _signals() as signals:
+        return _run_locked(
+            config,
+            out,
+            seed=seed,
+            episodes=episodes,
+            resume=resume,
+            force=force,
+            teacher=teacher,
+            learner=learner,
+            progress=progress,
+            figures=figures,
+            teacher_input=teacher_input,
+            teacher_output=teacher_output,
+            progress_stream=progress_stream,
+            t_start=t_start,
+            t_imports=t_imports,
+            signals=signals,
+        )
 
 
 class _Signals:

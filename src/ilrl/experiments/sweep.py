@@ -75,7 +75,7 @@ from typing import IO, TYPE_CHECKING, Any
 import numpy as np
 
 from ilrl.experiments.config import ConfigError, ExperimentConfig, default_config
-from ilrl.files import LOCK_FILENAME, DirectoryBusy, atomic_write_text, directory_lock
+from ilrl.files import LOCK_FILENAME, atomic_write_text, hold_directory
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -765,15 +765,7 @@ def run_sweep(
     out = Path(out)
     identity = _identity(config)
     _check_dir(out, identity, force)
-    try:
-        lock = directory_lock(out, "sweep")
-        lock.__enter__()
-    except DirectoryBusy as exc:
-        raise SweepError(str(exc)) from None
-    except OSError as exc:
-        raise SweepError(f"cannot use --out {out}: {exc}") from None
-    with contextlib.ExitStack() as held:
-        held.callback(lock.__exit__, None, None, None)
+    with hold_directory(out, "sweep", SweepError):
         out.mkdir(parents=True, exist_ok=True)
         description = {**identity, "learners": learners, "seeds": seeds, "figures": figures}
         _write_text(out / SWEEP_FILENAME, json.dumps(description, indent=2) + "\n")
