@@ -150,7 +150,7 @@ def test_the_recommended_settings_are_the_default_and_name_no_feature():
     assert s.state_scale == 0.5 and s.alpha == 0.25 and s.weighting == "precision"
     assert s.safe_set == SafeSetSettings(confidence=2.0)
     assert s.broad_reach == BroadReachSettings(
-        scale=0.1, vetting=1, tainted_confidence=5.0, proven=10
+        scale=0.1, vetting=1, strict_confidence=5.0, proven=10
     )
     # No setting holds a feature index or a per-feature tuple.
     values = [getattr(s, f.name) for f in dataclasses.fields(s)]
@@ -273,18 +273,31 @@ def test_a_sequence_that_failed_in_the_class_needs_the_stricter_bound(library):
     from ilrl.actions import ActionSequence
 
     here = (0.1, 0.1, 0.3, 0.1)
-    history = [crafted(1, here, PUSH, "demonstration", reward=0.9)]
-    history += [crafted(n, here, PUSH, reward=0.9) for n in range(2, 6)]
-    history.append(crafted(6, (0.1, 0.5, 0.9, 0.5), PUSH, reward=-1.0))  # a collision
-    push = ActionSequence.parse(PUSH)
-    state_obs = torch.tensor([*here, 0.0, 0.0], dtype=torch.float64)
-    lenient = tabletop_learner(library, tainted_confidence=2.0)
-    lenient.replay(history)
-    assert lenient.choose_autonomously(lenient.features(state_obs), push) == push
-    strict = tabletop_learner(library, tainted_confidence=1e6)
-    strict.replay(history)
-    assert vetting_of(strict).is_tainted(strict.features(state_obs), push)
-    assert strict.choose_autonomously(strict.features(state_obs), push) is None
+    two = (0.5, 0.0)  # two boxes, the base highlighted
+
+    def at(n, xy, executed, decision="autonomous", proposal=None, reward=0.8, cls=two):
+        ep = crafted(n, xy, executed, decision, proposal, reward)
+        return dataclasses.replace(ep, state=(*xy, *cls))
+
+    # In the one-box class the lift was shown where the push was rejected: its
+    # steps are cleared. In the two-box class it failed the first time it was
+    # tried (so nothing is blamed), then worked here four times.
+    history = [
+        at(1, (0.2, 0.2, 0.4, 0.2), PUSH, "demonstration", reward=0.9, cls=(0.0, 0.0)),
+        at(2, (0.1, 0.5, 0.9, 0.5), LIFT, "demonstration", proposal=PUSH, cls=(0.0, 0.0)),
+        at(3, (0.9, 0.9, 0.1, 0.1), LIFT, reward=-1.0),
+    ]
+    history += [at(n, here, LIFT) for n in range(4, 8)]
+    lift = ActionSequence.parse(LIFT)
+    obs = torch.tensor([*here, *two], dtype=torch.float64)
+    for confidence, expected in ((2.0, lift), (1e6, None)):
+        learner = tabletop_learner(library, strict_confidence=confidence)
+        learner.replay(history)
+        vetting = vetting_of(learner)
+        assert {"grasp:start_0", "displace:target_0", "retract:rest"} <= vetting.cleared
+        assert vetting.blamed == {"push:target_0"}
+        assert vetting.is_tainted(learner.features(obs), lift)
+        assert learner.choose_autonomously(learner.features(obs), lift) == expected
 
 
 def test_replay_rebuilds_the_vetting_of_an_uninterrupted_run(library):
@@ -429,7 +442,7 @@ def test_the_reach_model_learns_from_successes_alone(library):
     assert bool((reach_part(only).model.train_targets > 0).all())
 
 
-def test_a_sequence_with_a_blamed_step_needs_the_stricter_bound_in_every_class(library):
+def test_a_sequence_with_a_blamed_step_is_not_run_alone_in_any_class(library):
     from ilrl.actions import ActionSequence
 
     here = (0.1, 0.1, 0.3, 0.1)
@@ -448,17 +461,20 @@ def test_a_sequence_with_a_blamed_step_needs_the_stricter_bound_in_every_class(l
     ]
     push, lift = ActionSequence.parse(PUSH), ActionSequence.parse(LIFT)
     obs = torch.tensor([*here, *two], dtype=torch.float64)
-    strict = tabletop_learner(library, tainted_confidence=1e6)
-    strict.replay(history)
-    assert vetting_of(strict).blamed == {"push:target_0"}
-    assert not vetting_of(strict).is_tainted(strict.features(obs), push)
-    assert strict.choose_autonomously(strict.features(obs), push) is None
-    lenient = tabletop_learner(library, tainted_confidence=2.0)
-    lenient.replay(history)
-    assert lenient.choose_autonomously(lenient.features(obs), push) == push
-    # The lift, one edit from the push and with no blamed step, keeps the plain
-    # bound: with its own successes here it is chosen.
-    lifted = tabletop_learner(library, tainted_confidence=1e6)
+    # However close and many its own successes here, and however lenient the bound.
+    for confidence in (2.0, 1e6):
+        learner = tabletop_learner(library, strict_confidence=confidence)
+        learner.replay(history)
+        assert vetting_of(learner).blamed == {"push:target_0"}
+        assert not vetting_of(learner).is_tainted(learner.features(obs), push)
+        assert learner.choose_autonomously(learner.features(obs), push) is None
+    # Without broad reach (no vetting) the same push is admitted: the safe set alone allows it.
+    plain = tabletop_learner(library, broad_reach=False)
+    plain.replay(history)
+    assert plain.choose_autonomously(plain.features(obs), push) == push
+    # The lift, one edit from the push, its steps cleared by the rejection, keeps
+    # the plain bound: with its own successes here it is chosen.
+    lifted = tabletop_learner(library)
     lifted.replay(history + [at(n, here, LIFT, reward=0.85) for n in range(8, 13)])
     assert lifted.choose_autonomously(lifted.features(obs), push) == lift
 

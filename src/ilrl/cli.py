@@ -300,6 +300,9 @@ def _sweep(args: argparse.Namespace) -> int:
             force=args.force,
             figures=args.figures,
             progress=not args.quiet,
+            workspaces=None
+            if args.workspaces is None
+            else range(args.first_workspace, args.first_workspace + args.workspaces),
         )
     except (SweepError, ImportError) as exc:
         return _fail(prog, str(exc))
@@ -523,6 +526,21 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="ADDR",
         help="the Ray cluster (default: a local Ray instance); needs --backend ray",
+    )
+    sw.add_argument(
+        "--workspaces",
+        type=_positive,
+        default=None,
+        metavar="K",
+        help="run every learner and seed on K random workspaces of the task, each into "
+        "DIR/workspace-<W>/ (default: the experiment's own workspace)",
+    )
+    sw.add_argument(
+        "--first-workspace",
+        type=_non_negative,
+        default=1000,
+        metavar="W",
+        help="the first random workspace's seed (default 1000: seeds 0-99 are for tuning)",
     )
     sw.add_argument("--force", action="store_true", help="use a DIR that holds another sweep")
     sw.add_argument("--figures", action="store_true", help="draw each run's figures (slower)")

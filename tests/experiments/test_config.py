@@ -296,12 +296,12 @@ def test_broad_reach_settings_are_validated_and_round_trip(write):
     problems = problems_of(write("[learner.broad_reach]\nvetting = 0\nscale = 0\n"))
     assert any("[learner.broad_reach] vetting" in p for p in problems)
     assert any("[learner.broad_reach] scale" in p for p in problems)
-    (problem,) = problems_of(write("[learner.broad_reach]\ntainted_confidence = 1.0\n"))
+    (problem,) = problems_of(write("[learner.broad_reach]\nstrict_confidence = 1.0\n"))
     assert "can only tighten" in problem
     (problem,) = problems_of(write("[learner.safe_set]\nenabled = false\n"))
     assert "broad reach widens the safe set" in problem
     config = load_config(
-        write("[learner.broad_reach]\nenabled = false\nscale = 0.2\ntainted_confidence = 4.0\n"),
+        write("[learner.broad_reach]\nenabled = false\nscale = 0.2\nstrict_confidence = 4.0\n"),
         "stack",
     )
     assert (config.learner.broad_reach.enabled, config.learner.broad_reach.scale) == (False, 0.2)

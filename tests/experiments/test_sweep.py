@@ -240,7 +240,12 @@ def test_a_directory_of_another_sweep_is_refused(tmp_path: Path):
     out = tmp_path / "sweep"
     out.mkdir()
     config = dataclasses.replace(default_config("single-box"), episodes=1)
-    identity = {"experiment": "single-box", "teacher": "scripted", "config": config.to_dict()}
+    identity = {
+        "experiment": "single-box",
+        "teacher": "scripted",
+        "config": config.to_dict(),
+        "random_workspaces": False,
+    }
     (out / "sweep.json").write_text(json.dumps({**identity, "learners": [], "seeds": []}))
     message = r"holds a different sweep:\n  - config\.episodes: stored 1, requested 2\n.*--force"
     with pytest.raises(SweepError, match=message):
@@ -271,6 +276,78 @@ def test_a_directory_of_another_sweep_is_refused(tmp_path: Path):
         with pytest.raises(SweepError, match=message):
             run_sweep("single-box", tmp_path / "new", **kwargs)
     assert not (tmp_path / "new").exists()
+
+
+def test_a_sweep_over_random_workspaces(tmp_path: Path):
+    from ilrl.experiments.sweep import workspace_rows
+    from ilrl.tasks.tabletop.plugin import EnvTable, random_workspace
+
+    out = tmp_path / "sweep"
+    kw = dict(learners=["pure-rl", "always-demo"], episodes=EPISODES, workers=2)
+    result = run_sweep("single-box", out, seeds=[0], workspaces=[5, 9], **kw)
+    assert not result.failed
+    assert [(r.workspace, r.learner, r.seed) for r in result.runs] == [
+        (5, "pure-rl", 0),
+        (5, "always-demo", 0),
+        (9, "pure-rl", 0),
+        (9, "always-demo", 0),
+    ]
+    for w in (5, 9):
+        base = out / f"workspace-{w}"
+        env = json.loads((base / "workspace.json").read_text())
+        expected = {
+            k: list(v) if isinstance(v, tuple) else v
+            for k, v in random_workspace(w, EnvTable(max_boxes=1)).items()
+        }
+        assert {k: env[k] for k in expected} == expected and env["max_boxes"] == 1
+        for learner in ("pure-rl", "always-demo"):
+            summary = json.loads((base / learner / "seed-0" / "summary.json").read_text())
+            assert summary["config"]["env"] == env  # the run ran on that workspace
+        # Each workspace's own tables cover its runs only.
+        assert [r["learner"] for r in read_csv(base / "runs.csv")] == ["pure-rl", "always-demo"]
+        assert "workspace" in (base / "sweep.md").read_text().splitlines()[0]
+    rows = read_csv(out / "runs.csv")
+    assert [(r["workspace"], r["learner"]) for r in rows] == [
+        ("5", "pure-rl"),
+        ("5", "always-demo"),
+        ("9", "pure-rl"),
+        ("9", "always-demo"),
+    ]
+    # The per-workspace table is the sum and median of the runs' own summaries.
+    per = read_csv(out / "workspaces.csv")
+    assert per == [
+        {k: "" if v is None else str(v) for k, v in row.items()}
+        for row in workspace_rows(result.runs)
+    ]
+    for row in per:
+        mine = [
+            r for r in rows if r["workspace"] == row["workspace"] and r["learner"] == row["learner"]
+        ]
+        assert int(row["collisions"]) == sum(int(r["collisions"]) for r in mine)
+        assert float(row["teacher_requests"]) == float(mine[0]["teacher_requests"])
+    md = (out / "sweep.md").read_text()
+    assert "2 random workspaces" in md and "## Per workspace" in md
+    assert "| 9 | always-demo | 1 | 3 | 0 | 0 |" in md
+    # A rerun skips every run; a plain sweep into the same directory is refused.
+    again = run_sweep("single-box", out, seeds=[0], workspaces=[5, 9], **kw)
+    assert len(again.skipped) == 4
+    with pytest.raises(SweepError, match="random_workspaces: stored True, requested False"):
+        run_sweep("single-box", out, seeds=[0], **kw)
+
+
+def test_bad_workspaces_are_refused(tmp_path: Path):
+    for workspaces, message in [
+        ([], "no workspaces given"),
+        ([1, 1], "given twice"),
+        ([-2], "non-negative"),
+        ("3", "must be integers"),
+    ]:
+        with pytest.raises(SweepError, match=message):
+            run_sweep("single-box", tmp_path / "s", seeds=[0], workspaces=workspaces)
+    pytest.importorskip("ilrl_sorting", exc_type=ModuleNotFoundError)
+    with pytest.raises(SweepError, match="task 'sorting' of experiment 'sorting' has no random"):
+        run_sweep("sorting", tmp_path / "s", seeds=[0], workspaces=[0])
+    assert not (tmp_path / "s").exists()
 
 
 def test_force_replaces_the_runs_of_another_sweep(tmp_path: Path):

@@ -34,7 +34,7 @@ TOML file; every key is optional. For the tabletop's ``stack``::
     enabled = true
     scale = 0.1
     vetting = 1
-    tainted_confidence = 5.0
+    strict_confidence = 5.0
     proven = 10
 
 :func:`load_config` validates strictly and names the file, table and key of
@@ -124,7 +124,7 @@ class BroadReachTable(Table):
     enabled: bool = True
     scale: float = Field(0.1, gt=0.0, le=10.0)
     vetting: int = Field(1, ge=1, le=1000)
-    tainted_confidence: float = Field(5.0, ge=0.0, le=1e6)
+    strict_confidence: float = Field(5.0, ge=0.0, le=1e6)
     proven: int = Field(10, ge=1, le=1000)
 
 
@@ -170,10 +170,10 @@ class LearnerConfig(Table):
                 "[learner.safe_set] enabled = true; or set [learner.broad_reach] enabled = false"
             )
         if self.broad_reach.enabled and (
-            self.broad_reach.tainted_confidence < self.safe_set.confidence
+            self.broad_reach.strict_confidence < self.safe_set.confidence
         ):
             raise ValueError(
-                f"broad_reach.tainted_confidence: {self.broad_reach.tainted_confidence} is below "
+                f"broad_reach.strict_confidence: {self.broad_reach.strict_confidence} is below "
                 f"the safe set's confidence ({self.safe_set.confidence}); it can only tighten "
                 f"the safe set, so give a value >= it"
             )
@@ -189,7 +189,7 @@ class LearnerConfig(Table):
         if self.broad_reach.enabled and safe is not None:
             b = self.broad_reach
             reach = BroadReachSettings(
-                scale=b.scale, vetting=b.vetting, tainted_confidence=b.tainted_confidence,
+                scale=b.scale, vetting=b.vetting, strict_confidence=b.strict_confidence,
                 proven=b.proven,
             )  # fmt: skip
         return LearnerSettings(

@@ -17,6 +17,18 @@ into ``DIR``:
 - ``workers.log``: what the local workers printed (warnings, and the last
   words of a worker that died).
 
+Random workspaces
+    With ``workspaces`` (``--workspaces K``), every (learner, seed) runs on
+    each of the task's random workspaces of those seeds (the task plugin's
+    :attr:`~ilrl.tasks.Task.random_workspace`, which sets the geometry keys
+    of the ``[env]`` table), into ``DIR/workspace-<W>/<learner>/seed-<S>/``.
+    Each ``DIR/workspace-<W>/`` gets its own ``runs.csv``, ``sweep.csv`` and
+    ``sweep.md`` (and ``workspace.json``, its ``[env]`` table); ``DIR``'s
+    tables cover every run of every workspace, ``runs.csv`` has a
+    ``workspace`` column, and ``workspaces.csv`` and ``sweep.md``'s last
+    section give each workspace's teacher requests and collisions per
+    learner.
+
 Backends
     ``local`` (the default) runs the pairs on a pool of ``workers`` processes
     (forked from a clean fork server that has imported ilrl once, or started
@@ -93,6 +105,7 @@ __all__ = [
     "run_one",
     "run_sweep",
     "sweep_table",
+    "workspace_rows",
     "write_table",
 ]
 
@@ -104,6 +117,8 @@ TABLE_CSV = "sweep.csv"
 TABLE_MD = "sweep.md"
 FIGURE = "sweep.png"
 WORKER_LOG = "workers.log"
+WORKSPACES_CSV = "workspaces.csv"
+WORKSPACE_FILENAME = "workspace.json"
 #: Environment of the worker processes: one thread per numerical library.
 THREAD_ENV = {
     "OMP_NUM_THREADS": "1",
@@ -293,6 +308,7 @@ class SweepRun:
             (its worker died) or ``"interrupted"``.
         error: What went wrong (``None`` if nothing did).
         summary: The run's ``summary.json`` (``None`` if there is none).
+        workspace: The random workspace's seed (``None``: the experiment's own).
     """
 
     learner: str
@@ -301,6 +317,7 @@ class SweepRun:
     status: str
     error: str | None = None
     summary: dict[str, Any] | None = None
+    workspace: int | None = None
 
     @property
     def ok(self) -> bool:
@@ -346,8 +363,13 @@ class SweepResult:
         return [r for r in self.runs if not r.ok]
 
 
-def _identity(config: ExperimentConfig) -> dict[str, Any]:
-    return {"experiment": config.name, "teacher": "scripted", "config": config.to_dict()}
+def _identity(config: ExperimentConfig, random_workspaces: bool) -> dict[str, Any]:
+    return {
+        "experiment": config.name,
+        "teacher": "scripted",
+        "config": config.to_dict(),
+        "random_workspaces": random_workspaces,
+    }
 
 
 def _flat(obj: Any, prefix: str = "") -> dict[str, Any]:
@@ -366,7 +388,7 @@ def _check_dir(out: Path, identity: dict[str, Any], force: bool) -> None:
     if path.exists():
         try:
             stored = json.loads(path.read_text())
-            stored_identity = {k: stored[k] for k in identity}
+            stored_identity = {k: stored.get(k) for k in identity}
         except (OSError, ValueError, KeyError, TypeError) as exc:
             if force:
                 return
@@ -686,6 +708,7 @@ def run_sweep(
     progress: bool = False,
     progress_stream: IO[str] | None = None,
     runner: Callable[[RunTask], dict[str, Any]] = run_one,
+    workspaces: Iterable[int] | None = None,
 ) -> SweepResult:
     """Run every learner on every seed, in parallel, and tabulate the metrics across seeds.
 
@@ -708,6 +731,9 @@ def run_sweep(
         progress_stream: Where progress goes (default ``sys.stderr``).
         runner: The per-run function (default :func:`run_one`); a module-level
             function, since it is sent to the workers.
+        workspaces: Seeds of the task's random workspaces to run every
+            learner and seed on (see the module docs); ``None``: the
+            configuration's own workspace.
 
     Returns:
         The :class:`SweepResult`; runs that failed or crashed are in its
@@ -759,31 +785,47 @@ def run_sweep(
         )
     if episodes is not None:
         config = dataclasses.replace(config, episodes=episodes)
+    cells = _cells(config, workspaces)
     if backend == "ray":
         _import_ray()
 
     out = Path(out)
-    identity = _identity(config)
+    identity = _identity(config, workspaces is not None)
     _check_dir(out, identity, force)
     with hold_directory(out, "sweep", SweepError):
         out.mkdir(parents=True, exist_ok=True)
         description = {**identity, "learners": learners, "seeds": seeds, "figures": figures}
+        if workspaces is not None:
+            description["workspaces"] = [w for w, _, _ in cells]
         _write_text(out / SWEEP_FILENAME, json.dumps(description, indent=2) + "\n")
 
-        runs: dict[tuple[str, int], SweepRun] = {}
+        runs: dict[str, SweepRun] = {}
         tasks: list[RunTask] = []
-        for learner in learners:
-            for seed in seeds:
-                run_dir = out / learner / f"seed-{seed}"
-                task = RunTask(
-                    learner, seed, str(run_dir), config.to_dict(), config.episodes, figures, force
-                )
-                summary = _finished(run_dir, task)
-                if summary is not None:
-                    runs[learner, seed] = SweepRun(learner, seed, run_dir, "skipped", None, summary)
-                else:
-                    runs[learner, seed] = SweepRun(learner, seed, run_dir, "pending", "not run")
-                    tasks.append(task)
+        for workspace, cell_config, cell_dir in cells:
+            base = out if cell_dir is None else out / cell_dir
+            if cell_dir is not None:
+                base.mkdir(exist_ok=True)
+                env = json.dumps(cell_config.to_dict()["env"], indent=2) + "\n"
+                _write_text(base / WORKSPACE_FILENAME, env)
+            for learner in learners:
+                for seed in seeds:
+                    run_dir = base / learner / f"seed-{seed}"
+                    task = RunTask(
+                        learner,
+                        seed,
+                        str(run_dir),
+                        cell_config.to_dict(),
+                        cell_config.episodes,
+                        figures,
+                        force,
+                    )
+                    summary = _finished(run_dir, task)
+                    run = SweepRun(learner, seed, run_dir, "pending", "not run", None, workspace)
+                    if summary is not None:
+                        run.status, run.error, run.summary = "skipped", None, summary
+                    else:
+                        tasks.append(task)
+                    runs[task.out] = run
 
         bar = _SweepProgress(
             len(runs),
@@ -793,7 +835,7 @@ def run_sweep(
         )
 
         def report(task: RunTask, result: dict[str, Any]) -> None:
-            run = runs[task.learner, task.seed]
+            run = runs[task.out]
             run.status = result["status"]
             run.error = result.get("error")
             run.summary = result.get("summary")
@@ -817,9 +859,60 @@ def run_sweep(
         result = SweepResult(out=out, runs=ordered, table=[], interrupted=interrupted)
         result.table = sweep_table(_rows(ordered), learners=learners)
         title = f"{config.name}, {config.episodes} episodes"
+        if workspaces is not None:
+            for workspace, _, cell_dir in cells:
+                mine = [r for r in ordered if r.workspace == workspace]
+                table = sweep_table(_rows(mine), learners=learners)
+                write_table(
+                    out / cell_dir,
+                    mine,
+                    table,
+                    title=f"{title}, workspace {workspace}",
+                    figure=False,
+                )
+            title += f", {_plural(len(cells), 'random workspace')}"
         result.files, result.figure_skipped = write_table(out, ordered, result.table, title=title)
         result.wall_time_s = time.perf_counter() - t_start
         return result
+
+
+def _cells(
+    config: ExperimentConfig, workspaces: Iterable[int] | None
+) -> list[tuple[int | None, ExperimentConfig, str | None]]:
+    """The sweep's workspaces: (seed, configuration, directory under ``out``)."""
+    if workspaces is None:
+        return [(None, config, None)]
+    if isinstance(workspaces, str):
+        raise SweepError(f"workspaces must be integers, got the string {workspaces!r}")
+    seeds = list(workspaces)
+    if not seeds:
+        raise SweepError("no workspaces given; --workspaces needs a count of at least 1")
+    for w in seeds:
+        if isinstance(w, bool) or not isinstance(w, int) or w < 0:
+            raise SweepError(f"workspace seeds must be non-negative integers, got {w!r}")
+    if len(set(seeds)) != len(seeds):
+        raise SweepError(f"a workspace seed is given twice in {seeds}")
+    from ilrl.experiments.run import RunError, task_of
+
+    try:
+        task = task_of(config)
+    except RunError as exc:
+        raise SweepError(str(exc)) from None
+    if task.random_workspace is None:
+        raise SweepError(
+            f"the task {task.name!r} of experiment {config.name!r} has no random workspaces "
+            f"(its plugin gives no random_workspace); run the sweep without --workspaces"
+        )
+    cells = []
+    for w in seeds:
+        try:
+            geometry = task.random_workspace(w, config.env)
+            cells.append((w, config.replace(env=geometry), f"workspace-{w}"))
+        except (ConfigError, ValueError) as exc:
+            raise SweepError(
+                f"the task {task.name!r} made an invalid workspace for seed {w}: {exc}"
+            ) from None
+    return cells
 
 
 _write_text = atomic_write_text
@@ -829,7 +922,7 @@ _write_text = atomic_write_text
 def _rows(runs: Sequence[SweepRun]) -> list[dict[str, Any]]:
     rows = []
     for run in runs:
-        row: dict[str, Any] = {"learner": run.learner, "seed": run.seed}
+        row: dict[str, Any] = {"learner": run.learner, "seed": run.seed, "workspace": run.workspace}
         summary = run.summary if run.ok and run.summary is not None else {}
         for key, _, _ in METRICS:
             row[key] = summary.get(key)
@@ -922,11 +1015,67 @@ def _markdown(
                     f"{_fmt(row['p90'], kind)}]"
                 )
         lines.append("| " + " | ".join(cells) + " |")
+    per_workspace = workspace_rows(runs)
+    if len({row["workspace"] for row in per_workspace}) > 1:
+        lines += [
+            "",
+            "## Per workspace",
+            "",
+            "Teacher requests (median over the complete runs) and collisions (their sum, and "
+            "how many runs collided); each workspace's own tables are in workspace-<W>/.",
+            "",
+            "| workspace | learner | runs | teacher requests | collisions | runs that collided |",
+            "| ---: | --- | ---: | ---: | ---: | ---: |",
+        ]
+        for row in per_workspace:
+            lines.append(
+                f"| {row['workspace']} | {row['learner']} | {row['runs']} | "
+                f"{_fmt(row['teacher_requests'], 'count')} | {_fmt(row['collisions'], 'count')} | "
+                f"{_fmt(row['runs_collided'], 'count')} |"
+            )
     failed = [r for r in runs if not r.ok]
     if failed:
         lines += ["", f"{len(failed)} runs are not complete (rerun the sweep to retry them):", ""]
-        lines += [f"- {r.learner} seed {r.seed}: {r.status}: {r.error}" for r in failed]
+        lines += [
+            f"- {r.learner} seed {r.seed}"
+            f"{'' if r.workspace is None else f' workspace {r.workspace}'}: {r.status}: {r.error}"
+            for r in failed
+        ]
     return "\n".join(lines) + "\n"
+
+
+def workspace_rows(runs: Sequence[SweepRun]) -> list[dict[str, Any]]:
+    """Each (workspace, learner)'s median teacher requests and summed collisions.
+
+    Returns:
+        One row per workspace and learner (none for a sweep without random
+        workspaces), with ``workspace``, ``learner``, ``runs`` (complete ones),
+        ``teacher_requests`` (the median, ``None`` without runs),
+        ``collisions`` (the sum) and ``runs_collided``.
+    """
+    rows = []
+    workspaces = list(dict.fromkeys(r.workspace for r in runs if r.workspace is not None))
+    learners = list(dict.fromkeys(r.learner for r in runs))
+    for workspace in workspaces:
+        for learner in learners:
+            mine = [
+                r.summary
+                for r in runs
+                if r.workspace == workspace and r.learner == learner and r.ok and r.summary
+            ]
+            requests = [float(s["teacher_requests"]) for s in mine]
+            collisions = [int(s["collisions"]) for s in mine]
+            rows.append(
+                {
+                    "workspace": workspace,
+                    "learner": learner,
+                    "runs": len(mine),
+                    "teacher_requests": float(np.median(requests)) if requests else None,
+                    "collisions": sum(collisions),
+                    "runs_collided": sum(c > 0 for c in collisions),
+                }
+            )
+    return rows
 
 
 def _csv_text(rows: Sequence[Mapping[str, Any]], fields: Sequence[str]) -> str:
@@ -944,14 +1093,18 @@ def write_table(
     table: Sequence[Mapping[str, Any]],
     *,
     title: str | None = None,
+    figure: bool = True,
 ) -> tuple[list[Path], str | None]:
     """Write ``runs.csv``, ``sweep.csv``, ``sweep.md`` and (with matplotlib) ``sweep.png``.
+
+    With random workspaces, also ``workspaces.csv`` (:func:`workspace_rows`).
 
     Args:
         out: The sweep's directory.
         runs: Every run of the sweep.
         table: The rows of :func:`sweep_table`.
         title: What the sweep is, for the heading of ``sweep.md``.
+        figure: Draw ``sweep.png``.
 
     Returns:
         The files written, and why the figure was skipped (``None`` if drawn).
@@ -962,6 +1115,7 @@ def write_table(
         summary = run.summary or {}
         run_rows.append(
             {
+                "workspace": run.workspace,
                 "learner": run.learner,
                 "seed": run.seed,
                 "status": run.status,
@@ -973,13 +1127,21 @@ def write_table(
             }
         )
     run_fields = ["learner", "seed", "status", "error", "episodes", *keys, "failures", "dir"]
+    per_workspace = workspace_rows(runs)
+    if any(run.workspace is not None for run in runs):
+        run_fields.insert(0, "workspace")
     stat_fields = ["learner", "metric", "n", "median", "p10", "p90", "min", "max", "mean"]
     files = [
         _write_text(out / RUNS_CSV, _csv_text(run_rows, run_fields)),
         _write_text(out / TABLE_CSV, _csv_text(table, stat_fields)),
         _write_text(out / TABLE_MD, _markdown(runs, table, title)),
     ]
+    if len({row["workspace"] for row in per_workspace}) > 1:
+        fields = ["workspace", "learner", "runs", "teacher_requests", "collisions", "runs_collided"]
+        files.append(_write_text(out / WORKSPACES_CSV, _csv_text(per_workspace, fields)))
     skipped = None
+    if not figure:
+        return files, "not asked for"
     try:
         from ilrl.experiments.figures import save_figure
 

@@ -14,9 +14,11 @@ keeps the teacher's evidence that tells them apart; this part uses it:
   would spread across the class;
 - sequences that reach join the autonomous search's candidates even when they
   are more than one edit from its start (a candidate source);
-- a candidate that failed or was rejected in this class, or that holds a
-  blamed step in any class, needs the strict bound
-  ``mu - tainted_confidence * sigma > 0`` (a candidate filter);
+- a candidate that holds a blamed step is not executed alone, in any class
+  (its step works in some states and not in others, along a boundary the
+  learner cannot see), and one that failed or was rejected in this class
+  needs the strict bound ``mu - strict_confidence * sigma > 0`` (candidate
+  filters);
 - eq. (4) measures the continuous features with ``scale`` too, so the safe
   set, not the distance, decides when a known class needs the teacher.
 
@@ -59,19 +61,19 @@ class BroadReachSettings:
             eq. (4) (the learner's ``state_scale`` is the factor elsewhere).
         vetting: Shown or approved successes a sequence needs in a task class
             before it may reach across it.
-        tainted_confidence: ``kappa`` of the strict bound for a sequence that
-            failed or was rejected in the current class, or holds a blamed step.
+        strict_confidence: ``kappa`` of the strict bound for a sequence that
+            failed or was rejected in the current class.
         proven: Shown or approved successes that prove a primitive, so that
             a vetted sequence of proven primitives reaches (see :class:`Vetting`).
     """
 
     scale: float = 0.1
     vetting: int = 1
-    tainted_confidence: float = 5.0
+    strict_confidence: float = 5.0
     proven: int = 10
 
     def __post_init__(self) -> None:
-        for name in ("scale", "tainted_confidence"):
+        for name in ("scale", "strict_confidence"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
                 raise ValueError(f"broad_reach.{name} must be a number > 0, got {v!r}")
@@ -131,18 +133,20 @@ class BroadReach(LearnerPart):
     def admit(
         self, state: Tensor, X: Tensor, mean: Tensor, variance: Tensor, admitted: Tensor
     ) -> Tensor:
-        """The strict bound for suspect candidates; the reach model's for reaching ones."""
+        """No blamed steps alone, the strict bound for tainted candidates, and the
+        reach model's bound for reaching ones."""
         learner, vetting = self.learner, self.vetting
         std = variance.clamp_min(0).sqrt()
+        if vetting.blamed:
+            # A blamed step works in some states of a class and not in others,
+            # along a boundary the learner cannot see: it is not run alone.
+            admitted = admitted & ~learner.rows_with_step(X, sorted(vetting.blamed))
         suspect = torch.zeros_like(admitted)
         tainted = vetting.tainted_in(state)
         if tainted:
             suspect |= learner.rows_of(X, tainted)
-        if vetting.blamed:
-            # A blamed step is known to depend on the positions, in any class.
-            suspect |= learner.rows_with_step(X, sorted(vetting.blamed))
         if suspect.any():
-            strict = mean - self.settings.tainted_confidence * std > 0
+            strict = mean - self.settings.strict_confidence * std > 0
             admitted = admitted & (strict | ~suspect)
         if self._reaching:
             # Few candidates reach, so only they meet the reach model.

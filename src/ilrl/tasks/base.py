@@ -99,6 +99,10 @@ class Task:
         longest_plan: The most steps a correct sequence of this task can need
             under an ``[env]`` table, so a ``max_length`` below it is refused
             at start (``None``: not known).
+        random_workspace: A seeded generator of workspaces: given a seed (an
+            integer >= 0) and the experiment's ``[env]`` table, the ``[env]``
+            keys of a random valid workspace (``ilrl sweep --workspaces``;
+            ``None``: the task has none).
     """
 
     name: str
@@ -111,6 +115,7 @@ class Task:
     teachers: tuple[str, ...] = ("scripted",)
     figures: Callable[[], Mapping[str, Callable[..., Any]]] | None = None
     longest_plan: Callable[[Any], int] | None = None
+    random_workspace: Callable[[int, Any], Mapping[str, Any]] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:

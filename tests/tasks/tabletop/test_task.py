@@ -38,7 +38,13 @@ def test_configurable_obstacle_and_storage():
     lo, hi = c.obstacle_bounds
     np.testing.assert_allclose(c.to_normalised(lo), [0.25, 0.45])
     np.testing.assert_allclose(c.to_normalised(hi), [0.35, 0.75])
-    assert c.clearance_height == pytest.approx(0.05 + c.clearance_margin)
+    # A carried box passes over the obstacle and over the two boxes a split of
+    # three puts into storage (10 cm), whichever is taller.
+    assert c.clearance_height == pytest.approx(0.1 + c.clearance_margin)
+    one = TaskConfig(max_boxes=1, obstacle_height=0.05)
+    assert one.clearance_height == pytest.approx(0.05 + one.clearance_margin)
+    tall = TaskConfig(obstacle_height=0.2)
+    assert tall.clearance_height == pytest.approx(0.2 + tall.clearance_margin)
     task = StackTask(TaskConfig(storage=((0.2, 0.1), (0.8, 0.1))))
     np.testing.assert_allclose(
         task.reference_positions(task.sample(np.random.default_rng(1)))["store_b_1"],

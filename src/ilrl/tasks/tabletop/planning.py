@@ -46,7 +46,8 @@ def plan_sequence(
     substack goes in one go (``grasp:start_<box_index>``, then ``push`` to
     ``target_0`` if it stands on the table and the straight path keeps clear
     of the obstacle's footprint inflated by half a box and ``margin``, else
-    ``displace``; then ``retract:rest``). If ``k == 3`` it is split (Fig. 4
+    ``displace``; then ``retract:rest``). A push must also clear the boxes
+    put into storage, as the obstacle. If ``k == 3`` it is split (Fig. 4
     of the paper): the top two boxes to a storage place, the base to the
     target, the two back on top of it::
 
@@ -74,10 +75,19 @@ def plan_sequence(
     start, target = _place_xy(task, "start"), _place_xy(task, "target")
     k = n - b
 
-    def carry(base_on_table: bool) -> str:
+    def carry(base_on_table: bool, stored: str | None = None) -> str:
         clear = obstacle is not None and not obstacle.inflated(
             box_size / 2 + margin
         ).intersects_segment(start, target)
+        if clear and stored is not None:
+            # The boxes put into storage stand in the way of a push as the obstacle does.
+            xy = _xy(references[f"{stored}_0"])
+            half = (box_size / 2, box_size / 2)
+            clear = (
+                not Footprint(tuple(xy), half)
+                .inflated(box_size / 2 + margin)
+                .intersects_segment(start, target)
+            )
         return "push" if base_on_table and clear and not prefer_lift else "displace"
 
     if k <= 2:
@@ -90,7 +100,7 @@ def plan_sequence(
             "grasp:start_1",
             f"displace:{place}_0",
             "grasp:start_0",
-            f"{carry(True)}:target_0",
+            f"{carry(True, place)}:target_0",
             f"grasp:{place}_0",
             "displace:target_1",
             "retract:rest",

@@ -30,7 +30,15 @@ from pydantic import Field, model_validator
 from ilrl.tables import Point, Table
 from ilrl.tasks.base import Experiment, Task, TeacherRequest
 
-__all__ = ["BOX_HALF_WIDTH", "STORAGE_MARGIN", "TASK", "EnvTable"]
+__all__ = [
+    "BOX_HALF_WIDTH",
+    "JUDGED_WORKSPACES",
+    "STORAGE_MARGIN",
+    "TASK",
+    "TUNED_WORKSPACES",
+    "EnvTable",
+    "random_workspace",
+]
 
 #: Half the width of a box, in normalised workspace coordinates (0.05 m of 0.8 m).
 BOX_HALF_WIDTH = 0.05 / 0.8 / 2
@@ -148,6 +156,77 @@ def longest_plan(table: EnvTable) -> int:
     return 7 if table.max_boxes >= 3 else 3
 
 
+# ------------------------------------------------------ random workspaces
+#: Workspace seeds a setting may be tuned on.
+TUNED_WORKSPACES = range(0, 100)
+#: The first workspace seed of those a setting is judged on (never tuned on).
+JUDGED_WORKSPACES = 1000
+
+# The obstacle's footprint: each side in [0.05, 0.6] of the workspace, at most
+# 0.16 of its area (the rest must hold starts, targets and storage), its
+# height within what the hand lifts a 3-box stack over (the hand rests 0.25 m up).
+_SIDE = (0.05, 0.6)
+_MAX_AREA = 0.16
+_HEIGHT = (0.04, 0.2)
+# The obstacle's footprint keeps this much of the workspace free on every side.
+_BORDER = 0.1
+
+
+def random_workspace(seed: int, table: EnvTable | None = None) -> dict[str, Any]:
+    """A random valid workspace: the geometry keys of the ``[env]`` table.
+
+    A learner tuned on one workspace (the obstacle in the middle, storage at
+    the far corners) may lean on that geometry without anyone noticing. This
+    draws others: the obstacle's centre, footprint (from a near-square block
+    to a long, low wall) and height, and both storage locations, each redrawn
+    until :class:`EnvTable` accepts the whole, so a generated workspace passes
+    exactly the validation a hand-written ``[env]`` table does.
+    ``ilrl sweep stack --workspaces K`` runs on the workspaces of seeds
+    ``W .. W + K - 1`` (``--first-workspace W``, default
+    :data:`JUDGED_WORKSPACES`); settings are tuned on
+    :data:`TUNED_WORKSPACES` only (docs: results, "Random workspaces").
+
+    Args:
+        seed: The workspace's seed (an integer >= 0); the same seed gives the
+            same workspace on every machine.
+        table: The experiment's ``[env]`` table, for its ``max_boxes`` (default 3).
+
+    Returns:
+        ``obstacle_center``, ``obstacle_size`` (each an ``(x, y)`` tuple,
+        normalised), ``obstacle_height`` (metres), ``store_a`` and ``store_b``,
+        rounded to 3 decimals so that they read well in a config file.
+
+    Raises:
+        ValueError: If ``seed`` is not a non-negative integer.
+    """
+    import numpy as np
+
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"a workspace seed must be an integer >= 0, got {seed!r}")
+    max_boxes = 3 if table is None else table.max_boxes
+    rng = np.random.default_rng([int(seed), 0x57AB])
+    while True:
+        width, depth = rng.uniform(*_SIDE, size=2)
+        if width * depth > _MAX_AREA:
+            continue
+        cx = rng.uniform(_BORDER + width / 2, 1 - _BORDER - width / 2)
+        cy = rng.uniform(_BORDER + depth / 2, 1 - _BORDER - depth / 2)
+        geometry: dict[str, Any] = {
+            "obstacle_center": (round(float(cx), 3), round(float(cy), 3)),
+            "obstacle_size": (round(float(width), 3), round(float(depth), 3)),
+            "obstacle_height": round(float(rng.uniform(*_HEIGHT)), 3),
+        }
+        for _ in range(100):
+            a, b = rng.uniform(0.08, 0.92, size=(2, 2)).round(3)
+            geometry["store_a"] = (float(a[0]), float(a[1]))
+            geometry["store_b"] = (float(b[0]), float(b[1]))
+            try:
+                EnvTable(**geometry, max_boxes=max_boxes)
+            except ValueError:
+                continue
+            return geometry
+
+
 #: The tabletop task plugin.
 TASK = Task(
     name="tabletop",
@@ -165,4 +244,5 @@ TASK = Task(
     teachers=("scripted", "terminal"),
     figures=figures,
     longest_plan=longest_plan,
+    random_workspace=random_workspace,
 )

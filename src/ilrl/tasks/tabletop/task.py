@@ -130,8 +130,10 @@ class TaskConfig:
 
     @property
     def clearance_height(self) -> float:
-        """Height a carried box's bottom must exceed to pass over the obstacle."""
-        return self.table_height + self.obstacle_height + self.clearance_margin
+        """Height a carried box's bottom must exceed to pass over the obstacle and
+        over the boxes put into storage (a stack of up to ``max_boxes - 1``)."""
+        stored = (self.max_boxes - 1) * self.box_size
+        return self.table_height + max(self.obstacle_height, stored) + self.clearance_margin
 
     def level_height(self, level: int) -> float:
         """Height of the centre of a box standing at ``level`` of a stack."""
