@@ -366,7 +366,9 @@ def test_the_recommended_settings_ask_far_less_than_the_papers(seed):
     ours = _run(seed, None)
     paper = _run(seed, LearnerSettings.paper())
     assert paper["teacher_requests"] >= 90
-    assert ours["teacher_requests"] <= 0.25 * paper["teacher_requests"]
+    # At most 30% of the paper's: a blamed slide is never run alone, which
+    # costs a few proposals (docs: results, "Random workspaces").
+    assert ours["teacher_requests"] <= 0.3 * paper["teacher_requests"]
     assert ours["demonstrations"] <= 12
     assert paper["collisions"] == 0
 
@@ -384,17 +386,17 @@ def test_the_recommended_settings_learn_the_task(recommended_runs):
     for seed, run in zip(SEEDS, recommended_runs, strict=True):
         assert run["collisions"] <= 1, seed
         assert run["success_rate_after_50"] >= 0.98, seed
-        assert run["teacher_requests"] <= 25, seed
+        assert run["teacher_requests"] <= 30, seed
 
 
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True,
     reason="zero collisions on a task no one tuned on (docs: results, 'Any task') is not met "
-    "yet: on seeds 0-5 the recommended settings collide once "
-    "in seeds 0, 2, 3 and 5, each time sliding a sturdy item of kind 1 alone; in 0, 2 and 5 "
-    "slide:bin_1 had never failed (only slides into other bins were blamed: steps are blamed "
-    "per reference point, and every kind has its own bin), in 3 it passed the strict bound",
+    "yet: on seeds 0-5 the recommended settings collide once in seeds 0, 2 and 5, each time "
+    "sliding a sturdy item of kind 1 alone before slide:bin_1 had ever failed (only slides "
+    "into other bins were blamed: steps are blamed per reference point, and every kind has "
+    "its own bin)",
 )
 def test_the_recommended_settings_never_collide(recommended_runs):
     assert sum(run["collisions"] for run in recommended_runs) == 0
