@@ -325,6 +325,17 @@ def test_a_sweep_over_random_workspaces(tmp_path: Path):
         ]
         assert int(row["collisions"]) == sum(int(r["collisions"]) for r in mine)
         assert float(row["teacher_requests"]) == float(mine[0]["teacher_requests"])
+    # The figure plots exactly those numbers.
+    from ilrl.experiments.sweep import plot_workspaces
+
+    assert (out / "workspaces.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    fig = plot_workspaces(workspace_rows(result.runs))
+    top, bottom = fig.axes
+    for i, learner in enumerate(["pure-rl", "always-demo"]):
+        mine = [r for r in per if r["learner"] == learner]
+        assert list(top.lines[i].get_ydata()) == [float(r["teacher_requests"]) for r in mine]
+        bars = bottom.containers[i]
+        assert [b.get_height() for b in bars] == [int(r["collisions"]) for r in mine]
     md = (out / "sweep.md").read_text()
     assert "2 random workspaces" in md and "## Per workspace" in md
     assert "| 9 | always-demo | 1 | 3 | 0 | 0 |" in md

@@ -27,7 +27,7 @@ Random workspaces
     tables cover every run of every workspace, ``runs.csv`` has a
     ``workspace`` column, and ``workspaces.csv`` and ``sweep.md``'s last
     section give each workspace's teacher requests and collisions per
-    learner.
+    learner, as ``workspaces.png`` draws them.
 
 Backends
     ``local`` (the default) runs the pairs on a pool of ``workers`` processes
@@ -102,6 +102,7 @@ __all__ = [
     "parse_learners",
     "parse_seeds",
     "plot_sweep",
+    "plot_workspaces",
     "run_one",
     "run_sweep",
     "sweep_table",
@@ -118,6 +119,7 @@ TABLE_MD = "sweep.md"
 FIGURE = "sweep.png"
 WORKER_LOG = "workers.log"
 WORKSPACES_CSV = "workspaces.csv"
+WORKSPACES_FIGURE = "workspaces.png"
 WORKSPACE_FILENAME = "workspace.json"
 #: Environment of the worker processes: one thread per numerical library.
 THREAD_ENV = {
@@ -1136,7 +1138,8 @@ def write_table(
         _write_text(out / TABLE_CSV, _csv_text(table, stat_fields)),
         _write_text(out / TABLE_MD, _markdown(runs, table, title)),
     ]
-    if len({row["workspace"] for row in per_workspace}) > 1:
+    several = len({row["workspace"] for row in per_workspace}) > 1
+    if several:
         fields = ["workspace", "learner", "runs", "teacher_requests", "collisions", "runs_collided"]
         files.append(_write_text(out / WORKSPACES_CSV, _csv_text(per_workspace, fields)))
     skipped = None
@@ -1146,9 +1149,52 @@ def write_table(
         from ilrl.experiments.figures import save_figure
 
         files.append(save_figure(plot_sweep(runs), out / FIGURE))
+        if several:
+            files.append(save_figure(plot_workspaces(per_workspace), out / WORKSPACES_FIGURE))
     except ImportError as exc:
         skipped = str(exc)
     return files, skipped
+
+
+def plot_workspaces(rows: Sequence[Mapping[str, Any]]) -> Figure:
+    """Per random workspace: each learner's median teacher requests and its collisions.
+
+    Args:
+        rows: The rows of :func:`workspace_rows`.
+
+    Raises:
+        ImportError: Without matplotlib (``pip install 'ilrl[plot]'``).
+    """
+    try:
+        from matplotlib.figure import Figure
+    except ImportError as exc:
+        raise ImportError(
+            "the sweep's figure needs matplotlib, the optional 'plot' extra: "
+            "pip install 'ilrl[plot]'"
+        ) from exc
+    workspaces = list(dict.fromkeys(row["workspace"] for row in rows))
+    learners = list(dict.fromkeys(row["learner"] for row in rows))
+    fig = Figure(figsize=(max(6.0, 0.16 * len(workspaces) + 2), 4.8), layout="constrained")
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    x = np.arange(len(workspaces))
+    width = 0.8 / len(learners)
+    for i, learner in enumerate(learners):
+        mine = {row["workspace"]: row for row in rows if row["learner"] == learner}
+        requests = [mine[w]["teacher_requests"] if w in mine else None for w in workspaces]
+        collisions = [mine[w]["collisions"] if w in mine else 0 for w in workspaces]
+        values = np.array([np.nan if r is None else r for r in requests], dtype=float)
+        top.plot(x, values, "o", ms=3.5, color=f"C{i}", label=learner)
+        bottom.bar(x + (i - (len(learners) - 1) / 2) * width, collisions, width, color=f"C{i}")
+    top.set_ylabel("teacher requests\n(median of the seeds)")
+    top.set_ylim(bottom=0)
+    top.grid(axis="y", alpha=0.3)
+    top.legend(loc="best", fontsize=8)
+    bottom.set_ylabel("collisions\n(sum over the seeds)")
+    bottom.grid(axis="y", alpha=0.3)
+    step = max(1, len(workspaces) // 12)
+    bottom.set_xticks(x[::step], [str(w) for w in workspaces[::step]])
+    bottom.set_xlabel("random workspace (seed)")
+    return fig
 
 
 def plot_sweep(runs: Sequence[SweepRun]) -> Figure:
