@@ -20,7 +20,7 @@ into ``DIR``:
 Random workspaces
     With ``workspaces`` (``--workspaces K``), every (learner, seed) runs on
     each of the task's random workspaces of those seeds (the task plugin's
-    :attr:`~ilrl.tasks.Task.random_workspace`, which sets the geometry keys
+    ``random_workspace`` of :class:`~ilrl.tasks.base.Task`, which sets the geometry keys
     of the ``[env]`` table), into ``DIR/workspace-<W>/<learner>/seed-<S>/``.
     Each ``DIR/workspace-<W>/`` gets its own ``runs.csv``, ``sweep.csv`` and
     ``sweep.md`` (and ``workspace.json``, its ``[env]`` table); ``DIR``'s
