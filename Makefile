@@ -32,10 +32,12 @@ test: install lint
 	CI=true $(PY) -m pytest -n 2 -p randomly --durations=15
 
 # Mutation testing (mutmut) of the core modules, each against its own tests:
-# make mutate, or make mutate MODULES="kernels decision". Scores: docs/testing.md.
+# make mutate, or make mutate MODULES="kernels decision" MUTATE_ARGS="--max-children 2".
+# At the lowest priority (nice 19): it runs for long on a shared machine. Scores: docs/testing.md.
 MODULES ?=
+MUTATE_ARGS ?=
 mutate: install
-	nice -n 10 $(PY) scripts/mutate.py $(MODULES)
+	nice -n 19 $(PY) scripts/mutate.py $(MODULES) $(MUTATE_ARGS)
 
 run: install
 	$(VENV)/bin/ilrl run stack --episodes 150 --seed 0 --out runs/stack-seed0 --force

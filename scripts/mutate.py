@@ -6,13 +6,19 @@ that module's own tests only, in a work directory of its own,
 with a ``[tool.mutmut]`` section for the module. The copies are refreshed on
 every call, and mutmut keeps its results in ``build/mutate/MODULE/mutants/``,
 so a second call re-tests only the mutants of functions (or tests) that
-changed. Then it prints the score per module (killed, including timeouts,
-over all mutants) and lists the survivors.
+changed. Then it prints the score per module (killed, including timeouts and
+crashes, over all mutants) and lists the survivors.
 
     python scripts/mutate.py                    # every core module
     python scripts/mutate.py kernels decision   # some of them
     python scripts/mutate.py --results kernels  # the last results, without running
     python scripts/mutate.py --show ilrl.decision.x_decide__mutmut_3  # one mutant's diff
+    python scripts/mutate.py models --max-children 2                   # two mutants at a time
+    python scripts/mutate.py models --mutants 'ilrl.models.gp.*'       # re-test some mutants
+
+``--mutants`` takes mutmut's names or shell patterns (one module at a time):
+mutmut re-tests the matching mutants whatever their last verdict, e.g. the
+survivors after a new test; the others keep theirs.
 
 See docs/testing.md for the scores and the equivalent mutants.
 """
@@ -100,7 +106,11 @@ def results(module: str) -> dict:
         line.split(":")[0].strip() for line in listing.splitlines() if "no tests" in line
     ]
     tested = stats["total"] - stats.get("skipped", 0)
-    stats["score"] = (stats["killed"] + stats.get("timeout", 0)) / tested if tested else 0.0
+    # A mutant whose tests time out or crash the interpreter (a segfault: e.g. a
+    # bad mode passed into the compiled kernel) is caught as surely as one that
+    # fails an assertion.
+    stats["caught"] = stats["killed"] + stats.get("timeout", 0) + stats.get("segfault", 0)
+    stats["score"] = stats["caught"] / tested if tested else 0.0
     return stats
 
 
@@ -108,6 +118,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("modules", nargs="*", help=f"of {', '.join(MODULES)} (all)")
     parser.add_argument("--max-children", type=int, default=1, help="parallel mutants (1)")
+    parser.add_argument(
+        "--mutants",
+        nargs="+",
+        metavar="NAME",
+        default=[],
+        help="re-test only these mutants (names or shell patterns; one module)",
+    )
     parser.add_argument("--results", action="store_true", help="report only, run nothing")
     parser.add_argument("--show", metavar="MUTANT", help="print one mutant's diff")
     args = parser.parse_args(argv)
@@ -115,6 +132,10 @@ def main(argv: list[str] | None = None) -> int:
     unknown = [m for m in modules if m not in MODULES]
     if unknown:
         parser.error(f"unknown module(s) {unknown}; choose from {list(MODULES)}")
+    if args.max_children < 1:
+        parser.error(f"--max-children must be at least 1, got {args.max_children}")
+    if args.mutants and len(modules) != 1:
+        parser.error(f"--mutants needs exactly one module, got {args.modules or 'all'}")
     if args.show:
         module = next(m for m in MODULES if args.show.startswith(f"ilrl.{m}"))
         return mutmut(WORK / module, "show", args.show).returncode
@@ -123,13 +144,13 @@ def main(argv: list[str] | None = None) -> int:
         if not args.results:
             work = prepare(module)
             print(f"== {module}: mutmut run in {work.relative_to(ROOT)}", flush=True)
-            mutmut(work, "run", "--max-children", str(args.max_children))
+            mutmut(work, "run", "--max-children", str(args.max_children), *args.mutants)
         stats = results(module)
         summary[module] = stats
     print()
     print(f"{'module':<12} {'mutants':>8} {'killed':>7} {'survived':>9} {'no tests':>9} score")
     for module, s in summary.items():
-        killed = s["killed"] + s.get("timeout", 0)
+        killed = s["caught"]
         print(
             f"{module:<12} {s['total']:>8} {killed:>7} {s['survived']:>9} "
             f"{len(s['no_tests']):>9}"

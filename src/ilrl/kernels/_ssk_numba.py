@@ -407,10 +407,10 @@ def ssk_symmetric(tab, rows, max_order, lam, want_grad, normalize, diag, ddiag):
         diag,
         ddiag,
     )
-    K = K.reshape(n, n) if n else K.reshape(0, 0)
+    K = K.reshape(n, n)  # n = 0: the empty 0 x 0
     _mirror(K)
     if want_grad:
-        dK = dK.reshape(n, n) if n else dK.reshape(0, 0)
+        dK = dK.reshape(n, n)
         _mirror(dK)
     else:
         dK = dK.reshape(1, 1)

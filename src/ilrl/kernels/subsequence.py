@@ -506,7 +506,7 @@ class SubsequenceStringKernel(Kernel):
         value = torch.as_tensor(value, dtype=self.raw_decay.dtype, device=self.raw_decay.device)
         if bool(((value <= 0) | (value > 1) | ~torch.isfinite(value)).any()):
             raise ValueError(f"decay must lie in (0, 1], got {value.tolist()}")
-        value = value.expand_as(self.raw_decay) if value.numel() == 1 else value
+        # initialize() broadcasts a single value over the batch itself.
         self.initialize(raw_decay=self.raw_decay_constraint.inverse_transform(value))
 
     def forward(

@@ -85,12 +85,8 @@ class ExactGPComponent(Module):
             )
         self.train_X = train_X
         self.train_Y = train_Y.to(train_X)
-        n = train_X.shape[0]
-        if n == 0:
-            self._L = train_X.new_zeros(0, 0)
-        else:
-            with torch.no_grad():
-                self._L = self._cholesky(self._train_covariance(train_X))
+        with torch.no_grad():  # no data: the factor of a 0 x 0 covariance, 0 x 0
+            self._L = self._cholesky(self._train_covariance(train_X))
         self._update_alpha()
 
     def append(self, X: Tensor, Y: Tensor) -> None:
@@ -147,9 +143,6 @@ class ExactGPComponent(Module):
         return L
 
     def _update_alpha(self) -> None:
-        if self.num_train == 0:
-            self._alpha = self.train_X.new_zeros(0)
-            return
         resid = (self.train_Y - self.mean).unsqueeze(-1)
         with torch.no_grad():
             self._alpha = torch.cholesky_solve(resid, self._L).squeeze(-1)
