@@ -98,7 +98,8 @@ class AlwaysDemo:
 
     def plan(self, learner: InteractiveLearner, state: Tensor) -> Plan:
         """Always ask the teacher for a demonstration."""
-        return Plan("demonstrate")
+        why = "this learner asks for a demonstration in every episode"
+        return Plan("demonstrate", reason=why, cause="policy")
 
 
 class PureRL:
@@ -113,7 +114,7 @@ class PureRL:
     def plan(self, learner: InteractiveLearner, state: Tensor) -> Plan:
         """Episode 1: a demonstration; afterwards maximise EI around ``a_hat``."""
         if learner.model.num_train == 0:
-            return Plan("demonstrate")
+            return Plan("demonstrate", reason="it has no experience yet", cause="no_success")
         t0 = time.perf_counter()
         if learner.positives.shape[0] > 0:
             decision = learner.decide(state)
@@ -165,7 +166,7 @@ class Confidence:
         positive experience).
         """
         if learner.positives.shape[0] == 0:
-            return Plan("demonstrate")
+            return Plan("demonstrate", reason="it has no success yet", cause="no_success")
         t0 = time.perf_counter()
         sequences = list(
             dict.fromkeys(learner.space.decode(learner.positives[:, learner.state_dim :]))
@@ -176,7 +177,11 @@ class Confidence:
         learner.timings["model"] += time.perf_counter() - t0
         if sigma < self.max_std:
             return Plan("act", sequences[best], sigma)
-        return Plan("demonstrate", None, sigma)
+        why = (
+            f"the standard deviation {sigma:.3f} of its best known sequence here is not below "
+            f"max_std = {self.max_std:g}"
+        )
+        return Plan("demonstrate", None, sigma, why, "score", self.max_std)
 
 
 def _predict(

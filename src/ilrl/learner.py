@@ -61,7 +61,7 @@ from ilrl.models import MixtureQModel
 from ilrl.records import DemonstrationRecord, Episode, metrics_from_info
 from ilrl.seeding import int_seed
 from ilrl.tasks.layout import StateLayout, state_layout_of
-from ilrl.teaching import Segmenter, Teacher
+from ilrl.teaching import Question, Segmenter, Teacher
 
 __all__ = [
     "EpisodeOutcome",
@@ -211,11 +211,17 @@ class Plan:
             teacher) or ``demonstrate`` (ask for a demonstration).
         sequence: The sequence to execute or propose (``None`` for ``demonstrate``).
         score: The decision's score, recorded with the episode (``None``: none).
+        reason: Why, in words for the teacher (see :class:`~ilrl.teaching.Question`).
+        cause: The reason as a key (see :attr:`ilrl.teaching.Question.cause`).
+        threshold: What ``score`` was compared with (``None``: nothing).
     """
 
     kind: Decision
     sequence: ActionSequence | None = None
     score: float | None = None
+    reason: str = ""
+    cause: str = ""
+    threshold: float | None = None
 
     def __post_init__(self) -> None:
         try:
@@ -262,15 +268,38 @@ class Eq4Policy:
     def plan(self, learner: InteractiveLearner, state: Tensor) -> Plan:
         """Eq. (4), then the search or a proposal (see the class docs)."""
         decision = learner.decide(state)
+        theta = learner.settings.theta
+        score = decision.score
         if decision.kind == ACT:
+            assert score is not None
             choice = learner.choose_autonomously(state, decision.proposal)
             if choice is not None:
-                return Plan(ACT, choice, decision.score)
+                why = f"the eq. 4 score {score:.3f} is below θ = {theta:g}: it acts alone"
+                return Plan(ACT, choice, score, why, "score", theta)
             t0 = time.perf_counter()
             proposal = learner.best_known_sequence(state)
             learner.timings["model"] += time.perf_counter() - t0
-            return Plan(PROPOSE, proposal, decision.score)
-        return Plan(decision.kind, decision.proposal, decision.score)
+            why = (
+                f"the eq. 4 score {score:.3f} is below θ = {theta:g}, but no candidate of its "
+                f"search is safe enough to try alone, so it asks about its best known sequence"
+            )
+            return Plan(PROPOSE, proposal, score, why, "no_safe_candidate", theta)
+        if decision.kind == DEMONSTRATE:
+            why = "it has no success yet to start from"
+            return Plan(DEMONSTRATE, None, score, why, "no_success")
+        assert score is not None
+        if learner.in_new_task_class(state):
+            names = learner.context_names()
+            why = (
+                f"this is a new task class for it (no success yet with these {names}); the "
+                f"eq. 4 score {score:.3f} is not below θ = {theta:g}"
+            )
+            return Plan(PROPOSE, decision.proposal, score, why, "new_task_class", theta)
+        why = (
+            f"the eq. 4 score {score:.3f} is not below θ = {theta:g}: no success it knows is "
+            f"near enough and good enough here"
+        )
+        return Plan(PROPOSE, decision.proposal, score, why, "score", theta)
 
 
 class InteractiveLearner:
@@ -507,6 +536,25 @@ class InteractiveLearner:
         hit = (A[:, :L, None] == codes[:, 0]) & (A[:, L:, None] == codes[:, L])
         return hit.any(-1).any(-1)
 
+    def in_new_task_class(self, state: Tensor) -> bool:
+        """Whether no success shares the context features of ``state`` (model features).
+
+        The context group of the env's :class:`~ilrl.tasks.layout.StateLayout`
+        names the task class; without one every state is of one class.
+        """
+        context = list(self.layout.context) if self.layout is not None else []
+        if not context:
+            return False
+        positives = self.positives[:, context]
+        return not bool((positives == state[context]).all(-1).any())
+
+    def context_names(self) -> str:
+        """The names of the context features, for people (``"context features"`` if unnamed)."""
+        if self.layout is None or not self.layout.context:
+            return "context features"
+        names = self.layout.feature_names
+        return "context features " + ", ".join(names[i] for i in self.layout.context)
+
     def best_known_sequence(self, state: Tensor) -> ActionSequence:
         """Of the distinct positive sequences, the one predicted best at ``state``."""
         return best_known_sequence(self.model, self.space, state, self.positives)
@@ -521,9 +569,20 @@ class InteractiveLearner:
     def _demonstration(self) -> tuple[ActionSequence, DemonstrationRecord]:
         t0 = time.perf_counter()
         demo = self.teacher.demonstrate(self.env)
-        segmented = self.segmenter.segment(demo.trajectory)
+        if getattr(demo, "exact", False) and demo.intended is not None:
+            # The teacher gave the sequence itself (typed, built, or chosen over
+            # a segmentation): it is executed as given, never re-read.
+            segmented = self.space.validate(demo.intended)
+        else:
+            segmented = self.segmenter.segment(demo.trajectory)
         self.timings["teacher"] += time.perf_counter() - t0
         return segmented, DemonstrationRecord.from_demonstration(demo, segmented)
+
+    def _tell(self, question: Question) -> None:
+        """Tell the teacher what it is asked and why, if it listens (``on_question``)."""
+        listener = getattr(self.teacher, "on_question", None)
+        if callable(listener):
+            listener(question)
 
     def plan(self, state: Tensor) -> Plan:
         """What to do in an episode at ``state``: the planning policy's choice."""
@@ -543,10 +602,18 @@ class InteractiveLearner:
             assert plan.sequence is not None
             executed = plan.sequence
         elif plan.kind is DEMONSTRATE:
+            self._tell(
+                Question(episode, DEMONSTRATE, plan.reason, plan.cause, plan.score, plan.threshold)
+            )
             executed, demonstration = self._demonstration()
         else:
             proposal = plan.sequence
             assert proposal is not None
+            self._tell(
+                Question(
+                    episode, PROPOSE, plan.reason, plan.cause, plan.score, plan.threshold, proposal
+                )
+            )
             t0 = time.perf_counter()
             approved = bool(self.teacher.judge(self.env, proposal))
             self.timings["teacher"] += time.perf_counter() - t0
@@ -554,6 +621,8 @@ class InteractiveLearner:
                 executed = proposal
             else:
                 self.record(state, proposal, -1.0)
+                why = f"you rejected its proposal {proposal}: show how to do it"
+                self._tell(Question(episode, DEMONSTRATE, why, "rejected", proposal=proposal))
                 executed, demonstration = self._demonstration()
         reward, info = self._execute(executed)
         self.record(state, executed, reward)
@@ -576,6 +645,9 @@ class InteractiveLearner:
         self.next_episode += 1
         if self.on_episode is not None:
             self.on_episode(outcome)
+        listener = getattr(self.teacher, "on_outcome", None)
+        if callable(listener):  # after the commit: what the teacher is shown is kept
+            listener(outcome)
         return outcome
 
     def run(self, episodes: int) -> Iterable[EpisodeOutcome]:

@@ -93,11 +93,17 @@ class Demonstration:
         metadata: JSON-serialisable facts about the demonstration, e.g.
             ``{"task": {"start": [x, y], "target": [x, y], "n_boxes": 3,
             "box_index": 0}, "teacher": "ScriptedTeacher", "seed": 7}``.
+        exact: The teacher gave ``intended`` itself (typed it, built it, or
+            chose it over a differing segmentation): the learner executes it
+            as given and does not segment the trajectory, which is only its
+            performance. ``False``: the trajectory is what was shown, and its
+            segmentation is what the learner executes.
     """
 
     trajectory: Trajectory
     intended: ActionSequence | None = None
     metadata: Mapping[str, Any] = field(default_factory=dict)
+    exact: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.trajectory, Trajectory):
@@ -110,6 +116,10 @@ class Demonstration:
                 f"Demonstration.intended must be an ActionSequence or None, got "
                 f"{type(self.intended).__name__}"
             )
+        if not isinstance(self.exact, bool):
+            raise TypeError(f"Demonstration.exact must be a bool, got {self.exact!r}")
+        if self.exact and self.intended is None:
+            raise ValueError("an exact Demonstration needs the intended sequence it gives")
         try:
             text = json.dumps(dict(self.metadata), sort_keys=True)
         except (TypeError, ValueError) as error:

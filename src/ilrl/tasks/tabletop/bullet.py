@@ -30,7 +30,7 @@ except ImportError as error:  # pragma: no cover - depends on the installation
         "`pip install ilrl[sim]`"
     ) from error
 
-__all__ = ["BulletSim"]
+__all__ = ["BulletSim", "project"]
 
 
 class BulletSim:
@@ -250,6 +250,56 @@ class BulletSim:
         image = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)
         return np.ascontiguousarray(image[:, :, :3])
 
+    def render_perspective(
+        self,
+        target: Sequence[float],
+        distance: float,
+        yaw: float,
+        pitch: float,
+        width: int = 320,
+        height: int = 240,
+        fov: float = 45.0,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """An RGB image seen by a camera orbiting ``target``, and its camera matrix.
+
+        Rendering reads the world and changes nothing in it (the CPU renderer
+        is deterministic, and a simulation run while frames are taken is
+        bit for bit the one without).
+
+        Args:
+            target: The point (x, y, z) the camera looks at.
+            distance: The camera's distance from ``target`` (m).
+            yaw: The camera's yaw about world ``z`` (degrees; 0 looks along ``+y``).
+            pitch: Its pitch (degrees; negative looks down).
+            width: Image width in pixels.
+            height: Image height in pixels.
+            fov: Vertical field of view (degrees).
+
+        Returns:
+            A ``height x width x 3`` ``uint8`` image and the ``4 x 4`` matrix
+            that maps homogeneous world points to clip coordinates
+            (see :func:`project`).
+        """
+        p = self.client
+        view = p.computeViewMatrixFromYawPitchRoll(
+            cameraTargetPosition=[float(c) for c in target],
+            distance=float(distance),
+            yaw=float(yaw),
+            pitch=float(pitch),
+            roll=0.0,
+            upAxisIndex=2,
+        )
+        projection = p.computeProjectionMatrixFOV(
+            fov=float(fov), aspect=width / height, nearVal=0.05, farVal=float(distance) + 3.0
+        )
+        _, _, rgba, _, _ = p.getCameraImage(
+            width, height, view, projection, renderer=pybullet.ER_TINY_RENDERER
+        )
+        image = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)
+        # PyBullet's matrices are column-major lists of 16 numbers.
+        camera = np.asarray(projection).reshape(4, 4).T @ np.asarray(view).reshape(4, 4).T
+        return np.ascontiguousarray(image[:, :, :3]), camera
+
     # ------------------------------------------------------------------ close
     def close(self) -> None:
         """Disconnect the physics server; safe to call more than once."""
@@ -266,3 +316,24 @@ class BulletSim:
             self.close()
         except Exception:
             pass
+
+
+def project(camera: np.ndarray, points: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Pixel coordinates of world points in an image of :meth:`BulletSim.render_perspective`.
+
+    Args:
+        camera: Its ``4 x 4`` camera matrix.
+        points: ``n x 3`` world points.
+        width: The image's width in pixels.
+        height: Its height.
+
+    Returns:
+        ``n x 3``: column and row (from the top left, in pixels) and the depth
+        in clip space (positive in front of the camera).
+    """
+    pts = np.atleast_2d(np.asarray(points, dtype=np.float64))
+    clip = np.c_[pts, np.ones(len(pts))] @ camera.T
+    w = clip[:, 3]
+    col = (clip[:, 0] / w + 1.0) * 0.5 * width
+    row = (1.0 - clip[:, 1] / w) * 0.5 * height
+    return np.c_[col, row, w]

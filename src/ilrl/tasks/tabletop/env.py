@@ -15,12 +15,21 @@ converts both ways and samples only valid sequences. ``step`` also takes an
 :class:`~ilrl.actions.ActionSequence` (or its text form) directly.
 
 Reward: paper eq. (7), see :mod:`ilrl.tasks.tabletop.task`.
+
+Frames: :meth:`TabletopStackEnv.render_episode` simulates a sequence on the
+current task (as :meth:`~TabletopStackEnv.simulate` does) and returns its
+perspective frames; ``env.on_frame``, a callable, is given every frame of
+every ``step`` and ``simulate`` while it is set (``frame_rate`` per simulated
+second, of ``frame_size``). Taking frames changes nothing in the simulation:
+an episode run with frames is bit for bit the one without.
+:meth:`~TabletopStackEnv.render_scene` is one such frame of the task's
+initial scene with the image positions of the reference points.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, ClassVar, SupportsFloat
 
 import numpy as np
@@ -38,11 +47,12 @@ from ilrl.actions import ActionSequence
 from ilrl.motion import MotionModel, Scene
 from ilrl.tasks.layout import StateLayout
 from ilrl.tasks.spaces import SequenceSpace
-from ilrl.tasks.tabletop.bullet import BulletSim
+from ilrl.tasks.tabletop.bullet import BulletSim, project
 from ilrl.tasks.tabletop.executor import Executor, set_filter
 from ilrl.tasks.tabletop.motion_profiles import ScriptedMotion
 from ilrl.tasks.tabletop.task import StackTask, TaskConfig, TaskParams
 from ilrl.tasks.tabletop.vocabulary import action_space
+from ilrl.teaching import EpisodeFrames, Frame
 
 __all__ = ["STATE_LAYOUT", "TabletopStackEnv"]
 
@@ -79,6 +89,9 @@ class TabletopStackEnv(gym.Env):
             ``box_friction * table_friction``).
         render_size: (width, height) of rendered images.
         gui: Open PyBullet's GUI (for watching; slow).
+        frame_rate: Frames per simulated second that ``on_frame`` and
+            :meth:`render_episode` get.
+        frame_size: (width, height) of those frames and of :meth:`render_scene`.
         config: A full :class:`TaskConfig`; the geometry arguments above
             override its fields when given.
     """
@@ -102,6 +115,8 @@ class TabletopStackEnv(gym.Env):
         render_size: tuple[int, int] = (256, 256),
         gui: bool = False,
         config: TaskConfig | None = None,
+        frame_rate: float = 8.0,
+        frame_size: tuple[int, int] = (400, 300),
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
@@ -113,6 +128,23 @@ class TabletopStackEnv(gym.Env):
             raise ValueError(
                 f"time_step must be a number of seconds in [1e-5, 0.1], got {time_step!r}"
             )
+        if not (
+            isinstance(frame_rate, (int, float))
+            and not isinstance(frame_rate, bool)
+            and 0.5 <= frame_rate <= 60
+        ):
+            raise ValueError(f"frame_rate must be a number in [0.5, 60], got {frame_rate!r}")
+        frame = tuple(frame_size)
+        if len(frame) != 2 or not all(
+            isinstance(v, int) and not isinstance(v, bool) and 16 <= v <= 2048 for v in frame
+        ):
+            raise ValueError(
+                f"frame_size must be (width, height), two integers in 16..2048, got {frame_size!r}"
+            )
+        self.frame_rate = float(frame_rate)
+        self.frame_size = (int(frame[0]), int(frame[1]))
+        #: Given every :class:`~ilrl.teaching.Frame` of ``step`` and ``simulate`` (or ``None``).
+        self.on_frame: Callable[[Frame], None] | None = None
         size = tuple(render_size)
         if len(size) != 2 or not all(
             isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 4096 for v in size
@@ -308,7 +340,9 @@ class TabletopStackEnv(gym.Env):
         self._world = "stepped"
         return self.state, info["reward"], True, False, info
 
-    def simulate(self, sequence: Any) -> dict[str, Any]:
+    def simulate(
+        self, sequence: Any, on_frame: Callable[[Frame], None] | None = None
+    ) -> dict[str, Any]:
         """Run ``sequence`` on the current task without changing the episode.
 
         The sequence runs from the task's initial scene (as ``step`` would
@@ -319,6 +353,7 @@ class TabletopStackEnv(gym.Env):
 
         Args:
             sequence: An ``ActionSequence``, its text, or a :class:`SequenceSpace` array.
+            on_frame: Given this run's frames (default: ``self.on_frame``).
 
         Returns:
             The ``info`` dict ``step`` would return: ``reward``, ``success``,
@@ -335,7 +370,7 @@ class TabletopStackEnv(gym.Env):
         after_step = self._world == "stepped"
         snapshot = self._snapshot() if after_step else None
         try:
-            return self._execute(sequence)
+            return self._execute(sequence, on_frame)
         finally:
             if snapshot is not None:
                 self._setup_scene()
@@ -367,13 +402,34 @@ class TabletopStackEnv(gym.Env):
         assert self._task is not None
         return self.boxes[: self._task.n_boxes]
 
-    def _execute(self, sequence: ActionSequence) -> dict[str, Any]:
+    def _execute(
+        self, sequence: ActionSequence, on_frame: Callable[[Frame], None] | None = None
+    ) -> dict[str, Any]:
         assert self._task is not None
         task = self._task
         if self._world != "initial":
             self._setup_scene()
         self._world = "ran"
         boxes = self._active_boxes()
+        on_frame = on_frame if on_frame is not None else self.on_frame
+        client = self.sim.client
+        starts: list[np.ndarray] = []
+
+        def at_step(index: int, step: Any) -> None:
+            # Where the boxes are as each step begins: what each step did, for dry runs.
+            starts.append(np.array([client.getBasePositionAndOrientation(uid)[0] for uid in boxes]))
+
+        on_tick = None
+        if on_frame is not None:
+            period = 1.0 / self.frame_rate
+            next_time = [period]
+
+            def on_tick(index: int, t: float) -> None:
+                if t + 1e-9 >= next_time[0]:
+                    next_time[0] += period
+                    on_frame(Frame(self._camera_image()[0], t, index))
+
+            on_frame(Frame(self._camera_image()[0], 0.0, 0))
         result = self.executor.run(
             sequence,
             self.motion_model,
@@ -381,8 +437,12 @@ class TabletopStackEnv(gym.Env):
             boxes,
             self.obstacle,
             np.random.default_rng(self._motion_seed),
+            on_step=at_step,
+            on_tick=on_tick,
         )
-        client = self.sim.client
+        if on_frame is not None:
+            t = (len(result.trajectory.t) and float(result.trajectory.t[-1])) or 0.0
+            on_frame(Frame(self._camera_image()[0], t, len(sequence)))
         poses = [client.getBasePositionAndOrientation(uid) for uid in boxes]
         positions = np.array([p for p, _ in poses], dtype=np.float64)
         orientations = np.array([q for _, q in poses], dtype=np.float64)
@@ -407,6 +467,7 @@ class TabletopStackEnv(gym.Env):
             "sequence": sequence,
             "steps_run": int(result.steps_run),
             "collision_step": result.collision_step,
+            "step_box_positions": [*starts, positions],
             "task": task,
         }
 
@@ -457,6 +518,55 @@ class TabletopStackEnv(gym.Env):
         )
 
     # ------------------------------------------------------------ rendering
+    def _camera_image(self) -> tuple[np.ndarray, np.ndarray]:
+        """A perspective image of the world as it is, and its camera matrix."""
+        c = self.config
+        center = (*c.to_world((0.5, 0.45)), c.table_height + 0.05)
+        width, height = self.frame_size
+        # From the front (-y), looking down at 55 degrees: heights and stacks show.
+        return self.sim.render_perspective(
+            center, 1.05 * c.workspace_size / 0.8, 0.0, -55.0, width, height, fov=50.0
+        )
+
+    def render_scene(self) -> tuple[np.ndarray, dict[str, tuple[float, float]]]:
+        """A perspective image of the task's initial scene and where its reference points are.
+
+        Returns:
+            A ``height x width x 3`` ``uint8`` image (``frame_size``) and, per
+            reference point, its (column, row) in the image in pixels.
+        """
+        self._require_open()
+        if self._task is None:
+            raise RuntimeError("call reset() first: there is no task yet")
+        if self._world != "initial":
+            snapshot = self._snapshot() if self._world == "stepped" else None
+            self._setup_scene()
+            image, camera = self._camera_image()
+            if snapshot is not None:
+                self._setup_scene()
+                self._restore(snapshot)
+                self._world = "stepped"
+        else:
+            image, camera = self._camera_image()
+        names = list(self._references)
+        pixels = project(camera, np.array([self._references[n] for n in names]), *self.frame_size)
+        return image, {n: (float(p[0]), float(p[1])) for n, p in zip(names, pixels, strict=True)}
+
+    def render_episode(self, sequence: Any) -> EpisodeFrames:
+        """Simulate ``sequence`` on the current task and keep its frames (see :meth:`simulate`).
+
+        Args:
+            sequence: An ``ActionSequence``, its text, or a :class:`SequenceSpace` array.
+
+        Returns:
+            The :class:`~ilrl.teaching.EpisodeFrames`: the frames at
+            ``frame_rate`` per simulated second, from the initial scene to the
+            settled end, and the run's ``info``.
+        """
+        frames: list[Frame] = []
+        info = self.simulate(sequence, on_frame=frames.append)
+        return EpisodeFrames(tuple(frames), info, self.frame_rate)
+
     def render(self) -> np.ndarray | None:
         """A top-down RGB image of the scene (``render_mode="rgb_array"``), else ``None``."""
         if self.render_mode != "rgb_array":

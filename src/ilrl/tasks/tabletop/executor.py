@@ -303,6 +303,7 @@ class Executor:
         obstacle: int,
         rng: np.random.Generator,
         on_step: Callable[[int, Step], None] | None = None,
+        on_tick: Callable[[int, float], None] | None = None,
     ) -> ExecutionResult:
         """Execute ``sequence`` from the current world state.
 
@@ -314,6 +315,10 @@ class Executor:
             obstacle: Body id of the obstacle.
             rng: Passed to the motion model.
             on_step: Called before each step with its index and the step.
+            on_tick: Called after every physics step with the index of the
+                step it belongs to (``len(sequence)`` while the hand settles)
+                and the simulated time in s; it must not change the world
+                (rendering a frame is what it is for).
 
         Returns:
             The :class:`ExecutionResult`.
@@ -409,6 +414,8 @@ class Executor:
                 )
                 step_sim(physicsClientId=cid)
                 clock += 1
+                if on_tick is not None:
+                    on_tick(index, clock * dt)
                 e = 0.0
                 for uid in boxes:
                     v = velocity(uid, physicsClientId=cid)[0]

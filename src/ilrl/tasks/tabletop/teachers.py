@@ -28,6 +28,7 @@ and a human-like performance; :class:`TerminalTeacher` asks a real person.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import sys
 from collections.abc import Mapping
@@ -37,7 +38,7 @@ from typing import IO, Any, Protocol, runtime_checkable
 import numpy as np
 
 from ilrl.actions import ActionSequence, ActionSpace
-from ilrl.demonstrations.trajectory import Demonstration, TrajectoryFileError, load_demonstration
+from ilrl.demonstrations.trajectory import Demonstration
 from ilrl.motion import Scene
 from ilrl.tasks.tabletop.library import PrimitiveLibrary
 from ilrl.tasks.tabletop.planning import _place_xy, _xy, plan_sequence
@@ -295,13 +296,24 @@ class TerminalTeacher:
     It writes the task and the proposal to ``output`` (with a top-down text
     picture of the workspace, and the rendered scene in a window when
     ``picture`` allows and a display is available) and reads answers from
-    ``input``: ``y``/``n`` for approvals (anything else is asked again), and
-    for demonstrations either a typed sequence in
-    :meth:`~ilrl.actions.ActionSequence.parse` syntax, checked against the
-    env's action space, or the path of a trajectory file (see
-    :mod:`ilrl.demonstrations.trajectory`) to be segmented. Invalid input is
-    answered with the error and asked again. ``quit`` or the end of input
-    raises :class:`TeacherQuit`.
+    ``input``. Before every question it says why the learner asks (the
+    eq. 4 score against θ, no safe candidate, a new task class); after every
+    episode it prints the outcome and its reason.
+
+    - ``help`` or ``?`` at any prompt lists the primitives and the reference
+      points with their meanings;
+    - approvals take ``y``/``n`` (anything else is asked again);
+    - a demonstration is a typed sequence in
+      :meth:`~ilrl.actions.ActionSequence.parse` syntax, or the path of a
+      trajectory file (:mod:`ilrl.demonstrations.trajectory`). A typed
+      sequence is dry-run on a copy of the scene first and what each step
+      will do is printed; when a step does nothing the person confirms; the
+      sequence is then executed exactly as typed. A file is segmented; when
+      its segmentation differs from the sequence the file says it shows, the
+      person chooses which one is executed.
+
+    Invalid input is answered with the error and asked again. ``quit`` or
+    the end of input raises :class:`TeacherQuit`.
 
     Args:
         input: Where answers are read from (default ``sys.stdin``).
@@ -321,37 +333,42 @@ class TerminalTeacher:
         picture: str = "auto",
         seed: int = 0,
     ) -> None:
+        from ilrl.tasks.tabletop.console import TabletopView
+
         if picture not in ("auto", "text", "none"):
             raise ValueError(f"picture must be 'auto', 'text' or 'none', got {picture!r}")
         self.input = input if input is not None else sys.stdin
         self.output = output if output is not None else sys.stdout
-        self._library = library
+        self.view = TabletopView(library, seed)
         self.picture = picture
         self.seed = seed
 
     @property
     def library(self) -> PrimitiveLibrary:
         """The library used for files and typed sequences."""
-        if self._library is None:
-            self._library = PrimitiveLibrary.default()
-        return self._library
+        return self.view.library
 
     # ---------------------------------------------------------------- I/O
     def _say(self, text: str) -> None:
         self.output.write(text + "\n")
         self.output.flush()
 
-    def _ask(self, prompt: str) -> str:
-        self.output.write(prompt)
-        self.output.flush()
-        line = self.input.readline()
-        if not line:
-            self._say("")
-            raise TeacherQuit("the teacher's input ended")
-        answer = line.strip()
-        if answer.lower() in ("q", "quit", "exit"):
-            raise TeacherQuit("the teacher quit")
-        return answer
+    def _ask(self, prompt: str, env: Any = None) -> str:
+        while True:
+            self.output.write(prompt)
+            self.output.flush()
+            line = self.input.readline()
+            if not line:
+                self._say("")
+                raise TeacherQuit("the teacher's input ended")
+            answer = line.strip()
+            if answer.lower() in ("q", "quit", "exit"):
+                raise TeacherQuit("the teacher quit")
+            if answer.lower() in ("help", "?", "h") and env is not None:
+                self._say(self.view.vocabulary(env).help())
+                self._say("Type quit to stop (the run is kept and can be resumed).")
+                continue
+            return answer
 
     def _show(self, env: Any) -> None:
         self._say(f"Task: {describe_task(env)}.")
@@ -363,87 +380,94 @@ class TerminalTeacher:
         if self.picture == "auto":
             _show_rendering(env)
 
-    # ----------------------------------------------------------- protocol
-    def judge(self, env: Any, sequence: ActionSequence) -> bool:
-        """Show the task and ``sequence``; ``True`` iff the person answers yes."""
-        self._show(env)
-        self._say(f"Proposed sequence: {sequence}")
+    def _confirm(self, prompt: str, env: Any) -> bool:
         while True:
-            answer = self._ask("Approve it? [y/n] ").lower()
+            answer = self._ask(prompt, env).lower()
             if answer in ("y", "yes"):
                 return True
             if answer in ("n", "no"):
                 return False
             self._say(f"Please answer y or n (or quit), not {answer!r}.")
 
+    # ----------------------------------------------------------- protocol
+    def on_question(self, question: Any) -> None:
+        """Say which episode asks and why (called by the learner before each question)."""
+        self._say(f"--- Episode {question.episode}: the robot asks because {question.reason}.")
+
+    def on_outcome(self, outcome: Any) -> None:
+        """Print an episode's outcome and its reason (called once it is committed)."""
+        ep = outcome.episode
+        self._say(
+            f"--- Episode {ep.episode} ({ep.outcome.replace('_', ' ')}): executed {ep.executed}: "
+            f"{self.view.outcome(outcome.info)}."
+        )
+
+    def judge(self, env: Any, sequence: ActionSequence) -> bool:
+        """Show the task and ``sequence`` step by step; ``True`` iff the person answers yes."""
+        self._show(env)
+        self._say(f"Proposed sequence: {sequence}")
+        with contextlib.suppress(Exception):  # the dry run is a courtesy, never a failure
+            self._say(self.view.dry_run(env, sequence).text())
+        return self._confirm("Approve it? [y/n, ? for help] ", env)
+
     def demonstrate(self, env: Any) -> Demonstration:
         """Ask for a typed sequence or a trajectory file, re-asking until one is valid."""
-        u = _unwrapped(env)
         self._show(env)
-        space = _space(u)
         while True:
             answer = self._ask(
-                f"Demonstrate: type a sequence (e.g. '{_EXAMPLE}') or the path of a "
-                f"trajectory file: "
+                f"Demonstrate: type a sequence (e.g. '{_EXAMPLE}'), the path of a trajectory "
+                f"file, or ? for help: ",
+                env,
             )
             if not answer:
-                self._say("Nothing typed; please give a sequence or a file path.")
+                self._say("Nothing typed; please give a sequence or a file path (? for help).")
                 continue
-            if os.path.exists(os.path.expanduser(answer)):
-                demo = self._from_file(os.path.expanduser(answer), space)
-                if demo is not None:
-                    return demo
-                continue
-            try:
-                sequence = space.parse(answer)
-            except ValueError as error:
-                self._say(f"Not a valid sequence: {error}")
-                continue
-            demo = self._typed(u, sequence, space)
+            path = os.path.expanduser(answer)
+            demo = self._from_file(env, path) if os.path.isfile(path) else self._typed(env, answer)
             if demo is not None:
                 return demo
 
-    def _from_file(self, path: str, space: ActionSpace) -> Demonstration | None:
+    def _from_file(self, env: Any, path: str) -> Demonstration | None:
         try:
-            demo = load_demonstration(path)
-            sequence = space.validate(self.library.segment(demo.trajectory))
-        except (TrajectoryFileError, ValueError) as error:
+            demo, sequence = self.view.read_file(env, path)
+        except ValueError as error:
             self._say(f"Cannot use {path}: {error}")
             return None
         self._say(f"The trajectory reads as: {sequence}")
-        metadata = {
-            **demo.metadata,
-            "source": "file",
-            "path": os.path.abspath(path),
-            "segmented": str(sequence),
-        }
-        return Demonstration(demo.trajectory, demo.intended, metadata)
+        said = demo.intended
+        metadata = {**demo.metadata, "path": os.path.abspath(path)}
+        if said is None or said == sequence:
+            return Demonstration(demo.trajectory, said, metadata)
+        self._say(
+            f"It differs from what the file says it shows: {said}\n"
+            f"  1. execute the segmentation: {sequence}\n"
+            f"  2. execute what the file says: {said}"
+        )
+        while True:
+            answer = self._ask("Which one? [1/2] ", env)
+            if answer in ("1", "2"):
+                break
+            self._say(f"Please answer 1 or 2 (or quit), not {answer!r}.")
+        if answer == "1":
+            return Demonstration(demo.trajectory, said, {**metadata, "chosen": "segmented"})
+        return Demonstration(demo.trajectory, said, {**metadata, "chosen": "said"}, exact=True)
 
-    def _typed(self, u: Any, sequence: ActionSequence, space: ActionSpace) -> Demonstration | None:
-        """Perform a typed sequence; ``None`` (with the reason said) if it cannot be used.
-
-        The motion is segmented as the learner will segment it, so a sequence
-        the robot cannot read back (e.g. ``retract:rest`` with the hand
-        already at rest: no motion at all) is refused here, and the teacher
-        is asked again, instead of failing inside the learner.
-        """
-        refs = {k: np.asarray(v, dtype=float) for k, v in u.reference_positions().items()}
-        scene = _scene(u, refs)
-        rng = np.random.default_rng(self.seed)
+    def _typed(self, env: Any, text: str) -> Demonstration | None:
+        """Dry-run a typed sequence, confirm idle steps, and perform it exactly as typed."""
         try:
-            trajectory, _ = perform(sequence, scene, self.library, rng)
-            understood = space.validate(self.library.segment(trajectory))
+            sequence = self.view.parse(env, text)
         except ValueError as error:
-            self._say(
-                f"Cannot use {sequence}: the robot cannot read its motion back ({error}). "
-                f"Leave out steps that do not move the hand (e.g. retract:rest when it is "
-                f"already at rest) and try again."
-            )
+            self._say(f"Not a valid sequence: {error}")
             return None
-        if understood != sequence:
-            self._say(f"The motion reads as: {understood}")
-        metadata = {"task": _task_dict(u.task), "teacher": "TerminalTeacher", "source": "typed"}
-        return Demonstration(trajectory, sequence, metadata)
+        dry = self.view.dry_run(env, sequence)
+        self._say(f"On a copy of the scene, {sequence} will do:\n{dry.text()}")
+        if dry.idle_steps and not self._confirm(
+            f"{len(dry.idle_steps)} step(s) do nothing. Use this sequence anyway? [y/n] ", env
+        ):
+            return None
+        demo = self.view.perform(env, sequence)
+        metadata = {**demo.metadata, "teacher": "TerminalTeacher"}
+        return Demonstration(demo.trajectory, sequence, metadata, exact=True)
 
 
 def workspace_map(env: Any, width: int = 36, height: int = 14) -> str:
