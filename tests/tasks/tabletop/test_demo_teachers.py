@@ -242,7 +242,7 @@ def test_terminal_approval_rejection_and_junk():
     assert "S start" in text and "#" in text  # the workspace picture
     teacher, out = terminal("maybe\n\n  NO \n")
     assert teacher.judge(env, proposal) is False
-    assert out.getvalue().count("Approve it? [y/n]") == 3
+    assert out.getvalue().count("Approve it? [y/n, ? for help]") == 3
     assert "Please answer y or n (or quit), not 'maybe'" in out.getvalue()
 
 
@@ -260,8 +260,11 @@ def test_terminal_typed_demonstration_with_typo_then_correction(library):
     text = out.getvalue()
     assert "unknown primitive 'displce'" in text
     assert "malformed step 'grasp'" in text
-    # The typed sequence is performed by the robot's models and reads back the same.
+    # The typed sequence is performed by the robot's models, reads back the same,
+    # and is given exactly: the learner executes it as typed.
     assert library.segment(demo.trajectory) == demo.intended
+    assert demo.exact
+    assert "3. retract:rest: opens the gripper and moves the hand to rest" in text
 
 
 @pytest.mark.parametrize(
@@ -272,21 +275,15 @@ def test_terminal_typed_demonstration_with_typo_then_correction(library):
         "retract:rest grasp:start_0 displace:target_0 retract:rest",
     ],
 )
-def test_terminal_typed_sequence_without_motion_is_refused_and_asked_again(library, typed):
-    # Issue 16: each of these parses, but the hand starts at rest, so a step
-    # to rest has no motion; the library crashed (IndexError) performing it.
+def test_terminal_typed_sequence_is_given_exactly_even_without_motion(library, typed):
+    # Issue 16: each of these parses, but the hand starts at rest, so a step to
+    # rest has no motion; the library crashed (IndexError) performing it. Issue
+    # 17: what is executed is what the teacher typed, never a segmentation of it.
     env = env_with(*BLOCKED, 1, 0)
-    good = "grasp:start_0 displace:target_0 retract:rest"
-    teacher, out = terminal(f"{typed}\n{good}\n", library=library)
+    teacher, out = terminal(f"{typed}\n", library=library)
     demo = teacher.demonstrate(env)
-    text = out.getvalue()
-    if typed.split()[0] == typed:  # no motion at all: refused, and the teacher asked again
-        assert f"Cannot use {typed}: the robot cannot read its motion back" in text
-        assert demo.intended == S(good)
-    else:  # the still first step is not seen, the rest is
-        assert demo.intended == S(typed)
-        assert f"The motion reads as: {good}" in text
-    assert library.segment(demo.trajectory) == S(good)
+    assert demo.intended == S(typed) and demo.exact
+    assert f"On a copy of the scene, {typed} will do:" in out.getvalue()
 
 
 def test_library_generates_a_hold_when_the_hand_is_at_the_goal(library):

@@ -68,7 +68,7 @@ class TabletopView:
     # ----------------------------------------------------------- the task
     def describe(self, env: Any) -> str:
         """The current task in words."""
-        from ilrl.tasks.tabletop.teachers import describe_task
+        from ilrl.tasks.tabletop.sceneinfo import describe_task
 
         text = describe_task(env)
         return text[0].upper() + text[1:] + "."
@@ -141,6 +141,7 @@ class TabletopView:
         """The :class:`~ilrl.teaching.DryRun` of the ``info`` of ``simulate`` or ``step``."""
         events = [str(e) for e in info.get("events", ())]
         starts = [np.asarray(p) for p in info.get("step_box_positions", ())]
+        hands = [np.asarray(p) for p in info.get("step_hand_positions", ())]
         steps_run = int(info.get("steps_run", len(sequence)))
         collision_step = info.get("collision_step")
         n_boxes = starts[0].shape[0] if starts else 0
@@ -179,6 +180,16 @@ class TabletopView:
             if i + 1 < len(starts):
                 shift = np.linalg.norm(starts[i + 1] - starts[i], axis=1)
                 moved = [int(b) for b in np.flatnonzero(shift > _MOVED)]
+            if i + 1 < len(hands) and not moved:
+                if float(np.linalg.norm(hands[i + 1] - hands[i])) < _MOVED:
+                    reports.append(
+                        StepReport(
+                            text,
+                            f"nothing moves: the hand is already at {step.reference}",
+                            does_nothing=True,
+                        )
+                    )
+                    continue
             reports.append(StepReport(text, self._does(step, moved, n_boxes)))
         return DryRun(
             str(sequence),
@@ -233,8 +244,8 @@ class TabletopView:
     # ------------------------------------------------------ demonstrations
     def perform(self, env: Any, sequence: ActionSequence) -> Demonstration:
         """The robot's performance of a typed ``sequence``, given exactly (``exact=True``)."""
+        from ilrl.tasks.tabletop.sceneinfo import _scene, _task_dict
         from ilrl.tasks.tabletop.synthetic import perform
-        from ilrl.tasks.tabletop.teachers import _scene, _task_dict
 
         u = _unwrapped(env)
         sequence = u.action_sequence_space.validate(sequence)

@@ -361,7 +361,9 @@ class TabletopStackEnv(gym.Env):
             ``box_positions`` (``n_boxes x 3``), ``box_orientations``
             (``n_boxes x 4``, quaternions x, y, z, w), ``held``, ``trajectory``
             (:class:`ilrl.motion.Trajectory`), ``sequence``, ``steps_run``,
-            ``collision_step`` and ``task``.
+            ``collision_step``, ``step_box_positions`` and ``step_hand_positions``
+            (where the boxes, ``n_boxes x 3``, and the hand, ``3``, were as
+            each step began, and at the end) and ``task``.
         """
         self._require_open()
         if self._task is None:
@@ -414,10 +416,13 @@ class TabletopStackEnv(gym.Env):
         on_frame = on_frame if on_frame is not None else self.on_frame
         client = self.sim.client
         starts: list[np.ndarray] = []
+        hands: list[np.ndarray] = []
 
         def at_step(index: int, step: Any) -> None:
-            # Where the boxes are as each step begins: what each step did, for dry runs.
+            # Where the boxes and the hand are as each step begins: what each step
+            # did, for dry runs.
             starts.append(np.array([client.getBasePositionAndOrientation(uid)[0] for uid in boxes]))
+            hands.append(self.executor.hand_position())
 
         on_tick = None
         if on_frame is not None:
@@ -468,6 +473,7 @@ class TabletopStackEnv(gym.Env):
             "steps_run": int(result.steps_run),
             "collision_step": result.collision_step,
             "step_box_positions": [*starts, positions],
+            "step_hand_positions": [*hands, self.executor.hand_position()],
             "task": task,
         }
 
