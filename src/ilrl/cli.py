@@ -46,6 +46,11 @@ r"""The ``ilrl`` command line.
     and ``DIR/policy_map.json``. Options: ``--start X Y``, ``--grid N``,
     ``--after K [K ...]``, ``--boxes N``, ``--out FILE.png``.
 
+``ilrl replay DIR --episode N --out ep.gif``
+    Re-simulate episode ``N`` of a run bit for bit (an error if it differs
+    from the store) and write its animation, a GIF or an MP4
+    (:mod:`ilrl.experiments.replay`).
+
 ``ilrl demo``
     A short demonstration of the sequence machinery.
 
@@ -378,6 +383,22 @@ def _policy_map(args: argparse.Namespace) -> int:
     return 0
 
 
+def _replay(args: argparse.Namespace) -> int:
+    prog = "ilrl replay"
+    from ilrl.experiments.replay import ReplayError, replay_episode
+
+    try:
+        result = replay_episode(args.dir, args.episode, args.out)
+    except (ReplayError, ImportError) as exc:
+        return _fail(prog, str(exc))
+    if not args.quiet:
+        print(
+            f"episode {result.episode}: executed {result.executed}: {result.outcome}; replayed "
+            f"bit for bit; wrote {result.path} ({result.frames} frames)"
+        )
+    return 0
+
+
 _EXPERIMENT_HELP = (
     "an installed task's experiment, e.g. the tabletop's single-box (one box) or stack (up to "
     "three boxes); `ilrl tasks` lists them all"
@@ -567,6 +588,18 @@ def build_parser() -> argparse.ArgumentParser:
         "experiments, teachers and [env] keys.",
     )
     tasks.set_defaults(func=_tasks)
+
+    rp = sub.add_parser(
+        "replay",
+        help="re-simulate a stored episode and write its animation (GIF or MP4)",
+        description="Re-simulate episode N of a run bit for bit from its store (an error if it "
+        "differs) and write what the robot did as a captioned animation.",
+    )
+    rp.add_argument("dir", metavar="DIR", help="a run's directory (or its experience.sqlite)")
+    rp.add_argument("--episode", type=_positive, required=True, metavar="N", help="from 1")
+    rp.add_argument("--out", type=Path, required=True, metavar="FILE", help="ep.gif or ep.mp4")
+    rp.add_argument("--quiet", action="store_true")
+    rp.set_defaults(func=_replay)
 
     demo = sub.add_parser("demo", help="a short demonstration of the sequence machinery")
     demo.add_argument("--max-length", type=int, default=12)

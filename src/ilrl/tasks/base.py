@@ -64,6 +64,10 @@ class TeacherRequest:
         seed: The run's seed, for the teacher's own randomness.
         input: Where a person's answers come from (a terminal teacher).
         output: Where a person is shown the questions.
+        options: The teacher kind's own settings from the command line (the
+            web teacher's ``host`` and ``port``).
+        history: The run's episodes committed so far (a resumed run's), for
+            a teacher that shows them.
     """
 
     kind: str
@@ -72,6 +76,8 @@ class TeacherRequest:
     seed: int
     input: IO[str] | None = None
     output: IO[str] | None = None
+    options: Mapping[str, Any] = field(default_factory=dict)
+    history: tuple[Any, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -99,6 +105,10 @@ class Task:
         longest_plan: The most steps a correct sequence of this task can need
             under an ``[env]`` table, so a ``max_length`` below it is refused
             at start (``None``: not known).
+        view: Builds the task's :class:`~ilrl.teaching.TeachingView` (what a
+            person teaching it sees: the scene, the vocabulary's meanings, dry
+            runs) from the segmenter (``None``: the task's default) and a
+            seed; ``None``: the task has none.
     """
 
     name: str
@@ -111,6 +121,7 @@ class Task:
     teachers: tuple[str, ...] = ("scripted",)
     figures: Callable[[], Mapping[str, Callable[..., Any]]] | None = None
     longest_plan: Callable[[Any], int] | None = None
+    view: Callable[[Any, int], Any] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:

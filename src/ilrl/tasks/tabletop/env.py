@@ -527,11 +527,11 @@ class TabletopStackEnv(gym.Env):
     def _camera_image(self) -> tuple[np.ndarray, np.ndarray]:
         """A perspective image of the world as it is, and its camera matrix."""
         c = self.config
-        center = (*c.to_world((0.5, 0.45)), c.table_height + 0.05)
+        center = (*c.to_world((0.5, 0.47)), c.table_height + 0.03)
         width, height = self.frame_size
         # From the front (-y), looking down at 55 degrees: heights and stacks show.
         return self.sim.render_perspective(
-            center, 1.05 * c.workspace_size / 0.8, 0.0, -55.0, width, height, fov=50.0
+            center, 0.9 * c.workspace_size / 0.8, 0.0, -55.0, width, height, fov=50.0
         )
 
     def render_scene(self) -> tuple[np.ndarray, dict[str, tuple[float, float]]]:
