@@ -36,6 +36,7 @@ LAYERS = (
         "ilrl.teaching",
         "ilrl.demonstrations",
         "ilrl.plotting",
+        "ilrl.animation",
         "ilrl.tasks.layout",
         "ilrl.tasks.base",
         "ilrl.tasks.spaces",
@@ -44,6 +45,8 @@ LAYERS = (
         "ilrl.extensions",
         "ilrl.learner",
         "ilrl.baselines",
+        # The teaching console: generic, and built by task plugins for their web teacher.
+        "ilrl.web",
     ),
     # Task plugins sit beside the chain and meet it in the learner.
     ("ilrl.tasks.tabletop",),
@@ -65,6 +68,8 @@ GENERIC = (
     "ilrl.learner",
     "ilrl.baselines",
     "ilrl.teaching",
+    "ilrl.animation",
+    "ilrl.web",
     "ilrl.tasks.layout",
     "ilrl.tasks.base",
     "ilrl.tasks.registry",

@@ -15,7 +15,10 @@ r"""The ``ilrl`` command line.
     DIR`` (default ``runs/EXPERIMENT-seedS``), ``--config FILE.toml``
     (:mod:`ilrl.experiments.config`), ``--resume`` (continue the run in
     ``DIR``; without ``--config`` it keeps the stored settings), ``--force``
-    (replace a run in ``DIR``), ``--teacher scripted|terminal``, ``--learner
+    (replace a run in ``DIR``), ``--teacher scripted|terminal|web`` (``web``:
+    a teaching console in the browser, at the URL it prints, with ``--host``
+    and ``--port``, see docs "Teaching from the browser"), ``--gui`` (the
+    simulator's own window), ``--learner
     ilrl|always-demo|pure-rl|confidence`` (default ``ilrl``; the others are
     the baselines of :mod:`ilrl.baselines`), ``--quiet`` (no progress bar and
     no report), ``--no-figures``.
@@ -74,6 +77,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -128,6 +132,13 @@ def _int_at_least(low: int, what: str):
 
 _positive = _int_at_least(1, "positive")
 _non_negative = _int_at_least(0, "non-negative")
+
+
+def _port(text: str) -> int:
+    value = _non_negative(text)
+    if value > 65535:
+        raise argparse.ArgumentTypeError(f"expected a port in 0..65535, got {value}")
+    return value
 
 
 def _episodes(text: str) -> int:
@@ -218,6 +229,19 @@ def _run(args: argparse.Namespace) -> int:
             return _fail(prog, f"bad --config: {exc}")
     else:
         config = args.experiment
+    options: dict[str, Any] = {}
+    if args.host is not None:
+        options["host"] = args.host
+    if args.port is not None:
+        options["port"] = args.port
+    if options and args.teacher != "web":
+        return _fail(prog, "--host and --port are for --teacher web")
+    if args.gui and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return _fail(
+            prog,
+            "--gui opens the simulator's window, but there is no display (DISPLAY and "
+            "WAYLAND_DISPLAY are unset); run it on a desktop, or with X forwarding (ssh -X)",
+        )
     try:
         result = run_experiment(
             config,
@@ -230,6 +254,8 @@ def _run(args: argparse.Namespace) -> int:
             learner=args.learner,
             progress=not args.quiet,
             figures=not args.no_figures,
+            teacher_options=options,
+            gui=args.gui,
         )
     except RunCrash as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
@@ -257,6 +283,9 @@ def _resume_command(args: argparse.Namespace, out: Path, total: Any) -> str:
     words.append("--resume")
     if args.teacher != "scripted":
         words += ["--teacher", args.teacher]
+    for option in ("host", "port"):
+        if getattr(args, option, None) is not None:
+            words += [f"--{option}", str(getattr(args, option))]
     if args.learner != "ilrl":
         words += ["--learner", args.learner]
     return shlex.join(words)
@@ -482,7 +511,24 @@ def build_parser() -> argparse.ArgumentParser:
         "--teacher",
         default="scripted",
         metavar="KIND",
-        help="scripted (default) or another of the task's teachers (tabletop: terminal)",
+        help="scripted (default) or another of the task's teachers (tabletop: terminal, web)",
+    )
+    run.add_argument(
+        "--host",
+        default=None,
+        metavar="ADDR",
+        help="--teacher web: the address the console listens on (default 127.0.0.1: this "
+        "machine only)",
+    )
+    run.add_argument(
+        "--port",
+        type=_port,
+        default=None,
+        metavar="PORT",
+        help="--teacher web: its port (default 8000; 0 picks a free one)",
+    )
+    run.add_argument(
+        "--gui", action="store_true", help="watch the robot in the simulator's own window"
     )
     run.add_argument(
         "--learner",

@@ -59,7 +59,7 @@ import sys
 import threading
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -196,6 +196,8 @@ def make_teacher(
     config: ExperimentConfig | None = None,
     input: IO[str] | None = None,
     output: IO[str] | None = None,
+    options: Mapping[str, Any] | None = None,
+    history: Sequence[Any] = (),
 ) -> Any:
     """A teacher of the configuration's task (the tabletop's by default).
 
@@ -207,9 +209,11 @@ def make_teacher(
         config: The experiment's configuration (default: the tabletop's ``stack``).
         input: A person's answers (a terminal teacher).
         output: Where a person is shown the questions.
+        options: The teacher kind's own settings (the web teacher's ``host`` and ``port``).
+        history: The run's committed episodes.
 
     Raises:
-        RunError: For a kind the task does not have.
+        RunError: For a kind the task does not have, or options it refuses.
     """
     from ilrl.tasks.base import TeacherRequest
 
@@ -218,8 +222,20 @@ def make_teacher(
         raise RunError(
             f"task {task.name!r} has no {kind!r} teacher; choose one of {', '.join(task.teachers)}"
         )
-    request = TeacherRequest(kind, env, library, seed, input=input, output=output)
-    return task.make_teacher(request)
+    request = TeacherRequest(
+        kind,
+        env,
+        library,
+        seed,
+        input=input,
+        output=output,
+        options=dict(options or {}),
+        history=tuple(history),
+    )
+    try:
+        return task.make_teacher(request)
+    except ValueError as exc:
+        raise RunError(str(exc)) from None
 
 
 def _check_teacher(config: ExperimentConfig, teacher: str) -> None:
@@ -560,6 +576,8 @@ def run_experiment(
     teacher_input: IO[str] | None = None,
     teacher_output: IO[str] | None = None,
     progress_stream: IO[str] | None = None,
+    teacher_options: Mapping[str, Any] | None = None,
+    gui: bool = False,
 ) -> RunResult:
     """Run (or resume) an experiment into the directory ``out``.
 
@@ -573,7 +591,7 @@ def run_experiment(
             the configuration's).
         resume: Continue the run stored in ``out``.
         force: Replace a run already in ``out``.
-        teacher: ``"scripted"`` or ``"terminal"``.
+        teacher: A teacher kind of the task, e.g. ``"scripted"``, ``"terminal"`` or ``"web"``.
         learner: The learner, a name of :data:`ilrl.baselines.LEARNERS`
             (``"ilrl"``, ``"always-demo"``, ``"pure-rl"`` or ``"confidence"``);
             on resume it must be the stored run's.
@@ -583,6 +601,9 @@ def run_experiment(
         teacher_input: The terminal teacher's input (default ``sys.stdin``).
         teacher_output: The terminal teacher's output (default ``sys.stdout``).
         progress_stream: Where progress goes (default ``sys.stderr``).
+        teacher_options: The teacher kind's own settings (``--teacher web``:
+            ``host`` and ``port``).
+        gui: Open the simulator's own window (the env's ``gui`` option).
 
     Raises:
         RunError: For a refused overwrite, a store that cannot be resumed (not
@@ -649,6 +670,8 @@ def run_experiment(
             teacher_input=teacher_input,
             teacher_output=teacher_output,
             progress_stream=progress_stream,
+            teacher_options=teacher_options,
+            gui=gui,
             t_start=t_start,
             t_imports=t_imports,
             signals=signals,
@@ -720,6 +743,8 @@ def _run_locked(
     teacher_input: IO[str] | None,
     teacher_output: IO[str] | None,
     progress_stream: IO[str] | None,
+    teacher_options: Mapping[str, Any] | None,
+    gui: bool,
     t_start: float,
     t_imports: float,
     signals: _Signals,
@@ -766,9 +791,18 @@ def _run_locked(
         t0 = time.perf_counter()
         task = task_of(config)
         library = task.make_segmenter()
-        env = make_env(config, render_mode="rgb_array" if teacher == "terminal" else None)
+        env_options: dict[str, Any] = {"render_mode": "rgb_array"} if teacher == "terminal" else {}
+        if gui:
+            env_options["gui"] = True
+        try:
+            env = make_env(config, **env_options)
+        except TypeError as exc:
+            if gui:
+                raise RunError(f"the {task.name!r} task's env has no GUI (--gui): {exc}") from None
+            raise
         layout = getattr(env.unwrapped, "state_layout", None)
         state_names = None if layout is None else layout.feature_names
+        teacher_obj: Any = None
         try:
             check_stored(store, done, env)
             teacher_obj = make_teacher(
@@ -779,6 +813,8 @@ def _run_locked(
                 config=config,
                 input=teacher_input,
                 output=teacher_output,
+                options=teacher_options,
+                history=done,
             )
 
             def commit(outcome: Any) -> None:
@@ -819,6 +855,9 @@ def _run_locked(
                 progress_bar.close()
         finally:
             signals.armed = False
+            close = getattr(teacher_obj, "close", None)
+            if callable(close):  # e.g. the web console: the page says the run has ended
+                close("finished" if len(store) >= total else "stopped")
             env.close()
 
         t0 = time.perf_counter()

@@ -50,11 +50,15 @@ class TabletopView:
         library: The primitive library: it performs typed sequences and
             segments trajectory files (default: the task's default library).
         seed: Seed of the performance of typed sequences.
+        scene_size: (width, height) of the scene's picture in pixels.
     """
 
-    def __init__(self, library: Any = None, seed: int = 0) -> None:
+    def __init__(
+        self, library: Any = None, seed: int = 0, scene_size: tuple[int, int] = (640, 480)
+    ) -> None:
         self._library = library
         self.seed = int(seed)
+        self.scene_size = scene_size
 
     @property
     def library(self) -> Any:
@@ -85,7 +89,7 @@ class TabletopView:
     def scene(self, env: Any) -> ScenePicture:
         """The task's initial scene from the front, with the reference points' image positions."""
         u = _unwrapped(env)
-        image, pixels = u.render_scene()
+        image, pixels = u.render_scene(self.scene_size)
         h, w = image.shape[:2]
         task = u.task
         points = {

@@ -524,38 +524,48 @@ class TabletopStackEnv(gym.Env):
         )
 
     # ------------------------------------------------------------ rendering
-    def _camera_image(self) -> tuple[np.ndarray, np.ndarray]:
+    def _camera_image(self, size: tuple[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """A perspective image of the world as it is, and its camera matrix."""
         c = self.config
         center = (*c.to_world((0.5, 0.47)), c.table_height + 0.03)
-        width, height = self.frame_size
+        width, height = self.frame_size if size is None else size
         # From the front (-y), looking down at 55 degrees: heights and stacks show.
         return self.sim.render_perspective(
             center, 0.9 * c.workspace_size / 0.8, 0.0, -55.0, width, height, fov=50.0
         )
 
-    def render_scene(self) -> tuple[np.ndarray, dict[str, tuple[float, float]]]:
+    def render_scene(
+        self, size: tuple[int, int] | None = None
+    ) -> tuple[np.ndarray, dict[str, tuple[float, float]]]:
         """A perspective image of the task's initial scene and where its reference points are.
 
+        Args:
+            size: (width, height) in pixels (default ``frame_size``).
+
         Returns:
-            A ``height x width x 3`` ``uint8`` image (``frame_size``) and, per
-            reference point, its (column, row) in the image in pixels.
+            A ``height x width x 3`` ``uint8`` image and, per reference point,
+            its (column, row) in the image in pixels.
         """
+        if size is not None and not (
+            len(size) == 2 and all(isinstance(v, int) and 16 <= v <= 2048 for v in size)
+        ):
+            raise ValueError(f"size must be (width, height) in 16..2048 pixels, got {size!r}")
         self._require_open()
         if self._task is None:
             raise RuntimeError("call reset() first: there is no task yet")
         if self._world != "initial":
             snapshot = self._snapshot() if self._world == "stepped" else None
             self._setup_scene()
-            image, camera = self._camera_image()
+            image, camera = self._camera_image(size)
             if snapshot is not None:
                 self._setup_scene()
                 self._restore(snapshot)
                 self._world = "stepped"
         else:
-            image, camera = self._camera_image()
+            image, camera = self._camera_image(size)
         names = list(self._references)
-        pixels = project(camera, np.array([self._references[n] for n in names]), *self.frame_size)
+        width, height = image.shape[1], image.shape[0]
+        pixels = project(camera, np.array([self._references[n] for n in names]), width, height)
         return image, {n: (float(p[0]), float(p[1])) for n, p in zip(names, pixels, strict=True)}
 
     def render_episode(self, sequence: Any) -> EpisodeFrames:

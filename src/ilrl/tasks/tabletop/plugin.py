@@ -30,7 +30,7 @@ from pydantic import Field, model_validator
 from ilrl.tables import Point, Table
 from ilrl.tasks.base import Experiment, Task, TeacherRequest
 
-__all__ = ["BOX_HALF_WIDTH", "STORAGE_MARGIN", "TASK", "EnvTable"]
+__all__ = ["BOX_HALF_WIDTH", "STORAGE_MARGIN", "TASK", "EnvTable", "make_view"]
 
 #: Half the width of a box, in normalised workspace coordinates (0.05 m of 0.8 m).
 BOX_HALF_WIDTH = 0.05 / 0.8 / 2
@@ -109,10 +109,41 @@ def make_env(table: EnvTable, *, max_length: int = 12, **kwargs: Any) -> Any:
     )
 
 
+def make_view(segmenter: Any = None, seed: int = 0) -> Any:
+    """The tabletop's :class:`~ilrl.tasks.tabletop.console.TabletopView`."""
+    from ilrl.tasks.tabletop.console import TabletopView
+
+    return TabletopView(segmenter, seed)
+
+
 def make_teacher(request: TeacherRequest) -> Any:
-    """A ``scripted`` or ``terminal`` teacher."""
+    """A ``scripted``, ``terminal`` or ``web`` teacher.
+
+    Raises:
+        ValueError: For options the kind does not take, or a web console that
+            cannot listen where asked.
+    """
     from ilrl.tasks.tabletop.teachers import ScriptedTeacher, TerminalTeacher
 
+    options = dict(request.options)
+    if request.kind == "web":
+        from ilrl.web import WebTeacher
+
+        unknown = sorted(set(options) - {"host", "port"})
+        if unknown:
+            raise ValueError(f"the web teacher takes host and port, not {', '.join(unknown)}")
+        return WebTeacher(
+            make_view(request.segmenter, request.seed),
+            request.env,
+            output=request.output,
+            history=request.history,
+            **options,
+        )
+    if options:
+        raise ValueError(
+            f"the {request.kind} teacher takes no options ({', '.join(sorted(options))}); "
+            f"--host and --port are for --teacher web"
+        )
     if request.kind == "scripted":
         return ScriptedTeacher(request.segmenter, seed=request.seed)
     if request.kind == "terminal":
@@ -122,7 +153,7 @@ def make_teacher(request: TeacherRequest) -> Any:
             library=request.segmenter,
             seed=request.seed,
         )
-    raise ValueError(f"the tabletop has no {request.kind!r} teacher; use scripted or terminal")
+    raise ValueError(f"the tabletop has no {request.kind!r} teacher; use scripted, terminal or web")
 
 
 def make_segmenter() -> Any:
@@ -162,7 +193,8 @@ TASK = Task(
     make_env=make_env,
     make_teacher=make_teacher,
     make_segmenter=make_segmenter,
-    teachers=("scripted", "terminal"),
+    teachers=("scripted", "terminal", "web"),
     figures=figures,
     longest_plan=longest_plan,
+    view=make_view,
 )

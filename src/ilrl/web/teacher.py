@@ -1,0 +1,494 @@
+"""The web teacher: a person answers the learner's questions in the browser.
+
+:class:`WebTeacher` implements the teacher protocol (:mod:`ilrl.teaching`),
+so the learner's loop is the same as with any teacher. It starts a
+:class:`~ilrl.web.server.ConsoleServer` and prints its URL, with the run's
+token, on one line. The learner's thread owns the env; the server's requests
+that need it (a dry run, a preview, a demonstration) are queued as jobs that
+the learner's thread runs while it waits for the answer, so PyBullet is only
+ever touched by one thread and the episode is never changed by them (every
+simulation runs on a copy of the scene).
+
+The rules the page relies on:
+
+- one question is answered once: each has an id; an answer to a question that
+  is not the pending one, or that has been answered (from another tab), is
+  refused with a message that says what the answer was;
+- bad input (an unknown primitive or reference point, an empty sequence, a
+  file that is no trajectory) is refused with the task view's message and
+  changes nothing: the question stays pending;
+- a typed or built sequence is dry-run first, and a sequence with steps that
+  do nothing needs the teacher's confirmation; it is executed exactly as
+  given (an exact demonstration);
+- a trajectory file whose segmentation differs from what the teacher says it
+  shows is not used until the teacher chooses which one is executed;
+- closing the browser changes nothing: the run waits for an answer.
+"""
+
+from __future__ import annotations
+
+import base64
+import binascii
+import concurrent.futures
+import contextlib
+import itertools
+import os
+import queue
+import sys
+import tempfile
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Callable, Sequence
+from dataclasses import asdict
+from typing import IO, Any
+
+from ilrl.actions import ActionSequence
+from ilrl.teaching import DryRun, Question, TeachingView
+
+__all__ = ["MAX_UPLOAD_BYTES", "Refused", "WebTeacher"]
+
+#: The largest trajectory file the page may upload.
+MAX_UPLOAD_BYTES = 32 * 1024 * 1024
+#: Animations kept in memory (the last episodes' and previews').
+_KEEP = 8
+
+
+class Refused(Exception):
+    """A request the console refuses; its message is shown on the page.
+
+    Attributes:
+        status: The HTTP status to answer with (400 bad input, 409 a question
+            that is answered or not pending).
+    """
+
+    def __init__(self, message: str, status: int = 400) -> None:
+        super().__init__(message)
+        self.status = status
+
+
+class _Answer:
+    """What a job hands back to end the wait in ``judge``/``demonstrate``."""
+
+    def __init__(self, value: Any, reply: dict[str, Any]) -> None:
+        self.value = value
+        self.reply = reply
+
+
+def _dry(dry: DryRun) -> dict[str, Any]:
+    return {
+        "sequence": dry.sequence,
+        "steps": [asdict(s) for s in dry.steps],
+        "success": dry.success,
+        "outcome": dry.outcome,
+        "reward": dry.reward,
+        "idle": len(dry.idle_steps),
+    }
+
+
+class WebTeacher:
+    """A person teaching through the browser (see the module docs).
+
+    Args:
+        view: The task's :class:`~ilrl.teaching.TeachingView`.
+        env: The env it teaches in (where each episode's animation is drawn;
+            ``None``: the env of the last question).
+        host: Where the server listens (``127.0.0.1``: this machine only).
+        port: Its port (``0``: a free one).
+        token: The run's secret (default: a random one per run).
+        output: Where the URL is printed (default ``sys.stdout``).
+        history: The run's committed episodes (a resumed run's), for the counts.
+        title: The page's title.
+    """
+
+    def __init__(
+        self,
+        view: TeachingView,
+        env: Any = None,
+        *,
+        host: str = "127.0.0.1",
+        port: int = 8000,
+        token: str | None = None,
+        output: IO[str] | None = None,
+        history: Sequence[Any] = (),
+        title: str = "ilrl teaching console",
+    ) -> None:
+        from ilrl.web.server import ConsoleServer
+
+        self.view = view
+        self.output = output if output is not None else sys.stdout
+        self.title = title
+        self._lock = threading.Lock()
+        self._changed = threading.Condition(self._lock)
+        self._jobs: queue.Queue[tuple[Callable[[], Any], concurrent.futures.Future]] = queue.Queue()
+        self._ids = itertools.count(1)
+        self.version = 0
+        self.status = "starting"
+        self.working = "The robot is getting ready."
+        self.question: dict[str, Any] | None = None
+        self.answered: OrderedDict[str, str] = OrderedDict()
+        self.last: dict[str, Any] | None = None
+        self.vocabulary: dict[str, Any] | None = None
+        self.episodes: list[Any] = list(history)
+        self.images: OrderedDict[str, tuple[str, bytes]] = OrderedDict()
+        self._why: Question | None = None
+        self._env: Any = None
+        self.env = env
+        self.timings: dict[str, list[float]] = {"animation": [], "answer": []}
+        self.server = ConsoleServer(self, host=host, port=port, token=token)
+        self.server.start()
+        self._say(f"Teach in the browser: {self.server.url}")
+
+    # ------------------------------------------------------------ output
+    def _say(self, text: str) -> None:
+        self.output.write(text + "\n")
+        self.output.flush()
+
+    @property
+    def url(self) -> str:
+        """The console's full URL, with its token."""
+        return self.server.url
+
+    # ------------------------------------------------------------- state
+    def _publish(self, **changes: Any) -> None:
+        with self._changed:
+            for key, value in changes.items():
+                setattr(self, key, value)
+            self.version += 1
+            self._changed.notify_all()
+
+    def snapshot(self) -> dict[str, Any]:
+        """The page's state as JSON-ready data (read by the server's thread)."""
+        with self._lock:
+            return {
+                "version": self.version,
+                "title": self.title,
+                "status": self.status,
+                "working": self.working,
+                "question": self.question,
+                "last": self.last,
+                "vocabulary": self.vocabulary,
+                "counts": self._counts(),
+                "figure": f"figure-{len(self.episodes)}.png",
+            }
+
+    def wait_for_change(self, version: int, timeout: float) -> None:
+        """Block until the state's version differs from ``version`` (or ``timeout`` s)."""
+        with self._changed:
+            self._changed.wait_for(lambda: self.version != version, timeout)
+
+    def _counts(self) -> dict[str, Any]:
+        eps = self.episodes
+        rewards = [e.reward for e in eps]
+        return {
+            "episodes": len(eps),
+            "asked": sum(e.asked_teacher for e in eps),
+            "demonstrations": sum(e.demonstrated for e in eps),
+            "accepted": sum(e.outcome == "proposal_accepted" for e in eps),
+            "rejected": sum(e.outcome == "proposal_rejected" for e in eps),
+            "autonomous": sum(e.outcome == "autonomous" for e in eps),
+            "failures": sum(not e.success for e in eps),
+            "collisions": sum(e.collision for e in eps),
+            "mean_reward": sum(rewards) / len(rewards) if rewards else None,
+        }
+
+    def episodes_copy(self) -> list[Any]:
+        """The committed episodes so far (a copy, for the figure)."""
+        with self._lock:
+            return list(self.episodes)
+
+    def image(self, name: str) -> tuple[str, bytes] | None:
+        """A stored image or animation by name: its media type and bytes."""
+        with self._lock:
+            return self.images.get(name)
+
+    def _keep(self, name: str, media: str, data: bytes) -> None:
+        with self._lock:
+            self.images[name] = (media, data)
+            scenes = [k for k in self.images if k.startswith("scene-")]
+            others = [k for k in self.images if not k.startswith("scene-")]
+            for k in scenes[:-2] + others[:-_KEEP]:
+                del self.images[k]
+
+    # --------------------------------------------------- learner's hooks
+    def on_question(self, question: Question) -> None:
+        """Keep why the learner asks; shown with the next question."""
+        self._why = question
+
+    def on_outcome(self, outcome: Any) -> None:
+        """Show what the robot did in the committed episode: its animation and outcome."""
+        from ilrl.animation import animation_bytes, caption_frames
+
+        ep = outcome.episode
+        t0 = time.perf_counter()
+        self._publish(
+            status="working", question=None, working=f"Episode {ep.episode} done: drawing it."
+        )
+        text = self.view.outcome(outcome.info)
+        animation = None
+        env = self.env
+        if env is not None:
+            with contextlib.suppress(Exception):  # a picture is a courtesy, never a failure
+                rendering = self.view.render_episode(env, ep.executed)
+                images = caption_frames(rendering, ep.executed, text)
+                name = f"episode-{ep.episode}.gif"
+                self._keep(name, "image/gif", animation_bytes(images, rendering.fps))
+                animation = name
+        self.timings["animation"].append(time.perf_counter() - t0)
+        with self._lock:
+            self.episodes.append(ep)
+        self._publish(
+            last={
+                "episode": ep.episode,
+                "decision": ep.outcome.replace("_", " "),
+                "executed": str(ep.executed),
+                "outcome": text,
+                "success": bool(ep.success),
+                "reward": float(ep.reward),
+                "animation": animation,
+            },
+            status="working",
+            working=f"Episode {ep.episode} is committed. The robot goes on.",
+        )
+
+    # --------------------------------------------------------- protocol
+    def judge(self, env: Any, sequence: ActionSequence) -> bool:
+        """Ask the page to approve or reject ``sequence``; wait for the answer."""
+        dry = self.view.dry_run(env, sequence)
+        return self._ask(env, "propose", {"proposal": _dry(dry)})
+
+    def demonstrate(self, env: Any) -> Any:
+        """Ask the page for a demonstration; wait for a valid one."""
+        return self._ask(env, "demonstrate", {})
+
+    def _ask(self, env: Any, kind: str, extra: dict[str, Any]) -> Any:
+        from ilrl.animation import animation_bytes  # noqa: F401  (fail early without imageio)
+
+        self._env = env
+        if self.env is None:
+            self.env = env
+        why = self._why
+        qid = f"q{next(self._ids)}-{time.time_ns() % 10**9}"
+        scene = self.view.scene(env)
+        self._keep(f"scene-{qid}.png", "image/png", _png(scene.image))
+        vocabulary = self.view.vocabulary(env)
+        h, w = scene.image.shape[:2]
+        question = {
+            "id": qid,
+            "episode": why.episode if why is not None else None,
+            "kind": kind,
+            "reason": why.reason if why is not None else "",
+            "cause": why.cause if why is not None else "",
+            "score": why.score if why is not None else None,
+            "theta": why.theta if why is not None else None,
+            "rejected": str(why.proposal) if why is not None and why.cause == "rejected" else None,
+            "task": self.view.describe(env),
+            "scene": {
+                "url": f"scene-{qid}.png",
+                "alt": scene.alt,
+                "width": w,
+                "height": h,
+                "points": [
+                    {"name": n, "x": p[0], "y": p[1], "meaning": vocabulary.references.get(n, "")}
+                    for n, p in scene.points.items()
+                ],
+            },
+            "asked_at": time.time(),
+            **extra,
+        }
+        voc = {
+            "primitives": [{"name": k, "meaning": v} for k, v in vocabulary.primitives.items()],
+            "references": [{"name": k, "meaning": v} for k, v in vocabulary.references.items()],
+            "example": vocabulary.example,
+        }
+        self._publish(status="question", question=question, vocabulary=voc, working="")
+        try:
+            while True:
+                try:
+                    job, future = self._jobs.get(timeout=0.25)
+                except queue.Empty:
+                    continue
+                try:
+                    result = job()
+                except Refused as refusal:
+                    future.set_exception(refusal)
+                    continue
+                except Exception as error:  # a job's bug must not end the run
+                    future.set_exception(Refused(f"{type(error).__name__}: {error}", 500))
+                    continue
+                if isinstance(result, _Answer):
+                    self.answered[qid] = result.reply["summary"]
+                    while len(self.answered) > 50:
+                        self.answered.popitem(last=False)
+                    self._publish(
+                        status="working",
+                        question=None,
+                        working=f"Answer taken ({result.reply['summary']}). The robot works.",
+                    )
+                    future.set_result(result.reply)
+                    return result.value
+                future.set_result(result)
+        finally:
+            self._env = None
+
+    # -------------------------------------------------- server's requests
+    def submit(self, job: Callable[[], Any]) -> concurrent.futures.Future:
+        """Queue ``job`` for the learner's thread; its future gets the result or a refusal."""
+        future: concurrent.futures.Future = concurrent.futures.Future()
+        self._jobs.put((job, future))
+        return future
+
+    def _pending(self, qid: Any, kinds: tuple[str, ...]) -> dict[str, Any]:
+        """The pending question ``qid`` (of one of ``kinds``), or a refusal that says why not."""
+        if not isinstance(qid, str):
+            raise Refused("the request names no question; reload the page")
+        done = self.answered.get(qid)
+        if done is not None:
+            raise Refused(
+                f"This question was already answered (from another tab or window): {done}. "
+                f"Nothing was changed; the page now shows the current state.",
+                409,
+            )
+        q = self.question
+        if q is None or q["id"] != qid:
+            raise Refused(
+                "This question is no longer pending; nothing was changed. The page now shows "
+                "the current state.",
+                409,
+            )
+        if q["kind"] not in kinds:
+            raise Refused(f"this question asks for {q['kind']!r}, not this answer", 409)
+        return q
+
+    def job_judge(self, qid: Any, approve: Any) -> Callable[[], Any]:
+        """A job: approve (``True``) or reject the pending proposal ``qid``."""
+
+        def job() -> Any:
+            q = self._pending(qid, ("propose",))
+            if not isinstance(approve, bool):
+                raise Refused("an answer is approve or reject")
+            self.timings["answer"].append(time.time() - q["asked_at"])
+            what = "approved" if approve else "rejected"
+            return _Answer(approve, {"ok": True, "summary": f"{what} {q['proposal']['sequence']}"})
+
+        return job
+
+    def _parse(self, text: Any) -> ActionSequence:
+        if not isinstance(text, str):
+            raise Refused("give the demonstration as text, e.g. " + self._example())
+        try:
+            return self.view.parse(self._env, text)
+        except ValueError as error:
+            raise Refused(f"Not a valid sequence: {error}") from None
+
+    def _example(self) -> str:
+        return self.view.vocabulary(self._env).example
+
+    def job_check(self, qid: Any, text: Any) -> Callable[[], Any]:
+        """A job: the dry run of a typed sequence (nothing is committed)."""
+
+        def job() -> Any:
+            self._pending(qid, ("propose", "demonstrate"))
+            return {"dry_run": _dry(self.view.dry_run(self._env, self._parse(text)))}
+
+        return job
+
+    def job_preview(self, qid: Any, text: Any) -> Callable[[], Any]:
+        """A job: simulate a sequence on a copy of the env; its frames and outcome."""
+        from ilrl.animation import animation_bytes, caption_frames
+
+        def job() -> Any:
+            q = self._pending(qid, ("propose", "demonstrate"))
+            sequence = self._parse(text)
+            rendering = self.view.render_episode(self._env, sequence)
+            dry = self.view.dry_run(self._env, sequence)
+            images = caption_frames(rendering, sequence, dry.outcome)
+            name = f"preview-{q['id']}-{next(self._ids)}.gif"
+            self._keep(name, "image/gif", animation_bytes(images, rendering.fps))
+            return {"dry_run": _dry(dry), "animation": name, "frames": len(images)}
+
+        return job
+
+    def job_demonstrate(self, qid: Any, text: Any, confirm: Any) -> Callable[[], Any]:
+        """A job: a typed or built sequence as the demonstration (dry-run, confirmed if idle)."""
+
+        def job() -> Any:
+            q = self._pending(qid, ("demonstrate",))
+            sequence = self._parse(text)
+            dry = self.view.dry_run(self._env, sequence)
+            if dry.idle_steps and confirm is not True:
+                return {"needs_confirmation": True, "dry_run": _dry(dry)}
+            demo = self.view.perform(self._env, sequence)
+            self.timings["answer"].append(time.time() - q["asked_at"])
+            return _Answer(demo, {"ok": True, "summary": f"demonstrated {sequence}"})
+
+        return job
+
+    def job_upload(
+        self, qid: Any, name: Any, data: Any, said: Any, choice: Any
+    ) -> Callable[[], Any]:
+        """A job: a recorded trajectory file as the demonstration (see the module docs)."""
+        from ilrl.demonstrations import Demonstration
+
+        def job() -> Any:
+            q = self._pending(qid, ("demonstrate",))
+            label = name if isinstance(name, str) and name else "the file"
+            if not isinstance(data, str) or not data:
+                raise Refused(f"{label}: the file is empty or missing; choose a trajectory file")
+            if len(data) > MAX_UPLOAD_BYTES * 4 // 3 + 4:
+                raise Refused(
+                    f"{label}: larger than {MAX_UPLOAD_BYTES // 2**20} MiB; not a "
+                    f"trajectory of this task"
+                )
+            try:
+                raw = base64.b64decode(data, validate=True)
+            except (binascii.Error, ValueError):
+                raise Refused(f"{label}: the upload is damaged; choose the file again") from None
+            with tempfile.TemporaryDirectory(prefix="ilrl-upload-") as tmp:
+                path = os.path.join(tmp, "upload.npz")
+                with open(path, "wb") as handle:
+                    handle.write(raw)
+                try:
+                    demo, segmented = self.view.read_file(self._env, path)
+                except ValueError as error:
+                    message = str(error).replace(path, label)
+                    raise Refused(f"{label} is no usable trajectory: {message}") from None
+            stated = None
+            if isinstance(said, str) and said.strip():
+                stated = self._parse(said)
+            elif demo.intended is not None:
+                stated = demo.intended
+            metadata = {**demo.metadata, "file": label}
+            if stated is None or stated == segmented:
+                result = Demonstration(demo.trajectory, stated, metadata)
+                summary = f"trajectory {label}, read as {segmented}"
+            elif choice == "segmented":
+                result = Demonstration(demo.trajectory, stated, {**metadata, "chosen": "segmented"})
+                summary = f"trajectory {label}: executed as read, {segmented}"
+            elif choice == "said":
+                result = Demonstration(
+                    demo.trajectory, stated, {**metadata, "chosen": "said"}, exact=True
+                )
+                summary = f"trajectory {label}: executed as said, {stated}"
+            else:
+                return {"mismatch": True, "segmented": str(segmented), "said": str(stated)}
+            self.timings["answer"].append(time.time() - q["asked_at"])
+            return _Answer(result, {"ok": True, "summary": summary})
+
+        return job
+
+    # ------------------------------------------------------------- end
+    def close(self, status: str = "finished") -> None:
+        """Tell the page the run has ended and stop the server (idempotent)."""
+        if self.server.stopped:
+            return
+        self._publish(status=status, question=None, working="")
+        # Let the waiting pages fetch the last state before the server goes.
+        time.sleep(0.6)
+        self.server.stop()
+
+
+def _png(image: Any) -> bytes:
+    import imageio.v3 as iio
+
+    return iio.imwrite("<bytes>", image, extension=".png")
