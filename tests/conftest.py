@@ -31,6 +31,10 @@ EXTRA_OF_MODULE = {
     "myst_parser": "docs",
     "furo": "docs",
     "ray": "ray",
+    "imageio": "video",
+    "starlette": "web",
+    "uvicorn": "web",
+    "playwright": "dev",
     # Not an extra: the example task plugin, which make install installs.
     "ilrl_sorting": "examples/ilrl-sorting",
 }

@@ -54,7 +54,10 @@ def caption_frames(
 
     steps = [str(s) for s in sequence]
     out = []
-    font = ImageFont.load_default()
+    try:
+        font = ImageFont.load_default(size=13)
+    except TypeError:  # Pillow < 10.1: the fixed bitmap font
+        font = ImageFont.load_default()
     for i, frame in enumerate(rendering.frames):
         h, w = frame.image.shape[:2]
         band = 22

@@ -1,0 +1,254 @@
+"""The teaching console in a real browser, driving a real ``ilrl run --teacher web``.
+
+Five single-box episodes are taught through the page: a bad sequence and a
+file that is no trajectory refused (nothing changes), a built
+demonstration, a proposal previewed and approved, one rejected and followed
+by a typed demonstration with a step that does nothing (confirmed), a
+second tab's answer to an answered question refused, and a reload in the
+middle. The store is then checked against what was clicked. A second test
+kills the server while a question is pending and resumes it.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from ilrl.store import ExperienceStore
+
+pytestmark = pytest.mark.slow
+
+BUILT = "grasp:start_0 displace:target_0 retract:rest"
+#: A typed demonstration whose first step does nothing: the hand is already at rest.
+TYPED = "retract:rest grasp:start_0 displace:target_0 retract:rest"
+WAIT = 30_000  # ms: an episode's simulation and animation take a few seconds
+
+
+def get(url: str, token: str | None = None) -> tuple[int, str]:
+    request = urllib.request.Request(url, headers={"X-Token": token} if token else {})
+    try:
+        with urllib.request.urlopen(request, timeout=20) as response:
+            return response.status, response.read().decode()
+    except urllib.error.HTTPError as error:
+        return error.code, error.read().decode()
+
+
+def post(url: str, body: dict, token: str | None) -> tuple[int, dict]:
+    data = json.dumps(body).encode()
+    headers = {"Content-Type": "application/json", **({"X-Token": token} if token else {})}
+    request = urllib.request.Request(url, data=data, headers=headers, method="POST")
+    try:
+        with urllib.request.urlopen(request, timeout=20) as response:
+            return response.status, json.loads(response.read())
+    except urllib.error.HTTPError as error:
+        return error.code, json.loads(error.read() or b"{}")
+
+
+def next_question(page, previous: str | None) -> dict | None:
+    """Wait for a question other than ``previous`` and return it (``None``: the run is over)."""
+    page.wait_for_function(
+        "(prev) => state && ((state.status === 'question' && state.question.id !== prev)"
+        " || state.status === 'finished')",
+        arg=previous,
+        timeout=WAIT,
+    )
+    return page.evaluate("state.status === 'question' ? state.question : null")
+
+
+def committed(page, episode: int) -> None:
+    page.get_by_text(re.compile(rf"^Episode {episode}: ")).wait_for(timeout=WAIT)
+
+
+def says(page, text: str) -> str:
+    """Wait until the page's message shows ``text``; the message."""
+    from playwright.sync_api import expect
+
+    message = page.get_by_role("alert")
+    expect(message).to_contain_text(text, timeout=WAIT)
+    return message.inner_text()
+
+
+def stored_count(out: Path) -> int:
+    with ExperienceStore.open(out / "experience.sqlite", read_only=True) as store:
+        return len(store)
+
+
+def test_token_is_required(web_run):
+    run = web_run(1)
+    assert get(run.base + "/")[0] == 403
+    assert get(run.base + "/api/state")[0] == 403
+    assert get(run.base + "/api/state?token=wrong")[0] == 403
+    assert get(run.base + "/api/state", token=run.token[:-1])[0] == 403
+    status, body = post(run.base + "/api/judge", {"question": "q1", "approve": True}, None)
+    assert status == 403 and "token" in body["error"]
+    status, text = get(run.url)
+    assert status == 200 and "ilrl teaching console" in text
+    status, text = get(run.base + "/api/state?since=-1", token=run.token)
+    assert status == 200
+    state = json.loads(text)
+    while state["status"] != "question":  # long polling: each answer is the next change
+        status, text = get(run.base + f"/api/state?since={state['version']}", token=run.token)
+        state = json.loads(text)
+    assert state["question"]["episode"] == 1
+    assert run.url.startswith("http://127.0.0.1:")  # the default binds this machine only
+
+
+def test_five_episodes_taught_through_the_page(web_run, browser, tmp_path, shoot):
+    out = tmp_path / "run"
+    run = web_run(5)
+    context = browser.new_context(viewport={"width": 1280, "height": 1000})
+    page = context.new_page()
+    page.goto(run.url)
+
+    # Episode 1: the learner knows nothing and asks for a demonstration.
+    q = next_question(page, None)
+    assert q["kind"] == "demonstrate" and q["episode"] == 1
+    scene = page.get_by_role("img", name=re.compile("^Scene"))
+    scene.wait_for()
+    assert page.evaluate("document.getElementById('scene-img').naturalWidth") > 0
+    assert page.locator("#scene").get_by_text("start_0", exact=True).is_visible()  # labelled
+    assert "no success yet" in page.locator("#why").inner_text()
+    shoot(page, "console-demonstrate")
+
+    # Bad input gets a message and changes nothing.
+    field = page.get_by_label("Demonstration")
+    submit = page.get_by_role("button", name="Submit demonstration")
+    for typed, message in [
+        ("jump:start_0", "unknown primitive 'jump'"),
+        ("grasp:moon", "unknown reference point 'moon'"),
+        ("", "empty sequence"),
+    ]:
+        field.fill(typed)
+        submit.click()
+        says(page, message)
+    page.set_input_files(
+        "#file", files=[{"name": "notes.npz", "mimeType": "application/zip", "buffer": b"hi"}]
+    )
+    page.get_by_role("button", name="Submit trajectory file").click()
+    page.get_by_text(re.compile("notes.npz is no usable trajectory")).wait_for(timeout=WAIT)
+    assert page.evaluate("state.question.id") == q["id"]
+    assert stored_count(out) == 0
+
+    # A built demonstration: primitive, then reference point, step by step.
+    for primitive, reference in [
+        ("grasp", "start_0"),
+        ("displace", "target_0"),
+        ("retract", "rest"),
+    ]:
+        page.get_by_label("Primitive").select_option(primitive)
+        page.get_by_label("Reference point").select_option(reference)
+        page.get_by_role("button", name="Add step").click()
+    assert field.input_value() == BUILT
+    submit.click()
+    committed(page, 1)
+    last = page.locator("#last-outcome").inner_text()
+    assert last.startswith("success"), last
+    page.get_by_role("img", name=re.compile("^Animation of episode 1")).wait_for(timeout=WAIT)
+
+    # The next questions: approve the first proposal (after a preview), reject the
+    # second and demonstrate by typing; a reload and a stale second tab in between.
+    approved = rejected = None
+    reloaded = second_tab = False
+    previous = q["id"]
+    episode = 1
+    while True:
+        q = next_question(page, previous)
+        if q is None:
+            break
+        previous = q["id"]
+        episode = q["episode"]
+        if q["kind"] == "propose" and approved is None:
+            assert page.locator("#proposal-steps li").count() == len(q["proposal"]["steps"])
+            page.get_by_role("button", name="Preview").click()
+            page.get_by_role("img", name=re.compile("^Preview of ")).wait_for(timeout=WAIT)
+            assert "Outcome:" in page.locator("#preview-outcome").inner_text()
+            shoot(page, "console-proposal")
+            stale = context.new_page()
+            stale.goto(run.url)
+            next_question(stale, None)
+            # This tab has not seen the answer yet: it shows no news from now on.
+            stale.evaluate("render = () => {}")
+            page.get_by_role("button", name="Approve").click()
+            approved = (episode, q["proposal"]["sequence"])
+            committed(page, episode)
+            stale.get_by_role("button", name="Approve").click()
+            assert "approved" in says(stale, "already answered")
+            second_tab = True
+            stale.close()
+        elif q["kind"] == "propose" and rejected is None:
+            proposal = q["proposal"]["sequence"]
+            page.get_by_role("button", name="Reject").click()
+            q = next_question(page, previous)
+            previous = q["id"]
+            assert q["kind"] == "demonstrate" and q["cause"] == "rejected"
+            assert q["rejected"] == proposal and q["episode"] == episode
+            assert "you rejected" in page.locator("#why").inner_text()
+            field.fill(TYPED)
+            submit.click()
+            says(page, "do nothing")
+            assert page.locator("#dry-steps li.idle").count() == 1
+            page.get_by_role("button", name="Submit anyway").click()
+            rejected = (episode, proposal, TYPED)
+            committed(page, episode)
+        elif q["kind"] == "propose":
+            page.get_by_role("button", name="Approve").click()
+            committed(page, episode)
+        else:
+            field.fill(BUILT)
+            submit.click()
+            committed(page, episode)
+        if not reloaded:
+            page.reload()
+            reloaded = True
+    assert run.wait() == 0, "".join(run.stderr)
+    page.get_by_text("The run is over").wait_for(timeout=WAIT)
+    shoot(page, "console-finished")
+    context.close()
+    assert approved and rejected and second_tab and reloaded
+
+    with ExperienceStore.open(out / "experience.sqlite", read_only=True) as store:
+        eps = {e.episode: e for e in store.episodes()}
+        demos = dict(store.demonstrations())
+    assert sorted(eps) == [1, 2, 3, 4, 5]
+    assert eps[1].decision == "demonstrate" and str(eps[1].executed) == BUILT
+    n, sequence = approved
+    assert eps[n].approved is True and str(eps[n].executed) == sequence
+    n, proposal, typed = rejected
+    assert eps[n].approved is False and str(eps[n].proposal) == proposal
+    # What is executed is what the teacher typed, the idle first step included.
+    assert str(eps[n].executed) == typed and str(demos[n].intended) == typed
+
+
+def test_a_killed_console_resumes_with_the_pending_question(web_run, browser, tmp_path):
+    out = tmp_path / "run"
+    run = web_run(2)
+    page = browser.new_page()
+    page.goto(run.url)
+    first = next_question(page, None)
+    page.get_by_label("Demonstration").fill(BUILT)
+    page.get_by_role("button", name="Submit demonstration").click()
+    committed(page, 1)
+    pending = next_question(page, first["id"])
+    run.kill()  # SIGKILL: nothing runs after it
+    assert stored_count(out) == 1
+
+    resumed = web_run(2, "--resume", out=out)
+    page.goto(resumed.url)
+    again = next_question(page, None)
+    assert again["episode"] == pending["episode"] == 2
+    assert again["kind"] == pending["kind"]
+    assert again.get("proposal") == pending.get("proposal")
+    assert page.locator("#counts").inner_text().startswith("1")  # the committed episode counts
+    if again["kind"] == "propose":
+        page.get_by_role("button", name="Approve").click()
+    else:
+        page.get_by_label("Demonstration").fill(BUILT)
+        page.get_by_role("button", name="Submit demonstration").click()
+    assert resumed.wait() == 0, "".join(resumed.stderr)
+    assert stored_count(out) == 2
+    page.close()
