@@ -1,0 +1,51 @@
+"""The command line of the teaching console and of the simulator's window: refusals in words."""
+
+from __future__ import annotations
+
+import socket
+from pathlib import Path
+
+import pytest
+
+from ilrl.cli import main
+
+
+def test_host_and_port_are_for_the_web_teacher(tmp_path: Path, capsys):
+    assert main(["run", "single-box", "--port", "0", "--out", str(tmp_path / "r")]) == 2
+    assert "--host and --port are for --teacher web" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("port", ["-1", "70000", "http"])
+def test_a_bad_port_is_refused(port, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "single-box", "--teacher", "web", "--port", port])
+    assert exc.value.code == 2 and "--port" in capsys.readouterr().err
+
+
+def test_gui_without_a_display_is_refused(tmp_path: Path, capsys, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    assert main(["run", "single-box", "--gui", "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err
+    assert "--gui opens the simulator's window, but there is no display" in err
+    assert not (tmp_path / "r").exists()
+
+
+def test_a_port_in_use_is_named(tmp_path: Path, capsys):
+    pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
+    pytest.importorskip("uvicorn", exc_type=ModuleNotFoundError)
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen(1)
+        port = taken.getsockname()[1]
+        argv = ["run", "single-box", "--teacher", "web", "--port", str(port), "--quiet"]
+        rc = main([*argv, "--out", str(tmp_path / "r"), "--no-figures"])
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert f"cannot listen on 127.0.0.1:{port}" in err and "--port 0 picks a free one" in err
+
+
+def test_the_tasks_list_offers_the_web_teacher(capsys):
+    assert main(["tasks"]) == 0
+    assert "teachers: scripted, terminal, web" in capsys.readouterr().out
