@@ -144,7 +144,7 @@ class EpisodeFrames:
 
     frames: tuple[Frame, ...]
     info: Mapping[str, Any] = field(default_factory=dict)
-    fps: float = 8.0
+    fps: float = 6.0
 
 
 @dataclass(frozen=True)

@@ -293,7 +293,13 @@ class BulletSim:
             fov=float(fov), aspect=width / height, nearVal=0.05, farVal=float(distance) + 3.0
         )
         _, _, rgba, _, _ = p.getCameraImage(
-            width, height, view, projection, renderer=pybullet.ER_TINY_RENDERER
+            width,
+            height,
+            view,
+            projection,
+            renderer=pybullet.ER_TINY_RENDERER,
+            # No segmentation mask: a third of the renderer's time, and unused.
+            flags=pybullet.ER_NO_SEGMENTATION_MASK,
         )
         image = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)
         # PyBullet's matrices are column-major lists of 16 numbers.

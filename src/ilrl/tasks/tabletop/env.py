@@ -115,8 +115,8 @@ class TabletopStackEnv(gym.Env):
         render_size: tuple[int, int] = (256, 256),
         gui: bool = False,
         config: TaskConfig | None = None,
-        frame_rate: float = 8.0,
-        frame_size: tuple[int, int] = (400, 300),
+        frame_rate: float = 6.0,
+        frame_size: tuple[int, int] = (320, 240),
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
