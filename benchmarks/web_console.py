@@ -54,7 +54,9 @@ def start(out: Path, episodes: int) -> tuple[subprocess.Popen, str]:
     argv = [sys.executable, "-m", "ilrl.cli", "run", "single-box", "--teacher", "web"]
     argv += ["--port", "0", "--episodes", str(episodes), "--out", str(out), "--quiet"]
     argv += ["--no-figures"]
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    proc = subprocess.Popen(
+        argv, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=env
+    )
     lines: queue.Queue[str] = queue.Queue()
     threading.Thread(target=lambda: [lines.put(x) for x in proc.stdout], daemon=True).start()
     while True:
@@ -82,7 +84,8 @@ def browser_part(episodes: int) -> None:
                 draw(q);
               };
               say = (text, kind) => {
-                if (/^(Approved|Demonstration taken)/.test(text)) window.__result = performance.now();
+                const done = /^(Approved|Demonstration taken)/.test(text);
+                if (done) window.__result = performance.now();
                 tell(text, kind);
               };
             }"""
