@@ -212,7 +212,7 @@ class Plan:
         sequence: The sequence to execute or propose (``None`` for ``demonstrate``).
         score: The decision's score, recorded with the episode (``None``: none).
         reason: Why, in words for the teacher (see :class:`~ilrl.teaching.Question`).
-        cause: The reason as a key (see :attr:`ilrl.teaching.Question.cause`).
+        cause: The reason as a key (see :class:`~ilrl.teaching.Question`).
         threshold: What ``score`` was compared with (``None``: nothing).
     """
 

@@ -154,7 +154,7 @@ class Vocabulary:
     Attributes:
         primitives: Primitive name to what it does.
         references: Reference-point name to what it is.
-        example: A valid sequence in :meth:`ActionSequence.parse` syntax.
+        example: A valid sequence in :meth:`~ilrl.actions.ActionSequence.parse` syntax.
     """
 
     primitives: Mapping[str, str]

@@ -224,15 +224,42 @@ def test_five_episodes_taught_through_the_page(web_run, browser, tmp_path, shoot
     assert str(eps[n].executed) == typed and str(demos[n].intended) == typed
 
 
+def recorded_demonstration(path: Path) -> Path:
+    """A scripted teacher's recorded trajectory for episode 1 of the run (seed 0), as a file."""
+    from ilrl.demonstrations import save_demonstration
+    from ilrl.experiments.config import default_config
+    from ilrl.experiments.run import make_env
+    from ilrl.seeding import int_seed
+    from ilrl.tasks.tabletop import PrimitiveLibrary, ScriptedTeacher
+
+    env = make_env(default_config("single-box"))
+    env.reset(seed=int_seed(0, 1, "env"))
+    demo = ScriptedTeacher(PrimitiveLibrary.default(), seed=0, prefer_lift=True).demonstrate(env)
+    env.close()
+    assert str(demo.intended) == BUILT
+    return save_demonstration(path, demo)
+
+
 def test_a_killed_console_resumes_with_the_pending_question(web_run, browser, tmp_path):
     out = tmp_path / "run"
     run = web_run(2)
     page = browser.new_page()
     page.goto(run.url)
     first = next_question(page, None)
-    page.get_by_label("Demonstration").fill(BUILT)
-    page.get_by_role("button", name="Submit demonstration").click()
+    # A recorded trajectory that the teacher says shows something else: they choose.
+    said = "grasp:start_0 displace:target_0 retract:rest retract:rest"
+    page.get_by_label("Demonstration").fill(said)
+    page.set_input_files("#file", recorded_demonstration(tmp_path / "shown.npz"))
+    page.get_by_role("button", name="Submit trajectory file").click()
+    says(page, "differs from what you said")
+    assert f"reads the trajectory as {BUILT}, but you said it shows {said}" in page.locator(
+        "#mismatch-text"
+    ).inner_text()
+    assert stored_count(out) == 0
+    page.get_by_role("button", name="Execute what I said").click()
     committed(page, 1)
+    with ExperienceStore.open(out / "experience.sqlite", read_only=True) as store:
+        assert str(store.episode(1).executed) == said
     pending = next_question(page, first["id"])
     run.kill()  # SIGKILL: nothing runs after it
     assert stored_count(out) == 1

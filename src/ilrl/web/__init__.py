@@ -12,6 +12,7 @@ this package never names a task's words.
 
 from __future__ import annotations
 
-from ilrl.web.teacher import MAX_UPLOAD_BYTES, Refused, WebTeacher
+from ilrl.web.refusal import MAX_UPLOAD_BYTES, Refused
+from ilrl.web.teacher import WebTeacher
 
 __all__ = ["MAX_UPLOAD_BYTES", "Refused", "WebTeacher"]

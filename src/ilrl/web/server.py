@@ -36,7 +36,7 @@ import time
 from importlib import resources
 from typing import Any
 
-from ilrl.web.teacher import MAX_UPLOAD_BYTES, Refused
+from ilrl.web.refusal import MAX_UPLOAD_BYTES, Refused
 
 __all__ = ["ConsoleServer"]
 

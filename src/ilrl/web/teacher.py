@@ -45,26 +45,12 @@ from typing import IO, Any
 
 from ilrl.actions import ActionSequence
 from ilrl.teaching import DryRun, Question, TeachingView
+from ilrl.web.refusal import MAX_UPLOAD_BYTES, Refused
 
 __all__ = ["MAX_UPLOAD_BYTES", "Refused", "WebTeacher"]
 
-#: The largest trajectory file the page may upload.
-MAX_UPLOAD_BYTES = 32 * 1024 * 1024
 #: Animations kept in memory (the last episodes' and previews').
 _KEEP = 8
-
-
-class Refused(Exception):
-    """A request the console refuses; its message is shown on the page.
-
-    Attributes:
-        status: The HTTP status to answer with (400 bad input, 409 a question
-            that is answered or not pending).
-    """
-
-    def __init__(self, message: str, status: int = 400) -> None:
-        super().__init__(message)
-        self.status = status
 
 
 class _Answer:

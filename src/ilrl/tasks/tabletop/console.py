@@ -1,6 +1,6 @@
 """What a person teaching the tabletop sees: :class:`TabletopView`.
 
-The terminal teacher and the web console (:mod:`ilrl.web`) both show the
+The terminal teacher and the web console (:mod:`ilrl.web.teacher`) both show the
 tabletop through this :class:`~ilrl.teaching.TeachingView`:
 
 - the task in words and a perspective picture of the scene with the 13
