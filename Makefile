@@ -17,8 +17,10 @@ $(VENV)/.installed: pyproject.toml constraints/cpu.txt examples/ilrl-sorting/pyp
 	$(PIP) install -q -c constraints/cpu.txt -e ".[dev,ray]"
 	# The example task plugin, so that the tests run it as an installed plugin would be.
 	$(PIP) install -q -c constraints/cpu.txt --no-deps -e examples/ilrl-sorting
-	# The browser tests drive Debian's chromium (Playwright's own download is not reachable).
-	command -v chromium >/dev/null || (apt-get update -qq && apt-get install -y -qq chromium >/dev/null)
+	# The browser tests drive Debian's chromium (Playwright's own download is not reachable);
+	# the test of `ilrl run --gui` opens PyBullet's window on a virtual display (xvfb).
+	command -v chromium >/dev/null && command -v xvfb-run >/dev/null || \
+		(apt-get update -qq && apt-get install -y -qq chromium xvfb >/dev/null)
 	touch $@
 
 install: $(VENV)/.installed

@@ -49,3 +49,37 @@ def test_a_port_in_use_is_named(tmp_path: Path, capsys):
 def test_the_tasks_list_offers_the_web_teacher(capsys):
     assert main(["tasks"]) == 0
     assert "teachers: scripted, terminal, web" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_gui_opens_the_simulators_window_where_there_is_a_display(tmp_path: Path):
+    """Under a virtual X display (xvfb, which make install installs), the same run as headless."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
+    xvfb = shutil.which("xvfb-run")
+    assert xvfb, "xvfb-run is missing: make install installs it (apt-get install xvfb)"
+    src = str(Path(__file__).resolve().parents[1] / "src")
+    env = {**os.environ, "PYTHONPATH": src}
+    env.pop("DISPLAY", None)
+    runs = {}
+    for name, prefix in (("gui", [xvfb, "-a", "-s", "-screen 0 800x600x24"]), ("direct", [])):
+        argv = [sys.executable, "-m", "ilrl.cli", "run", "single-box", "--episodes", "1"]
+        argv += ["--out", str(tmp_path / name), "--quiet", "--no-figures"]
+        argv += ["--gui"] if name == "gui" else []
+        proc = subprocess.run(
+            [*prefix, *argv], env=env, capture_output=True, text=True, timeout=300
+        )
+        assert proc.returncode == 0, proc.stderr
+        runs[name] = proc
+    assert "GL_VERSION" in runs["gui"].stdout + runs["gui"].stderr  # PyBullet's window opened
+    from ilrl.store import ExperienceStore
+
+    rewards = {}
+    for name in runs:
+        with ExperienceStore.open(tmp_path / name / "experience.sqlite", read_only=True) as s:
+            rewards[name] = [(str(e.executed), e.reward) for e in s.episodes()]
+    assert rewards["gui"] == rewards["direct"]

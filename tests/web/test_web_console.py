@@ -252,9 +252,10 @@ def test_a_killed_console_resumes_with_the_pending_question(web_run, browser, tm
     page.set_input_files("#file", recorded_demonstration(tmp_path / "shown.npz"))
     page.get_by_role("button", name="Submit trajectory file").click()
     says(page, "differs from what you said")
-    assert f"reads the trajectory as {BUILT}, but you said it shows {said}" in page.locator(
-        "#mismatch-text"
-    ).inner_text()
+    assert (
+        f"reads the trajectory as {BUILT}, but you said it shows {said}"
+        in page.locator("#mismatch-text").inner_text()
+    )
     assert stored_count(out) == 0
     page.get_by_role("button", name="Execute what I said").click()
     committed(page, 1)
