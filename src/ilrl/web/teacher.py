@@ -85,6 +85,10 @@ class WebTeacher:
         output: Where the URL is printed (default ``sys.stdout``).
         history: The run's committed episodes (a resumed run's), for the counts.
         title: The page's title.
+
+    Attributes:
+        timings: Seconds each episode's animation took (``"animation"``) and
+            from each question to its answer (``"answer"``).
     """
 
     def __init__(
@@ -105,7 +109,6 @@ class WebTeacher:
         self.output = output if output is not None else sys.stdout
         self.title = title
         self._lock = threading.Lock()
-        self._changed = threading.Condition(self._lock)
         self._jobs: queue.Queue[tuple[Callable[[], Any], concurrent.futures.Future]] = queue.Queue()
         self._ids = itertools.count(1)
         self.version = 0
@@ -137,11 +140,10 @@ class WebTeacher:
 
     # ------------------------------------------------------------- state
     def _publish(self, **changes: Any) -> None:
-        with self._changed:
+        with self._lock:
             for key, value in changes.items():
                 setattr(self, key, value)
             self.version += 1
-            self._changed.notify_all()
 
     def snapshot(self) -> dict[str, Any]:
         """The page's state as JSON-ready data (read by the server's thread)."""
@@ -157,11 +159,6 @@ class WebTeacher:
                 "counts": self._counts(),
                 "figure": f"figure-{len(self.episodes)}.png",
             }
-
-    def wait_for_change(self, version: int, timeout: float) -> None:
-        """Block until the state's version differs from ``version`` (or ``timeout`` s)."""
-        with self._changed:
-            self._changed.wait_for(lambda: self.version != version, timeout)
 
     def _counts(self) -> dict[str, Any]:
         eps = self.episodes
