@@ -104,6 +104,11 @@ def shoot(tmp_path: Path):
     """Save a screenshot of the whole page (and a copy for the docs when asked)."""
 
     def take(page, name: str) -> Path:
+        # Every picture on the page drawn first (the figure comes with the state).
+        page.wait_for_function(
+            "() => [...document.images].every((i) => !i.src || (i.complete && i.naturalWidth > 0))",
+            timeout=30_000,
+        )
         path = tmp_path / f"{name}.png"
         page.screenshot(path=str(path), full_page=True)
         if SHOTS:
