@@ -15,7 +15,10 @@ r"""The ``ilrl`` command line.
     DIR`` (default ``runs/EXPERIMENT-seedS``), ``--config FILE.toml``
     (:mod:`ilrl.experiments.config`), ``--resume`` (continue the run in
     ``DIR``; without ``--config`` it keeps the stored settings), ``--force``
-    (replace a run in ``DIR``), ``--teacher scripted|terminal``, ``--learner
+    (replace a run in ``DIR``), ``--teacher scripted|terminal|web`` (``web``:
+    a teaching console in the browser, at the URL it prints, with ``--host``
+    and ``--port``, see docs "Teaching from the browser"), ``--gui`` (the
+    simulator's own window), ``--learner
     ilrl|always-demo|pure-rl|confidence`` (default ``ilrl``; the others are
     the baselines of :mod:`ilrl.baselines`), ``--quiet`` (no progress bar and
     no report), ``--no-figures``.
@@ -46,6 +49,11 @@ r"""The ``ilrl`` command line.
     and ``DIR/policy_map.json``. Options: ``--start X Y``, ``--grid N``,
     ``--after K [K ...]``, ``--boxes N``, ``--out FILE.png``.
 
+``ilrl replay DIR --episode N --out ep.gif``
+    Re-simulate episode ``N`` of a run bit for bit (an error if it differs
+    from the store) and write its animation, a GIF or an MP4
+    (:mod:`ilrl.experiments.replay`).
+
 ``ilrl demo``
     A short demonstration of the sequence machinery.
 
@@ -69,6 +77,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -123,6 +132,13 @@ def _int_at_least(low: int, what: str):
 
 _positive = _int_at_least(1, "positive")
 _non_negative = _int_at_least(0, "non-negative")
+
+
+def _port(text: str) -> int:
+    value = _non_negative(text)
+    if value > 65535:
+        raise argparse.ArgumentTypeError(f"expected a port in 0..65535, got {value}")
+    return value
 
 
 def _episodes(text: str) -> int:
@@ -213,6 +229,19 @@ def _run(args: argparse.Namespace) -> int:
             return _fail(prog, f"bad --config: {exc}")
     else:
         config = args.experiment
+    options: dict[str, Any] = {}
+    if args.host is not None:
+        options["host"] = args.host
+    if args.port is not None:
+        options["port"] = args.port
+    if options and args.teacher != "web":
+        return _fail(prog, "--host and --port are for --teacher web")
+    if args.gui and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        return _fail(
+            prog,
+            "--gui opens the simulator's window, but there is no display (DISPLAY and "
+            "WAYLAND_DISPLAY are unset); run it on a desktop, or with X forwarding (ssh -X)",
+        )
     try:
         result = run_experiment(
             config,
@@ -225,6 +254,8 @@ def _run(args: argparse.Namespace) -> int:
             learner=args.learner,
             progress=not args.quiet,
             figures=not args.no_figures,
+            teacher_options=options,
+            gui=args.gui,
         )
     except RunCrash as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
@@ -252,6 +283,9 @@ def _resume_command(args: argparse.Namespace, out: Path, total: Any) -> str:
     words.append("--resume")
     if args.teacher != "scripted":
         words += ["--teacher", args.teacher]
+    for option in ("host", "port"):
+        if getattr(args, option, None) is not None:
+            words += [f"--{option}", str(getattr(args, option))]
     if args.learner != "ilrl":
         words += ["--learner", args.learner]
     return shlex.join(words)
@@ -381,6 +415,22 @@ def _policy_map(args: argparse.Namespace) -> int:
     return 0
 
 
+def _replay(args: argparse.Namespace) -> int:
+    prog = "ilrl replay"
+    from ilrl.experiments.replay import ReplayError, replay_episode
+
+    try:
+        result = replay_episode(args.dir, args.episode, args.out)
+    except (ReplayError, ImportError) as exc:
+        return _fail(prog, str(exc))
+    if not args.quiet:
+        print(
+            f"episode {result.episode}: executed {result.executed}: {result.outcome}; replayed "
+            f"bit for bit; wrote {result.path} ({result.frames} frames)"
+        )
+    return 0
+
+
 _EXPERIMENT_HELP = (
     "an installed task's experiment, e.g. the tabletop's single-box (one box) or stack (up to "
     "three boxes); `ilrl tasks` lists them all"
@@ -464,7 +514,24 @@ def build_parser() -> argparse.ArgumentParser:
         "--teacher",
         default="scripted",
         metavar="KIND",
-        help="scripted (default) or another of the task's teachers (tabletop: terminal)",
+        help="scripted (default) or another of the task's teachers (tabletop: terminal, web)",
+    )
+    run.add_argument(
+        "--host",
+        default=None,
+        metavar="ADDR",
+        help="--teacher web: the address the console listens on (default 127.0.0.1: this "
+        "machine only)",
+    )
+    run.add_argument(
+        "--port",
+        type=_port,
+        default=None,
+        metavar="PORT",
+        help="--teacher web: its port (default 8000; 0 picks a free one)",
+    )
+    run.add_argument(
+        "--gui", action="store_true", help="watch the robot in the simulator's own window"
     )
     run.add_argument(
         "--learner",
@@ -585,6 +652,18 @@ def build_parser() -> argparse.ArgumentParser:
         "experiments, teachers and [env] keys.",
     )
     tasks.set_defaults(func=_tasks)
+
+    rp = sub.add_parser(
+        "replay",
+        help="re-simulate a stored episode and write its animation (GIF or MP4)",
+        description="Re-simulate episode N of a run bit for bit from its store (an error if it "
+        "differs) and write what the robot did as a captioned animation.",
+    )
+    rp.add_argument("dir", metavar="DIR", help="a run's directory (or its experience.sqlite)")
+    rp.add_argument("--episode", type=_positive, required=True, metavar="N", help="from 1")
+    rp.add_argument("--out", type=Path, required=True, metavar="FILE", help="ep.gif or ep.mp4")
+    rp.add_argument("--quiet", action="store_true")
+    rp.set_defaults(func=_replay)
 
     demo = sub.add_parser("demo", help="a short demonstration of the sequence machinery")
     demo.add_argument("--max-length", type=int, default=12)
