@@ -46,7 +46,7 @@ LAYERS = (
         "ilrl.baselines",
     ),
     # Task plugins sit beside the chain and meet it in the learner.
-    ("ilrl.tasks.tabletop",),
+    ("ilrl.tasks.tabletop", "ilrl.tasks.panda"),
     # Experiments and the command line on top.
     ("ilrl.experiments",),
     ("ilrl.cli",),
