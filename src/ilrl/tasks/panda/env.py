@@ -209,7 +209,8 @@ class PandaShelfEnv(gym.Env):
             The ``info`` of ``step``: ``reward``, ``success``, ``collision``,
             ``reason``, ``work``, ``unreachable`` (the arm could not reach a
             waypoint), ``ik_error`` (m), ``broken``, ``impact_speed`` (m/s),
-            ``collision_link`` (what touched what), ``steps_run``, ``step_ends``
+            ``collision_link`` (what touched what), ``collision_joints`` (the
+            configuration in which it did, else ``None``), ``steps_run``, ``step_ends``
             (the trajectory's last sample of every completed step),
             ``collision_step``, ``events``, ``item_position`` (3),
             ``trajectory`` (the tool's, an :class:`ilrl.motion.Trajectory`),
@@ -255,6 +256,7 @@ class PandaShelfEnv(gym.Env):
             "broken": bool(result.broken),
             "impact_speed": float(result.impact_speed),
             "collision_link": result.collision_link,
+            "collision_joints": result.collision_joints,
             "steps_run": int(result.steps_run),
             "step_ends": list(result.step_ends),
             "collision_step": result.collision_step,

@@ -64,6 +64,7 @@ class ExecutionResult:
         collision: Whether a link or the held item touched an obstacle.
         collision_step: The step during which it did, else ``None``.
         collision_link: What touched what (e.g. ``"panda_hand hit shelf_wall"``), else ``""``.
+        collision_joints: The configuration (7 rad) in which it did, else ``None``.
         unreachable_step: The step whose path left the arm's reach, else ``None``.
         ik_error: The largest IK position error (m) over the executed waypoints.
         steps_run: How many steps were (at least partly) executed.
@@ -82,6 +83,7 @@ class ExecutionResult:
     collision: bool
     collision_step: int | None
     collision_link: str
+    collision_joints: np.ndarray | None
     unreachable_step: int | None
     ik_error: float
     steps_run: int
@@ -173,6 +175,7 @@ class Executor:
         self._rec_item = [self._item_pose()]
         collision_step = unreachable_step = None
         self._hit = ""
+        self._hit_q: np.ndarray | None = None
         steps_run = 0
         step_ends: list[int] = []
         for index, step in enumerate(sequence):
@@ -202,6 +205,7 @@ class Executor:
             collision=collision_step is not None,
             collision_step=collision_step,
             collision_link=self._hit,
+            collision_joints=self._hit_q,
             unreachable_step=unreachable_step,
             ik_error=float(self._ik_error),
             steps_run=steps_run,
@@ -378,11 +382,13 @@ class Executor:
             else:
                 continue
             self._hit = f"{self.robot.link_name(link)} hit {what}"
+            self._hit_q = self.robot.q.copy()
             raise _Stop("collision")
         if self._held is not None:
             for c in pybullet.getContactPoints(bodyA=self._item, physicsClientId=cid):
                 if c[8] < 0.0 and c[2] in self._names:
                     self._hit = f"the held item hit {self._names[c[2]]}"
+                    self._hit_q = self.robot.q.copy()
                     raise _Stop("collision")
 
     def _carry(self) -> None:

@@ -30,7 +30,7 @@ FINGER_JOINTS: tuple[int, ...] = (9, 10)
 #: The tool frame's link, between the fingertips.
 TOOL_LINK = 11
 #: The arm's resting configuration (rad): the hand above the table, pointing down.
-REST_JOINTS: tuple[float, ...] = (0.0, -0.45, 0.0, -2.3, 0.0, 1.85, 0.785)
+REST_JOINTS: tuple[float, ...] = (0.0, -1.0, 0.0, -2.55, 0.0, 1.55, 0.785)
 #: The fingers' travel (m per finger).
 FINGER_OPEN = 0.04
 
@@ -185,10 +185,24 @@ class Panda:
             else:
                 self.set(q)
         if error > self.ik_tolerance:
-            # Stuck in a poor branch: one try from the resting configuration.
+            # Stuck in a poor branch: a few rounds from the resting configuration.
             here = self.q.copy()
             self.set(REST_JOINTS)
-            q3 = pybullet.calculateInverseKinematics(
+            q3, error3 = self._rounds(target, orientation, 3)
+            if error3 < error:
+                q, error = q3, error3
+                self.set(q)
+            else:
+                self.set(here)
+        return q, error
+
+    def _rounds(
+        self, target: np.ndarray, orientation: Sequence[float], rounds: int
+    ) -> tuple[np.ndarray, float]:
+        """IK in up to ``rounds`` rounds from the current configuration, toward rest."""
+        best_q, best = self.q.copy(), np.inf
+        for _ in range(rounds):
+            q = pybullet.calculateInverseKinematics(
                 self.uid,
                 TOOL_LINK,
                 target.tolist(),
@@ -201,14 +215,14 @@ class Panda:
                 residualThreshold=1e-5,
                 physicsClientId=self.sim.id,
             )
-            q3 = np.clip(np.asarray(q3[:7]), self.lower, self.upper)
-            self.set(q3)
-            error3 = float(np.linalg.norm(self.tool()[0] - target))
-            if error3 < error:
-                q, error = q3, error3
-            else:
-                self.set(here)
-        return q, error
+            q = np.clip(np.asarray(q[:7]), self.lower, self.upper)
+            self.set(q)
+            error = float(np.linalg.norm(self.tool()[0] - target))
+            if error < best:
+                best_q, best = q, error
+            if best <= 0.3 * self.ik_tolerance:
+                break
+        return best_q, best
 
     # ------------------------------------------------------------- contacts
     def contacts(self, others: Sequence[int]) -> list[tuple[int, int]]:

@@ -61,7 +61,6 @@ class ShelfLayout:
         break_speed: A fragile item breaks on hitting anything faster (m/s).
         work_scale: ``W`` (the arm's joint work, see the executor) at which a
             success earns reward 0.5.
-        keep_apart: Least distance (m) between the item's start and the pad.
         fragile_fraction: Probability that an item is fragile.
     """
 
@@ -81,7 +80,6 @@ class ShelfLayout:
     travel_height: float = 0.36
     break_speed: float = 0.8
     work_scale: float = 120.0
-    keep_apart: float = 0.12
     fragile_fraction: float = 0.5
 
     def __post_init__(self) -> None:
@@ -199,21 +197,10 @@ class ShelfTask:
                 raise ValueError(f"option {name!r} must be a number, got {value!r}")
             if not (np.isfinite(value) and lo <= value <= hi):
                 raise ValueError(f"option {name!r} must lie in [{lo:g}, {hi:g}], got {value!r}")
-        drawn_fragile = bool(rng.random() < g.fragile_fraction)
-        for _ in range(10_000):
-            d = float(rng.uniform(*g.distance))
-            b = float(rng.uniform(*g.bearing))
-            d = float(options.get("distance", d))
-            b = float(options.get("bearing", b))
-            task = TaskParams(bool(fragile if fragile is not None else drawn_fragile), d, b)
-            if np.linalg.norm(task.xy - np.asarray(g.pad)) >= g.keep_apart:
-                return task
-            if "distance" in options and "bearing" in options:
-                raise ValueError(
-                    f"an item at distance {d:g}, bearing {b:g} would lie on the hand-over pad "
-                    f"at {list(g.pad)}; keep it {g.keep_apart:g} m away"
-                )
-        raise RuntimeError("no admissible item position in 10000 draws")  # pragma: no cover
+        d = float(options.get("distance", rng.uniform(*g.distance)))
+        b = float(options.get("bearing", rng.uniform(*g.bearing)))
+        drawn = bool(rng.random() < g.fragile_fraction)
+        return TaskParams(bool(fragile) if fragile is not None else drawn, d, b)
 
     def observation(self, task: TaskParams) -> np.ndarray:
         """The state: ``fragile`` (0/1), ``distance`` (m), ``bearing`` (rad)."""
