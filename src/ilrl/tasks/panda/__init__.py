@@ -15,6 +15,7 @@ Parts, each in its own module (robot, task and env kept apart):
 - :mod:`~ilrl.tasks.panda.env`: :class:`PandaShelfEnv`, the Gymnasium env;
 - :mod:`~ilrl.tasks.panda.teachers`: the scripted teacher and its performances;
 - :mod:`~ilrl.tasks.panda.library`: the HMM primitive library (segmentation);
+- :mod:`~ilrl.tasks.panda.figures`: where the items lay and what the learner did;
 - :mod:`~ilrl.tasks.panda.plugin`: the task plugin and its ``[env]`` schema.
 
 Importing this package is cheap; a name is imported from its module when

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from pydantic import Field, model_validator
+from pydantic import Field
 
 from ilrl.tables import Table
 from ilrl.tasks.base import Experiment, Task, TeacherRequest
@@ -30,20 +30,9 @@ class EnvTable(Table):
 
     fragile_fraction: float = Field(0.5, ge=0.0, le=1.0, description="share of fragile items")
     shelf_wall: float = Field(0.08, ge=0.02, le=0.15, description="m, the shelf's low wall")
+    # At most 0.25 m: the slot stays on the 0.30 m deep shelf with room for the item.
     slot_depth: float = Field(0.11, ge=0.05, le=0.25, description="m, the slot behind the wall")
     break_speed: float = Field(0.8, gt=0.0, le=10.0, description="m/s, a fragile item breaks above")
-
-    @model_validator(mode="after")
-    def _fits(self) -> EnvTable:
-        from ilrl.tasks.panda.task import ShelfLayout
-
-        depth = 2 * ShelfLayout().shelf_half[1]
-        if self.slot_depth > depth - 0.03:
-            raise ValueError(
-                f"slot_depth: a slot {self.slot_depth:g} m behind the wall lies off the "
-                f"{depth:g} m deep shelf; keep it at most {depth - 0.03:g}"
-            )
-        return self
 
 
 def make_env(table: EnvTable, *, max_length: int = 8, **kwargs: Any) -> Any:
@@ -76,6 +65,13 @@ def make_segmenter() -> Any:
     return PandaLibrary.default()
 
 
+def figures() -> dict[str, Any]:
+    """The task's figure by file name (imported when a run draws its figures)."""
+    from ilrl.tasks.panda.figures import FIGURES
+
+    return dict(FIGURES)
+
+
 def longest_plan(table: EnvTable) -> int:
     """The scripted teacher's longest plan: taking the item by way of the pad, 5 steps."""
     return 5
@@ -103,5 +99,6 @@ TASK = Task(
     make_teacher=make_teacher,
     make_segmenter=make_segmenter,
     teachers=("scripted",),
+    figures=figures,
     longest_plan=longest_plan,
 )
