@@ -40,7 +40,7 @@ plt.show()
 # %%
 # Five primitives and what the arm makes of them
 # ----------------------------------------------
-# ``grasp`` comes down with the hand vertical; ``reach`` leans the hand 45°
+# ``grasp`` comes down with the hand vertical; ``reach`` leans the hand 30°
 # forward and comes in low along its axis; ``place`` sets the item down
 # gently; ``drop`` opens the hand at the travel height; ``retract`` opens the
 # hand and goes to a point. The reference points are ``item``, ``pad``,
@@ -58,7 +58,7 @@ rows = [
     ("fragile", "reach:item place:pad grasp:pad place:shelf retract:rest"),
     ("fragile", "grasp:item drop:shelf retract:rest"),
 ]
-distances = (0.45, 0.6, 0.7, 0.8)
+distances = (0.5, 0.65, 0.75, 0.8)
 print(f"{'item':8} {'sequence':58}" + "".join(f"{d:>12.2f} m" for d in distances))
 for kind, text in rows:
     cells = []
@@ -76,12 +76,13 @@ for kind, text in rows:
     print(f"{kind:8} {text:58}" + "".join(f"{c:>14}" for c in cells))
 
 # %%
-# A vertical hand cannot get down to the table beyond about 0.77 m; a leaning
-# hand cannot start its approach near the base. A leaning hand carrying a
-# fragile item to the shelf hits the wall (the arm's hand link, measured by
-# the contact query), so a far fragile item goes by way of the pad, where the
-# hand takes it again vertically. A dropped fragile item breaks: it lands at
-# the free fall's speed.
+# A vertical hand cannot get down to the table beyond about 0.76 m (nor stay
+# above a farther item at the travel height); a leaning hand reaches every item
+# the task draws, at a little more work. But a leaning hand carrying an item
+# to the shelf hits the wall with its hand link (the contact query says which
+# link), so a far fragile item goes by way of the pad, where the hand takes it
+# again vertically. A dropped fragile item breaks: it lands at the free fall's
+# speed.
 #
 # One episode
 # -----------

@@ -42,7 +42,7 @@ def test_the_vocabulary_and_the_layout_are_its_own():
     assert layout.context == (0,) and layout.continuous == (1, 2)  # context first
     assert layout.feature_names != TABLETOP_LAYOUT.feature_names
     box = env.observation_space
-    np.testing.assert_allclose(box.low, [0, 0.40, -0.45])
+    np.testing.assert_allclose(box.low, [0, 0.46, -0.45])
     np.testing.assert_allclose(box.high, [1, 0.84, 0.45])
     fragile = set()
     for seed in range(200):

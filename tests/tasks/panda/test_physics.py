@@ -25,6 +25,14 @@ def at(env: PandaShelfEnv, distance: float, bearing: float = 0.0, fragile: bool 
     env.reset(seed=0, options={"fragile": fragile, "distance": distance, "bearing": bearing})
 
 
+@pytest.fixture
+def wide():
+    """The task with items down to 0.38 m from the base, nearer than the task samples."""
+    e = PandaShelfEnv(distance=(0.38, 0.84))
+    yield e
+    e.close()
+
+
 def ik_error(env: PandaShelfEnv, distance: float, tilt: float) -> float:
     """The IK error of a hand's key poses on their own, each solved from rest in a few rounds.
 
@@ -57,7 +65,8 @@ def ik_error(env: PandaShelfEnv, distance: float, tilt: float) -> float:
     ("distance", "vertical", "leaning"),
     [(0.40, True, False), (0.7, True, True), (0.84, False, True)],
 )
-def test_how_far_each_hand_reaches_is_what_ik_achieves(env, distance, vertical, leaning):
+def test_how_far_each_hand_reaches_is_what_ik_achieves(wide, distance, vertical, leaning):
+    env = wide
     tol = env.robot.ik_tolerance
     # Clear cases only: within a third of the tolerance, or twice beyond it.
     for tilt, reachable in ((0.0, vertical), (TILT, leaning)):
@@ -76,7 +85,7 @@ def test_how_far_each_hand_reaches_is_what_ik_achieves(env, distance, vertical, 
 
 def test_the_same_sequence_works_near_and_fails_far_out_of_reach(env):
     outcomes = []
-    for distance in np.linspace(0.45, 0.84, 9):
+    for distance in np.linspace(0.46, 0.84, 9):
         at(env, float(distance), bearing=0.1)
         info = env.simulate("grasp:item drop:bin retract:rest")
         outcomes.append((float(distance), info["success"], info["unreachable"]))
@@ -108,13 +117,16 @@ def test_a_link_of_the_arm_hits_the_shelf_wall(env):
     assert info["success"] and not info["collision"], info["reason"]
 
 
-def test_from_one_start_the_arm_hits_the_wall_from_another_it_cannot_get_there(env):
-    at(env, 0.8, bearing=0.3, fragile=True)
-    hit = env.simulate("reach:item place:shelf retract:rest")
-    at(env, 0.8, bearing=-0.4, fragile=True)
-    stuck = env.simulate("reach:item place:shelf retract:rest")
-    assert hit["collision"] and not hit["unreachable"]
-    assert stuck["unreachable"] and not stuck["collision"]
+def test_the_leaning_hand_hits_the_wall_wherever_the_item_was(env):
+    for distance, bearing in ((0.5, -0.4), (0.65, 0.0), (0.84, 0.4)):
+        at(env, distance, bearing, fragile=True)
+        info = env.simulate("reach:item place:shelf retract:rest")
+        assert info["collision"] and info["collision_link"].endswith("hit shelf_wall")
+    # A lower wall lets the same hand over.
+    low = PandaShelfEnv(shelf_wall=0.06)
+    at(low, 0.65, 0.0, fragile=True)
+    assert low.simulate("reach:item place:shelf retract:rest")["success"]
+    low.close()
 
 
 def test_a_far_fragile_item_reaches_the_shelf_by_way_of_the_pad(env):

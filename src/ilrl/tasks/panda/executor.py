@@ -47,7 +47,7 @@ __all__ = ["JOINT_WEIGHTS", "REACH_ABOVE", "TILT", "ExecutionResult", "Executor"
 #: How much of the arm each joint moves (its share of ``W`` per radian).
 JOINT_WEIGHTS = np.array([4.0, 4.0, 3.0, 3.0, 1.5, 1.5, 0.5])
 #: The lean of a ``reach`` (rad).
-TILT = np.pi / 4
+TILT = np.pi / 6
 #: How far above its approach's start a ``reach`` travels (m).
 REACH_ABOVE = 0.05
 

@@ -5,7 +5,7 @@ and its wall, the pad and the arm's base, and a marker for every episode's
 item at its start (circles sturdy, squares fragile), coloured by the
 episode's outcome (as in Figs. 5 and 6); the episodes with a demonstration
 are numbered. The two arcs are where a vertical hand stops reaching
-(about 0.77 m) and where a leaning one starts (about 0.62 m), as measured by
+(about 0.76 m) and where a leaning one starts (about 0.44 m), as measured by
 the arm along its paths (see the tutorial "The Panda arm"). ``ilrl run``
 writes it for the task's experiments (:data:`FIGURES`).
 """
@@ -26,7 +26,7 @@ if TYPE_CHECKING:
 __all__ = ["FIGURES", "plot_episodes"]
 
 #: The reach limits drawn (m): a vertical hand's farthest, a leaning hand's nearest.
-REACH_ARCS = {"vertical hand's limit": 0.77, "leaning hand's limit": 0.62}
+REACH_ARCS = {"vertical hand's limit": 0.76, "leaning hand's limit": 0.44}
 
 
 def plot_episodes(episodes: Sequence[Episode], env_table: Any = None) -> Figure:
@@ -84,7 +84,7 @@ def plot_episodes(episodes: Sequence[Episode], env_table: Any = None) -> Figure:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title("items by episode: circles sturdy, squares fragile")
-    ax.legend(loc="lower right", fontsize=7)
+    ax.legend(loc="upper right", fontsize=7)
     return fig
 
 

@@ -30,6 +30,7 @@ import numpy as np
 
 from ilrl.actions import ActionSequence, Step
 from ilrl.motion import Trajectory
+from ilrl.tasks.panda.task import ShelfLayout
 from ilrl.tasks.tabletop.library import PrimitiveLibrary, Segmentation, cut_examples
 
 __all__ = ["GRIPPER_PATTERN", "PandaLibrary", "build_examples"]
@@ -54,7 +55,7 @@ class PandaLibrary(PrimitiveLibrary):
         (the rest): As :class:`~ilrl.tasks.tabletop.library.PrimitiveLibrary`.
     """
 
-    travel_height = 0.36
+    travel_height = ShelfLayout.travel_height
 
     def _allowed(self, first: bool, last: bool) -> list[str]:
         return [

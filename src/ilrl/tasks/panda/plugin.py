@@ -8,7 +8,7 @@ The ``[env]`` table::
 
     [env]
     fragile_fraction = 0.5   # probability that an item is fragile (goes onto the shelf)
-    shelf_wall = 0.08        # m, height of the low wall in front of the shelf, in [0.02, 0.15]
+    shelf_wall = 0.12        # m, height of the low wall in front of the shelf, in [0.02, 0.14]
     slot_depth = 0.11        # m, how far behind the wall the shelf slot lies, in [0.05, 0.25]
     break_speed = 0.8        # m/s, a fragile item hitting anything faster breaks
 """
@@ -29,7 +29,8 @@ class EnvTable(Table):
     """The Panda shelf task's ``[env]`` table (see the module docs)."""
 
     fragile_fraction: float = Field(0.5, ge=0.0, le=1.0, description="share of fragile items")
-    shelf_wall: float = Field(0.08, ge=0.02, le=0.15, description="m, the shelf's low wall")
+    # At most 0.14 m: the item carried at the travel height (0.40 m) clears it.
+    shelf_wall: float = Field(0.12, ge=0.02, le=0.14, description="m, the shelf's low wall")
     # At most 0.25 m: the slot stays on the 0.30 m deep shelf with room for the item.
     slot_depth: float = Field(0.11, ge=0.05, le=0.25, description="m, the slot behind the wall")
     break_speed: float = Field(0.8, gt=0.0, le=10.0, description="m/s, a fragile item breaks above")

@@ -66,7 +66,7 @@ class ShelfLayout:
 
     item_size: float = 0.05
     item_mass: float = 0.2
-    distance: tuple[float, float] = (0.40, 0.84)
+    distance: tuple[float, float] = (0.46, 0.84)
     bearing: tuple[float, float] = (-0.45, 0.45)
     bin_center: tuple[float, float] = (0.20, -0.58)
     bin_inner: tuple[float, float] = (0.12, 0.12)
@@ -74,10 +74,10 @@ class ShelfLayout:
     shelf_center: tuple[float, float] = (0.22, 0.62)
     shelf_half: tuple[float, float] = (0.16, 0.15)
     shelf_height: float = 0.20
-    shelf_wall: float = 0.08
+    shelf_wall: float = 0.12
     slot_depth: float = 0.11
     pad: tuple[float, float] = (0.55, -0.42)
-    travel_height: float = 0.36
+    travel_height: float = 0.40
     break_speed: float = 0.8
     work_scale: float = 120.0
     fragile_fraction: float = 0.5

@@ -3,7 +3,7 @@
 Five primitives, each aimed at a reference point:
 
 - ``grasp``: the hand comes down vertically onto the point and closes;
-- ``reach``: the hand leans 45° forward and comes in along its tilted axis,
+- ``reach``: the hand leans 30° forward and comes in along its tilted axis,
   which reaches further from the base than a vertical hand;
 - ``place``: the held item is set down gently with its centre at the point;
 - ``drop``: the hand opens above the point at the travel height, and the item falls;
