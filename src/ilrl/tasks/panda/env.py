@@ -198,12 +198,14 @@ class PandaShelfEnv(gym.Env):
         self._stepped = True
         return self.state, info["reward"], True, False, info
 
-    def simulate(self, sequence: Any) -> dict[str, Any]:
+    def simulate(self, sequence: Any, work_limit: float | None = None) -> dict[str, Any]:
         """Run ``sequence`` on the current task from its initial scene; the episode is unchanged.
 
         Every run starts from the same initial scene, so ``simulate(a)`` then
         ``step(a)`` gives the same outcome twice (a teacher judges proposals
-        so).
+        so). With ``work_limit`` the arm stops once its work exceeds it
+        (``info["over_limit"]``; not a success): a planner that knows a
+        better plan need not see a costlier one to its end.
 
         Returns:
             The ``info`` of ``step``: ``reward``, ``success``, ``collision``,
@@ -219,18 +221,22 @@ class PandaShelfEnv(gym.Env):
         self._require_open()
         if self._task is None:
             raise RuntimeError("call reset() before simulate()")
-        info = self._execute(self.to_sequence(sequence), keep=False)
+        info = self._execute(self.to_sequence(sequence), keep=False, work_limit=work_limit)
         self._world = "dirty"
         return info
 
-    def _execute(self, sequence: ActionSequence, keep: bool = True) -> dict[str, Any]:
+    def _execute(
+        self, sequence: ActionSequence, keep: bool = True, work_limit: float | None = None
+    ) -> dict[str, Any]:
         assert (self._task is not None and self._item is not None) or self._task is not None
         if self._world != "initial":
             self._setup_scene()
         task = self._task
         assert self._item is not None
         self._world = "ran"
-        result = self.executor.run(sequence, self._references, self._item, task.fragile, self.rest)
+        result = self.executor.run(
+            sequence, self._references, self._item, task.fragile, self.rest, work_limit
+        )
         if keep:
             self._last = result
         client = self.sim.client
@@ -239,8 +245,10 @@ class PandaShelfEnv(gym.Env):
         outcome = self.task_model.evaluate(
             task, position, orientation, result.held, result.broken, result.at_rest
         )
-        success = outcome.success and not result.collision
+        success = outcome.success and not result.collision and not result.over_limit
         reason = outcome.reason
+        if result.over_limit:
+            reason = f"stopped at the work limit {work_limit:g}"
         if result.collision:
             reason = f"collision: {result.collision_link}"
         elif result.unreachable_step is not None:
@@ -252,6 +260,7 @@ class PandaShelfEnv(gym.Env):
             "reason": reason,
             "work": float(result.work),
             "unreachable": result.unreachable_step is not None,
+            "over_limit": bool(result.over_limit),
             "ik_error": float(result.ik_error),
             "broken": bool(result.broken),
             "impact_speed": float(result.impact_speed),

@@ -73,6 +73,7 @@ class ExecutionResult:
         broken: Whether the fragile item broke.
         impact_speed: The fastest first impact of the released item (m/s).
         at_rest: Whether the arm ended at ``rest`` with the hand empty.
+        over_limit: Whether the run was stopped at its work limit.
         events: Human-readable notes.
     """
 
@@ -92,6 +93,7 @@ class ExecutionResult:
     broken: bool
     impact_speed: float
     at_rest: bool
+    over_limit: bool
     events: list[str] = field(default_factory=list)
 
 
@@ -145,6 +147,7 @@ class Executor:
         item: int,
         fragile: bool,
         rest: np.ndarray,
+        work_limit: float | None = None,
     ) -> ExecutionResult:
         """Execute ``sequence`` from the arm's current configuration (normally rest).
 
@@ -154,6 +157,7 @@ class Executor:
             item: Body id of the item.
             fragile: Whether the item breaks on a hard impact.
             rest: The tool position at rest.
+            work_limit: Stop once the work exceeds this (a planner's bound); ``None``: never.
         """
         self._item = item
         self._fragile = fragile
@@ -166,6 +170,8 @@ class Executor:
         self._ik_error = 0.0
         self._broken = False
         self._impact = 0.0
+        self._limit = np.inf if work_limit is None else float(work_limit)
+        self._over = False
         pos, orn = self.robot.tool()
         self._pos, self._orn = pos, orn
         self._rec_t = [0.0]
@@ -186,7 +192,7 @@ class Executor:
             except _Stop as stop:
                 if str(stop) == "collision":
                     collision_step = index
-                else:
+                elif str(stop) == "unreachable":
                     unreachable_step = index
                 break
         tool = self.robot.tool()[0]
@@ -214,6 +220,7 @@ class Executor:
             broken=self._broken,
             impact_speed=float(self._impact),
             at_rest=bool(at_rest),
+            over_limit=self._over,
             events=self._events,
         )
 
@@ -354,6 +361,9 @@ class Executor:
         """Check the joint path from ``q0`` to ``q1`` for contacts; add its work."""
         delta = q1 - q0
         self._work += float(JOINT_WEIGHTS @ np.abs(delta))
+        if self._work > self._limit:
+            self._over = True
+            raise _Stop("over the work limit")
         m = max(int(np.ceil(float(np.abs(delta).max()) / self.joint_step)), 1)
         for k in range(1, m + 1):
             self.robot.set(q0 + (k / m) * delta)

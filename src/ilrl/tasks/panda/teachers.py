@@ -6,7 +6,7 @@ task: take the item with a vertical hand (``grasp``) or a leaning one
 perhaps by way of the hand-over pad, and go back to rest. The
 :class:`ScriptedTeacher` tries every one in simulation and demonstrates
 the one with the highest reward among those that succeed without a
-collision, as a person who looks before acting would; it approves a
+collision (the least work), as a person who looks before acting would; it approves a
 proposal that succeeds without a collision and is no longer than its own
 plan.
 
@@ -189,11 +189,13 @@ class ScriptedTeacher:
         u = _unwrapped(env)
         if self._planned is not None and self._planned[0] == u.task and self._planned[1] is u:
             return self._planned[2]
-        best, best_reward = None, -np.inf
+        best, best_work = None, np.inf
         for plan in candidate_plans(bool(u.task.fragile)):
-            info = u.simulate(plan)
-            if info["success"] and not info["collision"] and info["reward"] > best_reward:
-                best, best_reward = plan, float(info["reward"])
+            # Branch and bound: the reward falls with the work, so a candidate
+            # is stopped once it has done more work than the best so far.
+            info = u.simulate(plan, work_limit=None if best is None else best_work)
+            if info["success"] and not info["collision"] and info["work"] < best_work:
+                best, best_work = plan, float(info["work"])
         if best is None:
             raise RuntimeError(f"no sequence the teacher knows solves the task {u.task}")
         self._planned = (u.task, u, best)
