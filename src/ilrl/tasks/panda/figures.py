@@ -36,6 +36,7 @@ def plot_episodes(episodes: Sequence[Episode], env_table: Any = None) -> Figure:
         episodes: The run's episodes; their state is ``(fragile, distance, bearing)``.
         env_table: The run's ``[env]`` table (unused: the layout's furniture is fixed).
     """
+    from matplotlib.lines import Line2D
     from matplotlib.patches import Rectangle
 
     from ilrl.tasks.panda.task import ShelfLayout
@@ -57,13 +58,13 @@ def plot_episodes(episodes: Sequence[Episode], env_table: Any = None) -> Figure:
     angles = np.linspace(g.bearing[0] - 0.1, g.bearing[1] + 0.1, 50)
     for (label, radius), style in zip(REACH_ARCS.items(), ("--", ":"), strict=True):
         ax.plot(radius * np.cos(angles), radius * np.sin(angles), style, color="#555", label=label)
-    seen = set()
+    seen: list[str] = []
     for ep in episodes:
         fragile, distance, bearing = ep.state[:3]
         x, y = distance * np.cos(bearing), distance * np.sin(bearing)
         outcome = ep.outcome
-        label = DECISION_LABELS[outcome] if outcome not in seen else None
-        seen.add(outcome)
+        if outcome not in seen:
+            seen.append(outcome)
         ax.scatter(
             [x],
             [y],
@@ -71,7 +72,6 @@ def plot_episodes(episodes: Sequence[Episode], env_table: Any = None) -> Figure:
             s=36,
             color=DECISION_COLORS[outcome],
             edgecolors="black" if ep.collision else "none",
-            label=label,
             zorder=3,
         )
         if ep.demonstrated:
@@ -84,7 +84,13 @@ def plot_episodes(episodes: Sequence[Episode], env_table: Any = None) -> Figure:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title("items by episode: circles sturdy, squares fragile")
-    ax.legend(loc="upper right", fontsize=7)
+    handles = ax.get_legend_handles_labels()[0]
+    handles += [
+        Line2D([], [], ls="", marker="o", color=DECISION_COLORS[o], label=DECISION_LABELS[o])
+        for o in DECISION_COLORS
+        if o in seen
+    ]
+    ax.legend(handles=handles, loc="lower right", fontsize=7)
     return fig
 
 
