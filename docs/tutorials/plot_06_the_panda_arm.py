@@ -2,7 +2,7 @@
 The Panda arm
 =============
 
-The second task plugin that ships with ilrl, :mod:`ilrl.tasks.panda`, gives
+The second task plugin that ships with ilrl, ``ilrl.tasks.panda``, gives
 the learner a real arm: the Franka Panda of PyBullet's data package. Its
 links can hit things, its joints have limits, and some places are out of
 reach. A 5 cm cube lies on the table in front of it, sturdy (blue) or

@@ -36,7 +36,7 @@ from ilrl.actions import ActionSequence
 from ilrl.tasks.panda.executor import ExecutionResult, Executor
 from ilrl.tasks.panda.robot import FINGER_OPEN, REST_JOINTS, Panda
 from ilrl.tasks.panda.sim import PandaSim
-from ilrl.tasks.panda.task import STATE_LAYOUT, ShelfLayout, ShelfTask, TaskParams
+from ilrl.tasks.panda.task import STATE_LAYOUT, ShelfLayout, ShelfParams, ShelfTask
 from ilrl.tasks.panda.vocabulary import action_space
 from ilrl.tasks.spaces import SequenceSpace
 
@@ -96,7 +96,7 @@ class PandaShelfEnv(gym.Env):
         self.obstacles = self._build_world()
         self.executor = Executor(self.sim, self.robot, self.layout, self.obstacles)
         self._item: int | None = None
-        self._task: TaskParams | None = None
+        self._task: ShelfParams | None = None
         self._references: dict[str, np.ndarray] = {}
         self._stepped = False
         self._last: ExecutionResult | None = None
@@ -168,7 +168,7 @@ class PandaShelfEnv(gym.Env):
             options: May fix ``fragile`` (bool), ``distance`` (m) and ``bearing`` (rad).
 
         Returns:
-            The observation and ``{"task": TaskParams}``.
+            The observation and ``{"task": ShelfParams}``.
         """
         super().reset(seed=seed)
         self._require_open()
@@ -295,7 +295,7 @@ class PandaShelfEnv(gym.Env):
         return self.task_model.observation(self._task)
 
     @property
-    def task(self) -> TaskParams:
+    def task(self) -> ShelfParams:
         """The current task."""
         if self._task is None:
             raise RuntimeError("call reset() first: there is no task yet")

@@ -50,9 +50,9 @@ _DEFAULT_FILE = "panda_library.npz"
 class PandaLibrary(PrimitiveLibrary):
     """The HMM library of the shelf task's five primitives (see the module docs).
 
-    Args:
-        travel_height: The height a ``drop`` ends at (the layout's travel height).
-        (the rest): As :class:`~ilrl.tasks.tabletop.library.PrimitiveLibrary`.
+    Its arguments are those of
+    :class:`~ilrl.tasks.tabletop.library.PrimitiveLibrary`; ``travel_height``
+    is the height a ``drop`` ends at (the layout's travel height).
     """
 
     travel_height = ShelfLayout.travel_height
@@ -114,7 +114,7 @@ def build_examples(
 
     For ``n_tasks`` random tasks, every candidate plan that the arm completes
     without a collision (whether or not it is the best) is performed by a
-    random :class:`~ilrl.tasks.panda.teachers.HumanStyle` and cut at its
+    random :class:`~ilrl.tasks.panda.teachers.PersonStyle` and cut at its
     true step ends.
 
     Args:
@@ -127,7 +127,7 @@ def build_examples(
         the demonstrations (trajectory, true sequence) they came from.
     """
     from ilrl.tasks.panda.env import PandaShelfEnv
-    from ilrl.tasks.panda.teachers import HumanStyle, candidate_plans, perform
+    from ilrl.tasks.panda.teachers import PersonStyle, candidate_plans, perform
 
     own = env is None
     shelf: PandaShelfEnv = PandaShelfEnv() if env is None else env  # type: ignore[assignment]
@@ -143,7 +143,7 @@ def build_examples(
                     continue
                 if rng.uniform() < 0.5:
                     continue  # about half of them: enough, and quicker
-                style = HumanStyle.sample(rng)
+                style = PersonStyle.sample(rng)
                 trajectory, ends = perform(info["trajectory"], info["step_ends"], style, rng)
                 examples += cut_examples(trajectory, plan, ends)
                 demos.append((trajectory, plan))

@@ -29,7 +29,7 @@ import numpy as np
 
 from ilrl.tasks.layout import StateLayout
 
-__all__ = ["FEATURES", "STATE_LAYOUT", "Outcome", "ShelfLayout", "ShelfTask", "TaskParams"]
+__all__ = ["FEATURES", "STATE_LAYOUT", "Outcome", "ShelfLayout", "ShelfParams", "ShelfTask"]
 
 #: The state's features, in order.
 FEATURES: tuple[str, ...] = ("fragile", "distance", "bearing")
@@ -117,7 +117,7 @@ class ShelfLayout:
 
 
 @dataclass(frozen=True)
-class TaskParams:
+class ShelfParams:
     """One episode's task.
 
     Args:
@@ -172,7 +172,7 @@ class ShelfTask:
 
     def sample(
         self, rng: np.random.Generator, options: Mapping[str, Any] | None = None
-    ) -> TaskParams:
+    ) -> ShelfParams:
         """Draw a task from ``rng``, any of its parts fixed by ``options``.
 
         Raises:
@@ -200,9 +200,9 @@ class ShelfTask:
         d = float(options.get("distance", rng.uniform(*g.distance)))
         b = float(options.get("bearing", rng.uniform(*g.bearing)))
         drawn = bool(rng.random() < g.fragile_fraction)
-        return TaskParams(bool(fragile) if fragile is not None else drawn, d, b)
+        return ShelfParams(bool(fragile) if fragile is not None else drawn, d, b)
 
-    def observation(self, task: TaskParams) -> np.ndarray:
+    def observation(self, task: ShelfParams) -> np.ndarray:
         """The state: ``fragile`` (0/1), ``distance`` (m), ``bearing`` (rad)."""
         return np.array([float(task.fragile), task.distance, task.bearing], dtype=np.float64)
 
@@ -216,7 +216,7 @@ class ShelfTask:
 
     def evaluate(
         self,
-        task: TaskParams,
+        task: ShelfParams,
         position: np.ndarray,
         orientation: np.ndarray,
         held: bool,

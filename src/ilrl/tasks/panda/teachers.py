@@ -12,7 +12,7 @@ plan.
 
 A demonstration is the plan performed on the arm and recorded as a person
 would move it (kinesthetic teaching): :func:`perform` re-times the arm's
-tool path with a person's speed, pauses and tremor (:class:`HumanStyle`),
+tool path with a person's speed, pauses and tremor (:class:`PersonStyle`),
 sampled at the person's recording rate. It is a
 :class:`~ilrl.demonstrations.Demonstration` in the tabletop's file format.
 """
@@ -30,7 +30,7 @@ from ilrl.actions import ActionSequence
 from ilrl.demonstrations.trajectory import Demonstration
 from ilrl.motion import Trajectory
 
-__all__ = ["HumanStyle", "ScriptedTeacher", "candidate_plans", "perform"]
+__all__ = ["PersonStyle", "ScriptedTeacher", "candidate_plans", "perform"]
 
 
 def candidate_plans(fragile: bool) -> list[ActionSequence]:
@@ -62,7 +62,7 @@ def _unwrapped(env: Any) -> Any:
 
 
 @dataclass(frozen=True)
-class HumanStyle:
+class PersonStyle:
     """How one person moves the arm when demonstrating (lengths m, times s).
 
     Args:
@@ -80,7 +80,7 @@ class HumanStyle:
     tremor: float = 0.0008
 
     @classmethod
-    def sample(cls, rng: np.random.Generator) -> HumanStyle:
+    def sample(cls, rng: np.random.Generator) -> PersonStyle:
         """A random person."""
         return cls(
             rate=float(rng.choice([30.0, 50.0, 60.0, 100.0, 120.0])),
@@ -94,7 +94,7 @@ class HumanStyle:
 def perform(
     trajectory: Trajectory,
     step_ends: list[int],
-    style: HumanStyle,
+    style: PersonStyle,
     rng: np.random.Generator,
 ) -> tuple[Trajectory, list[int]]:
     """A person's recording of an executed tool path: re-timed, paused, trembling.
@@ -104,7 +104,8 @@ def perform(
     sample.
 
     Args:
-        trajectory: The arm's executed trajectory (:meth:`PandaShelfEnv.simulate`'s).
+        trajectory: The arm's executed trajectory, as
+            :meth:`~ilrl.tasks.panda.env.PandaShelfEnv.simulate` returns it.
         step_ends: Its last sample of every step.
         style: The person.
         rng: The person's randomness.
@@ -159,11 +160,11 @@ class ScriptedTeacher:
             and task is always the same.
         max_extra_steps: :meth:`judge` rejects a proposal more than this many
             steps longer than the teacher's own plan (``None``: any length).
-        style: A fixed :class:`HumanStyle`; ``None`` draws one per demonstration.
+        style: A fixed :class:`PersonStyle`; ``None`` draws one per demonstration.
     """
 
     def __init__(
-        self, seed: int = 0, max_extra_steps: int | None = 0, style: HumanStyle | None = None
+        self, seed: int = 0, max_extra_steps: int | None = 0, style: PersonStyle | None = None
     ) -> None:
         if max_extra_steps is not None and (
             isinstance(max_extra_steps, bool)
@@ -209,7 +210,7 @@ class ScriptedTeacher:
         index = self.n_demonstrations
         self.n_demonstrations += 1
         rng = np.random.default_rng([self.seed, index])
-        style = self.style if self.style is not None else HumanStyle.sample(rng)
+        style = self.style if self.style is not None else PersonStyle.sample(rng)
         trajectory, _ = perform(info["trajectory"], info["step_ends"], style, rng)
         metadata = {
             "task": u.task.as_dict(),
