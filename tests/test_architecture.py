@@ -49,7 +49,7 @@ LAYERS = (
         "ilrl.web",
     ),
     # Task plugins sit beside the chain and meet it in the learner.
-    ("ilrl.tasks.tabletop",),
+    ("ilrl.tasks.tabletop", "ilrl.tasks.panda"),
     # Experiments and the command line on top.
     ("ilrl.experiments",),
     ("ilrl.cli",),
