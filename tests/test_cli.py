@@ -335,7 +335,9 @@ def test_ctrl_c_keeps_the_episodes_and_writes_the_outputs(tmp_path: Path):
     out = tmp_path / "int"
     env = {**os.environ, "PYTHONPATH": f"{SRC}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "ilrl.cli", "run", "stack", "--episodes", "30", "--out", str(out)],
+        # Many more episodes than it will run: the signal must land mid-run even
+        # when the machine is busy and the store is read late.
+        [sys.executable, "-m", "ilrl.cli", "run", "stack", "--episodes", "150", "--out", str(out)],
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
@@ -432,7 +434,8 @@ def test_ctrl_c_stops_a_sweep_and_the_same_command_resumes_it(tmp_path: Path, ca
     import signal
 
     out = tmp_path / "sweep"
-    argv = ["sweep", "stack", "--seeds", "0-1", "--episodes", "40", "--learners", "ilrl",
+    # Enough episodes that the signal lands mid-sweep on a busy machine.
+    argv = ["sweep", "stack", "--seeds", "0-1", "--episodes", "120", "--learners", "ilrl",
             "--workers", "2", "--out", str(out)]  # fmt: skip
     env = {**os.environ, "PYTHONPATH": f"{SRC}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
     proc = subprocess.Popen(
