@@ -260,6 +260,19 @@ def test_terminal_teacher_through_stdin(tmp_path: Path, capsys, monkeypatch):
     assert summary["teacher"] == "terminal"
 
 
+def _default_sigint() -> None:
+    """In the child: SIGINT as a terminal gives it (default handling, not blocked).
+
+    A child inherits an ignored or blocked SIGINT from the process that starts
+    it, and a test worker may have either; Python then never raises
+    KeyboardInterrupt and the Ctrl-C under test would not be one.
+    """
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 def _wait_for_episodes(proc: subprocess.Popen, store_path: Path, n: int, timeout: float) -> int:
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
@@ -341,6 +354,7 @@ def test_ctrl_c_keeps_the_episodes_and_writes_the_outputs(tmp_path: Path):
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
+        preexec_fn=_default_sigint,
     )
     try:
         _wait_for_episodes(proc, out / STORE_FILENAME, 2, timeout=120)
@@ -443,6 +457,7 @@ def test_ctrl_c_stops_a_sweep_and_the_same_command_resumes_it(tmp_path: Path, ca
         env=env,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
+        preexec_fn=_default_sigint,
     )
     try:
         _wait_for_episodes(proc, out / "ilrl" / "seed-0" / STORE_FILENAME, 2, timeout=120)
