@@ -765,16 +765,7 @@ def run_sweep(
         isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
     ):
         raise SweepError(f"the number of workers must be a positive integer, got {workers!r}")
-    if isinstance(seeds, str):
-        raise SweepError(f"seeds must be integers, got the string {seeds!r}; see parse_seeds")
-    seeds = list(seeds)
-    if not seeds:
-        raise SweepError("no seeds given")
-    for seed in seeds:
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise SweepError(f"seeds must be non-negative integers, got {seed!r}")
-    if len(set(seeds)) != len(seeds):
-        raise SweepError(f"a seed is given twice in {seeds}")
+    seeds = _distinct_seeds(seeds, "seed", "no seeds given", "see parse_seeds")
     if isinstance(learners, str):
         raise SweepError(
             f"learners must be a list of names, got the string {learners!r}; see parse_learners"
@@ -878,22 +869,34 @@ def run_sweep(
         return result
 
 
+def _distinct_seeds(values: Iterable[int], what: str, empty: str, hint: str = "") -> list[int]:
+    """``values`` as a list of distinct non-negative integers, or a :class:`SweepError`."""
+    if isinstance(values, str):
+        raise SweepError(
+            f"{what}s must be integers, got the string {values!r}" + (f"; {hint}" if hint else "")
+        )
+    seeds = list(values)
+    if not seeds:
+        raise SweepError(empty)
+    for seed in seeds:
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise SweepError(f"{what}s must be non-negative integers, got {seed!r}")
+    if len(set(seeds)) != len(seeds):
+        raise SweepError(f"a {what} is given twice in {seeds}")
+    return seeds
+
+
 def _cells(
     config: ExperimentConfig, workspaces: Iterable[int] | None
 ) -> list[tuple[int | None, ExperimentConfig, str | None]]:
     """The sweep's workspaces: (seed, configuration, directory under ``out``)."""
     if workspaces is None:
         return [(None, config, None)]
-    if isinstance(workspaces, str):
-        raise SweepError(f"workspaces must be integers, got the string {workspaces!r}")
-    seeds = list(workspaces)
-    if not seeds:
-        raise SweepError("no workspaces given; --workspaces needs a count of at least 1")
-    for w in seeds:
-        if isinstance(w, bool) or not isinstance(w, int) or w < 0:
-            raise SweepError(f"workspace seeds must be non-negative integers, got {w!r}")
-    if len(set(seeds)) != len(seeds):
-        raise SweepError(f"a workspace seed is given twice in {seeds}")
+    seeds = _distinct_seeds(
+        workspaces,
+        "workspace seed",
+        "no workspaces given; --workspaces needs a count of at least 1",
+    )
     from ilrl.experiments.run import RunError, task_of
 
     try:

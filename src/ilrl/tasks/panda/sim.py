@@ -15,12 +15,12 @@ from collections.abc import Sequence
 import numpy as np
 
 from ilrl.tasks.tabletop._stdio import silence_c_output
+from ilrl.tasks.tabletop.bullet import BulletSim
 
 try:
     with silence_c_output():
         import pybullet
         import pybullet_data
-        from pybullet_utils import bullet_client
 except ImportError as error:  # pragma: no cover - depends on the installation
     raise ImportError(
         "the Panda task needs pybullet, which is missing; install it with `pip install ilrl[sim]`"
@@ -32,8 +32,12 @@ __all__ = ["PANDA_URDF", "PandaSim"]
 PANDA_URDF = "franka_panda/panda.urdf"
 
 
-class PandaSim:
+class PandaSim(BulletSim):
     """One PyBullet ``DIRECT`` server with named bodies and the Panda.
+
+    The tabletop's :class:`~ilrl.tasks.tabletop.bullet.BulletSim` with the
+    Panda's data path, its boxes (oriented, with friction and no bounce) and
+    a free perspective camera.
 
     Args:
         time_step: Physics time step (s) of the phases that simulate physics.
@@ -41,46 +45,8 @@ class PandaSim:
     """
 
     def __init__(self, time_step: float = 1.0 / 240.0, solver_iterations: int = 30) -> None:
-        with silence_c_output():
-            self._client: bullet_client.BulletClient | None = bullet_client.BulletClient(
-                connection_mode=pybullet.DIRECT
-            )
-        self.time_step = float(time_step)
-        self.bodies: dict[str, int] = {}
-        p = self.client
-        p.setAdditionalSearchPath(pybullet_data.getDataPath())
-        p.setGravity(0.0, 0.0, -9.81)
-        # Sorted broadphase pairs: the same scene settles the same way every time.
-        p.setPhysicsEngineParameter(
-            fixedTimeStep=self.time_step,
-            numSolverIterations=int(solver_iterations),
-            deterministicOverlappingPairs=1,
-            numSubSteps=0,
-        )
-
-    @property
-    def client(self) -> bullet_client.BulletClient:
-        """The private client; raises once :meth:`close` has been called."""
-        if self._client is None:
-            raise RuntimeError("this PandaSim has been closed")
-        return self._client
-
-    @property
-    def id(self) -> int:
-        """The physics client id, for direct ``pybullet.*(..., physicsClientId=id)`` calls."""
-        return self.client._client
-
-    @property
-    def closed(self) -> bool:
-        """Whether :meth:`close` has been called."""
-        return self._client is None
-
-    def body(self, name: str) -> int:
-        """The unique id of the body called ``name``."""
-        try:
-            return self.bodies[name]
-        except KeyError:
-            raise KeyError(f"no body named {name!r}; bodies: {sorted(self.bodies)}") from None
+        super().__init__(time_step=time_step, solver_iterations=solver_iterations)
+        self.client.setAdditionalSearchPath(pybullet_data.getDataPath())
 
     def load_panda(self) -> int:
         """Load the Panda with its base fixed at the origin, as body ``"panda"``."""
@@ -160,19 +126,3 @@ class PandaSim:
         )
         image = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)
         return np.ascontiguousarray(image[:, :, :3])
-
-    def close(self) -> None:
-        """Disconnect the physics server; safe to call more than once."""
-        if self._client is not None:
-            try:
-                self._client.disconnect()
-            except pybullet.error:  # pragma: no cover - server already gone
-                pass
-            self._client = None
-            self.bodies.clear()
-
-    def __del__(self) -> None:  # pragma: no cover - interpreter shutdown order varies
-        try:
-            self.close()
-        except Exception:
-            pass
