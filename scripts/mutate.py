@@ -41,7 +41,10 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
     "kernels": (["src/ilrl/kernels/*"], ["tests/kernels"]),
     "models": (["src/ilrl/models/*"], ["tests/models"]),
     "acquisition": (["src/ilrl/acquisition/*"], ["tests/acquisition"]),
-    "decision": (["src/ilrl/decision.py"], ["tests/test_decision.py"]),
+    "decision": (
+        ["src/ilrl/decision.py"],
+        ["tests/test_decision.py", "tests/test_decision_models.py"],
+    ),
     "learner": (["src/ilrl/learner.py"], ["tests/test_learner.py"]),
     "extensions": (["src/ilrl/extensions/*"], ["tests/extensions", "tests/test_learner.py"]),
     "store": (["src/ilrl/store.py"], ["tests/test_store.py"]),

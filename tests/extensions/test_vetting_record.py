@@ -1,0 +1,163 @@
+"""The vetting record over several episodes: evidence accumulates, classes are exact.
+
+Each test builds the record by hand from the rules of :mod:`ilrl.extensions.vetting`
+(the reference is the episode list itself) and checks what it must hold after
+each episode, not only after the last.
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from ilrl.actions import ActionSequence
+from ilrl.extensions.vetting import Vetting
+from ilrl.records import Episode
+
+LIFT = ActionSequence.parse("grasp:start_0 displace:target_0 retract:rest")
+PUSH = ActionSequence.parse("grasp:start_0 push:target_0 retract:rest")
+PUSH_A = ActionSequence.parse("grasp:start_0 push:store_a_0 retract:rest")
+LIFT_A = ActionSequence.parse("grasp:start_0 displace:store_a_0 retract:rest")
+CLASS = (0.0, 0.0)
+
+
+def state(cls=CLASS) -> torch.Tensor:
+    return torch.tensor([0.1, 0.2, 0.3, 0.4, *cls], dtype=torch.float64)
+
+
+def episode(n, executed, kind="act", *, approved=None, proposal=None, success=True, cls=CLASS):
+    return Episode(
+        episode=n,
+        state=tuple(state(cls).tolist()),
+        decision=kind,
+        approved=approved,
+        proposal=proposal,
+        executed=executed,
+        reward=0.8 if success else -1.0,
+        success=success,
+        decision_score=None,
+        time_s=0.0,
+    )
+
+
+def shown(n, executed, rejected=None, cls=CLASS):
+    """A demonstration; with ``rejected``, after the teacher rejected that proposal."""
+    if rejected is None:
+        return episode(n, executed, "demonstrate", cls=cls)
+    return episode(n, executed, "propose", approved=False, proposal=rejected, cls=cls)
+
+
+def feed(v: Vetting, *episodes: Episode) -> None:
+    for ep in episodes:
+        v.observe(ep, torch.tensor(ep.state, dtype=torch.float64))
+
+
+def test_the_defaults():
+    v = Vetting(context=(4, 5), required=1)
+    assert v.proven == 10 and v.required == 1
+
+
+def test_feature_zero_may_name_the_class():
+    v = Vetting(context=(0,), required=1)
+    s = torch.tensor([2.0, 0.5], dtype=torch.float64)
+    ep = Episode(
+        episode=1,
+        state=(2.0, 0.5),
+        decision="demonstrate",
+        approved=None,
+        proposal=None,
+        executed=LIFT,
+        reward=0.8,
+        success=True,
+        decision_score=None,
+        time_s=0.0,
+    )
+    v.observe(ep, s)
+    assert v.vetted[((2.0,), str(LIFT))] == 1
+
+
+@pytest.mark.parametrize("required", [True, False, 1.0, "1"])
+def test_required_must_be_an_integer_not_a_bool(required):
+    with pytest.raises(ValueError, match=r"required must be an integer >= 1, got"):
+        Vetting(context=(4, 5), required=required)
+
+
+def test_a_state_that_is_not_a_tensor_is_named():
+    v = Vetting(context=(4, 5), required=1)
+    with pytest.raises(TypeError, match=r"state must be a tensor of features, got list"):
+        v.reaches([0.0] * 6, LIFT)
+
+
+def test_a_context_feature_just_past_the_state_is_refused_by_name():
+    v = Vetting(context=(4, 6), required=1)  # a state of 6 features has indices 0..5
+    with pytest.raises(ValueError, match="context feature 6 is out of range for a state of 6"):
+        v.reaches(state(), LIFT)
+
+
+def test_context_values_are_one_class_to_nine_decimals():
+    # A feature computed two ways differs in its last bits; that must not split a class.
+    v = Vetting(context=(4, 5), required=1, proven=1)
+    feed(v, shown(1, LIFT, cls=(0.5, 0.25)), episode(2, PUSH, success=False, cls=(0.5, 0.25)))
+    near = state((0.5 + 4e-10, 0.25 - 4e-10))
+    assert v.reaches(near, LIFT) and v.reaches(state((0.5, 0.25)), LIFT)
+    assert v.reaching(near) == [LIFT] and v.tainted_in(near) == [PUSH]
+    assert v.is_tainted(near, PUSH)
+    # Beyond 9 decimals' rounding it is another class.
+    assert v.reaching(state((0.5 + 2e-9, 0.25))) == []
+
+
+def test_successes_are_counted_one_per_episode():
+    v = Vetting(context=(4, 5), required=1)
+    key = (CLASS, str(LIFT))
+    feed(v, episode(1, LIFT))
+    assert v.successes[key] == 1
+    feed(v, episode(2, LIFT), shown(3, LIFT))
+    assert v.successes[key] == 3 and v.vetted[key] == 1
+
+
+def test_blame_exoneration_and_clearing_accumulate_over_rejections():
+    v = Vetting(context=(4, 5), required=1, proven=100)
+    # The push worked, then was rejected and a lift shown.
+    feed(v, shown(1, PUSH), shown(2, LIFT, rejected=PUSH))
+    assert v.blamed == {"push:target_0"}
+    assert v.exonerated == {"displace:target_0"}
+    assert v.cleared == {str(s) for s in LIFT}
+    # Another push worked, then was rejected and another lift shown.
+    feed(v, shown(3, PUSH_A), shown(4, LIFT_A, rejected=PUSH_A))
+    assert v.blamed == {"push:target_0", "push:store_a_0"}
+    assert v.exonerated == {"displace:target_0", "displace:store_a_0"}
+    assert v.cleared == {str(s) for s in LIFT} | {str(s) for s in LIFT_A}
+
+
+def test_one_earlier_success_is_enough_to_blame_a_failure():
+    v = Vetting(context=(4, 5), required=1, proven=2)
+    feed(v, shown(1, LIFT), shown(2, LIFT), shown(3, PUSH))
+    feed(v, episode(4, PUSH, success=False))
+    assert v.blamed == {"push:target_0"}
+
+
+def test_failures_blame_and_keep_the_earlier_blame():
+    v = Vetting(context=(4, 5), required=1, proven=100)
+    feed(v, shown(1, PUSH), shown(2, LIFT, rejected=PUSH))
+    assert v.blamed == {"push:target_0"}
+    # The lift of storage a worked twice and then failed: its least proven step
+    # (displace:store_a_0, 2 successes against 3 and more) is blamed too.
+    feed(v, shown(3, LIFT_A), shown(4, LIFT_A), episode(5, LIFT_A, success=False))
+    assert v.failed_steps == {"displace:store_a_0"}
+    assert v.blamed == {"push:target_0", "displace:store_a_0"}
+    # A second failure, of the push of storage a, adds its own step.
+    feed(v, shown(6, PUSH_A), episode(7, PUSH_A, success=False))
+    assert v.failed_steps == {"displace:store_a_0", "push:store_a_0"}
+    assert v.blamed == {"push:target_0", "displace:store_a_0", "push:store_a_0"}
+
+
+def test_a_blamed_step_keeps_a_sequence_from_reaching_even_where_it_was_cleared():
+    v = Vetting(context=(4, 5), required=1, proven=100)
+    # displace:target_0 is cleared (shown after the push was rejected) ...
+    feed(v, shown(1, PUSH), shown(2, LIFT, rejected=PUSH))
+    assert "displace:target_0" in v.cleared and v.reaches(state(), LIFT)
+    # ... and later blamed, when a lift that had worked was rejected for a push.
+    other = (0.5, 0.5)
+    feed(v, shown(3, LIFT, cls=other), shown(4, PUSH, rejected=LIFT, cls=other))
+    assert "displace:target_0" in v.blamed and "displace:target_0" in v.cleared
+    assert not v.reaches(state(), LIFT)
