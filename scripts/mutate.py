@@ -45,7 +45,16 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
         ["src/ilrl/decision.py"],
         ["tests/test_decision.py", "tests/test_decision_models.py"],
     ),
-    "learner": (["src/ilrl/learner.py"], ["tests/test_learner.py"]),
+    "learner": (
+        ["src/ilrl/learner.py"],
+        [
+            "tests/test_learner.py",
+            "tests/test_learner_questions.py",
+            "tests/test_learner_settings.py",
+            "tests/test_learner_features.py",
+            "tests/test_learner_planning.py",
+        ],
+    ),
     "extensions": (["src/ilrl/extensions/*"], ["tests/extensions", "tests/test_learner.py"]),
     "store": (["src/ilrl/store.py"], ["tests/test_store.py"]),
 }
