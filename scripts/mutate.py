@@ -53,6 +53,7 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
             "tests/test_learner_settings.py",
             "tests/test_learner_features.py",
             "tests/test_learner_planning.py",
+            "tests/test_learner_policies.py",
         ],
     ),
     "extensions": (["src/ilrl/extensions/*"], ["tests/extensions", "tests/test_learner.py"]),
