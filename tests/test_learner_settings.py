@@ -132,6 +132,9 @@ def test_broad_reach_that_is_not_its_settings_is_refused():
     assert refusal(broad_reach=fake) == (
         f"broad_reach must be BroadReachSettings or None, got {fake!r}"
     )
+    # And one that does not look like them at all gets the same message, not an AttributeError.
+    assert refusal(broad_reach="on") == "broad_reach must be BroadReachSettings or None, got 'on'"
+    assert refusal(safe_set=2.0) == "safe_set must be SafeSetSettings or None, got 2.0"
 
 
 def test_broad_reach_without_a_safe_set_says_it_needs_one():

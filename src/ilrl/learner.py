@@ -151,7 +151,11 @@ class LearnerSettings:
                 )
             if self.safe_set is None:
                 problems.append("broad_reach widens the safe set, so it needs safe_set")
-            elif self.broad_reach.strict_confidence < self.safe_set.confidence:
+            elif (
+                isinstance(self.broad_reach, BroadReachSettings)
+                and isinstance(self.safe_set, SafeSetSettings)
+                and self.broad_reach.strict_confidence < self.safe_set.confidence
+            ):
                 problems.append(
                     f"broad_reach.strict_confidence ({self.broad_reach.strict_confidence}) "
                     f"can only tighten the safe set: give a value >= safe_set.confidence "

@@ -161,3 +161,53 @@ def test_a_blamed_step_keeps_a_sequence_from_reaching_even_where_it_was_cleared(
     feed(v, shown(3, LIFT, cls=other), shown(4, PUSH, rejected=LIFT, cls=other))
     assert "displace:target_0" in v.blamed and "displace:target_0" in v.cleared
     assert not v.reaches(state(), LIFT)
+
+
+# ---------------------------------------- which step a failure blames, revised
+# The Panda's words: a vertical hand (grasp) cannot reach a far item, a leaning
+# one (reach) can; drop and place work wherever the item is held.
+GRASP_DROP = ActionSequence.parse("grasp:item drop:bin retract:rest")
+REACH_DROP = ActionSequence.parse("reach:item drop:bin retract:rest")
+GRASP_SHELF = ActionSequence.parse("grasp:item place:shelf retract:rest")
+STURDY, FRAGILE = (0.0, 0.0), (1.0, 0.0)
+
+
+def test_a_failures_guess_gives_way_to_the_step_the_teacher_replaced():
+    v = Vetting(context=(4, 5), required=1, proven=100)
+    feed(v, shown(1, GRASP_DROP, cls=STURDY))
+    feed(v, *(shown(n, GRASP_SHELF, cls=FRAGILE) for n in (2, 3)))
+    # Out of reach: of its steps drop:bin has the fewest successes, so it is the guess.
+    feed(v, episode(4, GRASP_DROP, success=False, cls=STURDY))
+    assert v.blamed == v.failed_steps == {"drop:bin"}
+    # The teacher replaces grasp:item by reach:item and keeps drop:bin: the
+    # step that depends on the state is grasp:item, which explains the failure too.
+    feed(v, shown(5, REACH_DROP, rejected=GRASP_DROP, cls=STURDY))
+    assert v.replaced == {"grasp:item"}
+    assert v.blamed == v.failed_steps == {"grasp:item"}
+    assert v.suspect == {"grasp"}
+    # So the leaning hand's sequence, its steps cleared, reaches across the class.
+    assert v.reaches(state(STURDY), REACH_DROP)
+
+
+def test_a_failure_with_a_step_already_blamed_blames_only_that_step():
+    v = Vetting(context=(4, 5), required=1, proven=100)
+    feed(v, shown(1, GRASP_DROP, cls=STURDY), shown(2, REACH_DROP, rejected=GRASP_DROP, cls=STURDY))
+    assert v.blamed == {"grasp:item"} and v.failed_steps == set()
+    feed(v, shown(3, GRASP_SHELF, cls=FRAGILE))
+    # place:shelf is the least proven step, but grasp:item is known to depend on
+    # the state: it explains the failure, and now also failed (its primitive is suspect).
+    feed(v, episode(4, GRASP_SHELF, success=False, cls=FRAGILE))
+    assert v.blamed == v.failed_steps == {"grasp:item"}
+    assert "place:shelf" not in v.blamed
+
+
+def test_a_guess_that_no_replaced_step_explains_stays():
+    v = Vetting(context=(4, 5), required=1, proven=100)
+    feed(v, shown(1, PUSH), shown(2, LIFT), shown(3, LIFT))
+    feed(v, episode(4, PUSH, success=False))  # push:target_0 is the least proven
+    assert v.blamed == {"push:target_0"}
+    # A later replacement of a step the failed push does not hold changes nothing for it.
+    feed(v, shown(5, LIFT_A), shown(6, PUSH_A, rejected=LIFT_A))
+    assert v.replaced == {"displace:store_a_0"}
+    assert v.blamed == {"push:target_0", "displace:store_a_0"}
+    assert v.failed_steps == {"push:target_0"}

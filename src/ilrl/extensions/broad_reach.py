@@ -14,11 +14,10 @@ keeps the teacher's evidence that tells them apart; this part uses it:
   would spread across the class;
 - sequences that reach join the autonomous search's candidates even when they
   are more than one edit from its start (a candidate source);
-- a candidate that holds a blamed step is not executed alone, in any class
-  (its step works in some states and not in others, along a boundary the
-  learner cannot see), and one that failed or was rejected in this class
-  needs the strict bound ``mu - strict_confidence * sigma > 0`` (candidate
-  filters);
+- a candidate that holds a blamed step, in any class (its step works in some
+  states and not in others, along a boundary the learner cannot see), and one
+  that failed or was rejected in this class, need the strict bound
+  ``mu - strict_confidence * sigma > 0``: close evidence (candidate filters);
 - eq. (4) measures the continuous features with ``scale`` too, so the safe
   set, not the distance, decides when a known class needs the teacher.
 
@@ -61,8 +60,8 @@ class BroadReachSettings:
             eq. (4) (the learner's ``state_scale`` is the factor elsewhere).
         vetting: Shown or approved successes a sequence needs in a task class
             before it may reach across it.
-        strict_confidence: ``kappa`` of the strict bound for a sequence that
-            failed or was rejected in the current class.
+        strict_confidence: ``kappa`` of the strict bound for a sequence with a
+            blamed step, or that failed or was rejected in the current class.
         proven: Shown or approved successes that prove a primitive, so that
             a vetted sequence of proven primitives reaches (see :class:`Vetting`).
     """
@@ -133,15 +132,15 @@ class BroadReach(LearnerPart):
     def admit(
         self, state: Tensor, X: Tensor, mean: Tensor, variance: Tensor, admitted: Tensor
     ) -> Tensor:
-        """No blamed steps alone, the strict bound for tainted candidates, and the
-        reach model's bound for reaching ones."""
+        """The strict bound for candidates with a blamed step or tainted here, and
+        the reach model's bound for reaching ones."""
         learner, vetting = self.learner, self.vetting
         std = variance.clamp_min(0).sqrt()
+        suspect = torch.zeros_like(admitted)
         if vetting.blamed:
             # A blamed step works in some states of a class and not in others,
-            # along a boundary the learner cannot see: it is not run alone.
-            admitted = admitted & ~learner.rows_with_step(X, sorted(vetting.blamed))
-        suspect = torch.zeros_like(admitted)
+            # along a boundary the learner cannot see: only close evidence counts.
+            suspect |= learner.rows_with_step(X, sorted(vetting.blamed))
         tainted = vetting.tainted_in(state)
         if tainted:
             suspect |= learner.rows_of(X, tainted)

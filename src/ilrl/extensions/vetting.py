@@ -27,10 +27,14 @@ the episodes alone:
   found out long before that: on the 20 seeds of the stack experiment the
   teacher rejected a push after at most 3 approved or shown pushes;
 - when a sequence that had worked in a context fails there (a collision, say),
-  its least proven steps are blamed: those with the fewest shown or approved
-  successes, then the fewest of their primitive, and all of its steps when
-  nothing tells them apart. Their primitives are suspect from then on, so
-  one collision stops a primitive from being proven anywhere.
+  one of its steps depends on the state: a step of it that is already blamed
+  explains the failure, or else its least proven steps are the guess (those
+  with the fewest shown or approved successes, then the fewest of their
+  primitive, and all of its steps when nothing tells them apart). A guess
+  gives way once the teacher replaces a step of the failed sequence (a
+  rejection, above): that step explains both. The failures' steps are
+  suspect from then on, so one collision stops a primitive from being proven
+  anywhere.
 
 A sequence **reaches** across its context when it was vetted at least
 ``required`` times there, is not tainted there, has no blamed step, and each
@@ -88,7 +92,9 @@ class Vetting:
         self.vetted: Counter[tuple[tuple[float, ...], str]] = Counter()
         self.successes: Counter[tuple[tuple[float, ...], str]] = Counter()
         self.tainted: set[tuple[tuple[float, ...], str]] = set()
+        self.replaced: set[str] = set()
         self.blamed: set[str] = set()
+        self._failures: list[tuple[frozenset[str], frozenset[str]]] = []
         self.exonerated: set[str] = set()
         self.cleared: set[str] = set()
         self.failed_steps: set[str] = set()
@@ -119,19 +125,25 @@ class Vetting:
                 # depend on the state; the steps that replaced them did not.
                 failed = {str(step) for step in rejected}
                 shown = {str(step) for step in episode.executed}
-                self.blamed |= failed - shown
+                self.replaced |= failed - shown
                 self.exonerated |= shown - failed
                 self.cleared |= shown
+                self._resolve()
             self.tainted.add(key)
         if not episode.success:
             if self.successes[executed] > 0:
                 # It worked elsewhere in this class and failed here, and no
-                # alternative was shown: suspect its least proven steps.
-                steps = {str(step) for step in episode.executed} - self.exonerated
+                # alternative was shown: one of its steps depends on the state.
+                steps = frozenset(str(step) for step in episode.executed) - self.exonerated
                 if steps:
-                    fewest = min(self._proof(step) for step in steps)
-                    self.failed_steps |= {s for s in steps if self._proof(s) == fewest}
-                    self.blamed |= self.failed_steps
+                    known = steps & self.blamed
+                    if known:  # a step already known to depend on the state explains it
+                        guess = known
+                    else:  # else its least proven steps
+                        fewest = min(self._proof(step) for step in steps)
+                        guess = frozenset(s for s in steps if self._proof(s) == fewest)
+                    self._failures.append((steps, guess))
+                    self._resolve()
             self.tainted.add(executed)
             return
         self.successes[executed] += 1
@@ -139,6 +151,14 @@ class Vetting:
             self.vetted[executed] += 1
             self.step_successes.update({str(step) for step in episode.executed})
             self.primitive_successes.update(set(episode.executed.primitives))
+
+    def _resolve(self) -> None:
+        """Blame each failure's steps that the teacher replaced, or else its guess."""
+        failed: set[str] = set()
+        for steps, guess in self._failures:
+            failed |= (steps & self.replaced) or guess
+        self.failed_steps = failed
+        self.blamed = self.replaced | failed
 
     def _proof(self, step: str) -> tuple[int, int]:
         """How proven a step is: its shown or approved successes, then its primitive's."""
