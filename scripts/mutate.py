@@ -44,7 +44,16 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
     "decision": (["src/ilrl/decision.py"], ["tests/test_decision.py"]),
     "learner": (["src/ilrl/learner.py"], ["tests/test_learner.py"]),
     "extensions": (["src/ilrl/extensions/*"], ["tests/extensions", "tests/test_learner.py"]),
-    "store": (["src/ilrl/store.py"], ["tests/test_store.py"]),
+    "store": (
+        ["src/ilrl/store.py"],
+        [
+            "tests/test_store.py",
+            "tests/test_store_run_info.py",
+            "tests/test_store_files.py",
+            "tests/test_store_meta.py",
+            "tests/test_store_rows.py",
+        ],
+    ),
 }
 
 
