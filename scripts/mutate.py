@@ -52,6 +52,7 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
             "tests/test_store_files.py",
             "tests/test_store_meta.py",
             "tests/test_store_rows.py",
+            "tests/test_store_limits.py",
         ],
     ),
 }

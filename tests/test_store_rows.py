@@ -9,8 +9,6 @@ import io
 import json
 import re
 import sqlite3
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +16,7 @@ import pytest
 
 from ilrl.records import DemonstrationRecord, Episode
 from ilrl.store import ExperienceStore, StoreError
-from test_store import PUSH, SEQ, _child_env, demo_record, episode
+from test_store import PUSH, SEQ, demo_record, episode
 
 
 def exact(message: str) -> str:
@@ -361,30 +359,3 @@ def test_an_empty_store_exports_a_header_only(store: ExperienceStore, tmp_path: 
     assert store.to_records() == [] and store.to_records(state_names=["x"]) == []
     out = store.export_csv(tmp_path / "e.csv", state_names=["x", "y"])
     assert out.read_bytes() == b"episode,decision,reward\r\n"
-
-
-_EXPORT = """
-import sys
-from ilrl.store import ExperienceStore
-with ExperienceStore.open(sys.argv[1], read_only=True) as store:
-    store.export_csv(sys.argv[2])
-print(sys.getfilesystemencoding(), __import__("locale").getpreferredencoding(False))
-"""
-
-
-def test_csv_is_utf8_whatever_the_locale(store: ExperienceStore, path: Path, tmp_path: Path):
-    store.append(episode(1, metrics={"reason": "glissé à côté", "mesure": "µm"}))
-    out = tmp_path / "e.csv"
-    # An ASCII locale, UTF-8 mode off: the encoding open() would default to is ASCII.
-    env = {**_child_env(), "LC_ALL": "C", "PYTHONUTF8": "0"}
-    env.pop("PYTHONIOENCODING", None)
-    done = subprocess.run(
-        [sys.executable, "-c", _EXPORT, str(path), str(out)],
-        env=env,
-        capture_output=True,
-        text=True,
-        check=False,
-    )
-    assert done.returncode == 0, done.stderr
-    text = out.read_bytes().decode("utf-8")
-    assert "glissé à côté" in text and "µm" in text
