@@ -57,7 +57,17 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
         ],
     ),
     "extensions": (["src/ilrl/extensions/*"], ["tests/extensions", "tests/test_learner.py"]),
-    "store": (["src/ilrl/store.py"], ["tests/test_store.py"]),
+    "store": (
+        ["src/ilrl/store.py"],
+        [
+            "tests/test_store.py",
+            "tests/test_store_run_info.py",
+            "tests/test_store_files.py",
+            "tests/test_store_meta.py",
+            "tests/test_store_rows.py",
+            "tests/test_store_limits.py",
+        ],
+    ),
 }
 
 
