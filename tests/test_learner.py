@@ -442,7 +442,7 @@ def test_the_reach_model_learns_from_successes_alone(library):
     assert bool((reach_part(only).model.train_targets > 0).all())
 
 
-def test_a_sequence_with_a_blamed_step_is_not_run_alone_in_any_class(library):
+def test_a_sequence_with_a_blamed_step_needs_the_strict_bound_in_any_class(library):
     from ilrl.actions import ActionSequence
 
     here = (0.1, 0.1, 0.3, 0.1)
@@ -461,20 +461,23 @@ def test_a_sequence_with_a_blamed_step_is_not_run_alone_in_any_class(library):
     ]
     push, lift = ActionSequence.parse(PUSH), ActionSequence.parse(LIFT)
     obs = torch.tensor([*here, *two], dtype=torch.float64)
-    # However close and many its own successes here, and however lenient the bound.
-    for confidence in (2.0, 1e6):
+    # In the two-box class the push was never rejected, but its step is blamed:
+    # only the strict bound on its own close successes lets it run alone here.
+    for confidence, admitted in ((2.0, True), (1e6, False)):
         learner = tabletop_learner(library, strict_confidence=confidence)
         learner.replay(history)
         assert vetting_of(learner).blamed == {"push:target_0"}
         assert not vetting_of(learner).is_tainted(learner.features(obs), push)
-        assert learner.choose_autonomously(learner.features(obs), push) is None
+        state = learner.features(obs)
+        assert (learner.choose_autonomously(state, push) == push) is admitted
     # Without broad reach (no vetting) the same push is admitted: the safe set alone allows it.
     plain = tabletop_learner(library, broad_reach=False)
     plain.replay(history)
     assert plain.choose_autonomously(plain.features(obs), push) == push
     # The lift, one edit from the push, its steps cleared by the rejection, keeps
-    # the plain bound: with its own successes here it is chosen.
-    lifted = tabletop_learner(library)
+    # the plain bound: with its own successes here it is chosen where the push's
+    # strict bound is out of reach.
+    lifted = tabletop_learner(library, strict_confidence=1e6)
     lifted.replay(history + [at(n, here, LIFT, reward=0.85) for n in range(8, 13)])
     assert lifted.choose_autonomously(lifted.features(obs), push) == lift
 

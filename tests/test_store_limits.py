@@ -35,6 +35,16 @@ def test_a_path_longer_than_sqlite_takes(tmp_path: Path):
         assert [e.episode for e in store] == [1]
 
 
+def test_creating_a_store_at_a_path_longer_than_sqlite_takes_is_a_store_error(tmp_path: Path):
+    path = tmp_path.joinpath(*[_NAME] * _DEPTH, "experience.sqlite")
+    assert len(str(path)) > 512
+    message = f"cannot create {path}: unable to open database file"
+    with pytest.raises(StoreError, match=f"^{re.escape(message)}$"):
+        ExperienceStore.create(path, experiment="x", seed=0)
+    # Nothing is left behind: neither the store nor its temporary sibling.
+    assert list(path.parent.iterdir()) == []
+
+
 _EXPORT = """
 import sys
 from ilrl.store import ExperienceStore

@@ -220,8 +220,9 @@ def _flatten(obj: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
 
 
 def _npy(array: np.ndarray) -> bytes:
+    # A Trajectory's arrays are float64 or bool: nothing that np.save would pickle.
     buffer = io.BytesIO()
-    np.save(buffer, np.ascontiguousarray(array), allow_pickle=False)
+    np.save(buffer, np.ascontiguousarray(array))
     return buffer.getvalue()
 
 
@@ -376,7 +377,10 @@ class ExperienceStore:
         tmp = _sibling(path)
         tmp.open("xb").close()
         try:
-            conn = _connect(tmp, read_only=False)
+            try:
+                conn = _connect(tmp, read_only=False)
+            except sqlite3.Error as exc:
+                raise StoreError(f"cannot create {path}: {exc}") from None
             try:
                 _configure(conn, read_only=False)
                 conn.execute("BEGIN IMMEDIATE")
@@ -937,8 +941,9 @@ def _demonstration_row(ep: Episode, demo: DemonstrationRecord) -> tuple[Any, ...
         str(demo.intended),
         str(demo.segmented),
         None if demo.boundaries is None else json.dumps(list(demo.boundaries)),
-        _npy(np.asarray(traj.t, np.float64)),
-        _npy(np.asarray(traj.hand, np.float64)),
-        _npy(np.asarray(traj.gripper, np.bool_)),
+        # Trajectory holds t and hand as float64, gripper as bool (it converts them).
+        _npy(traj.t),
+        _npy(traj.hand),
+        _npy(traj.gripper),
         json.dumps({k: [float(x) for x in v] for k, v in traj.references.items()}),
     )
