@@ -133,3 +133,50 @@ def test_only_successes_join_the_reach_model(env):
     assert part.model.failure_gp.train_X.shape[0] == 0
     part.observe(X, torch.tensor([[0.3]], dtype=torch.float64))
     assert part.model.success_gp.train_X.shape[0] == 2
+
+
+def test_a_blamed_step_runs_alone_only_once_its_failures_are_known_to_be_harmless(env):
+    obs, _ = env.reset(seed=0)
+    state = tuple(float(v) for v in obs)
+
+    def ep(n, executed, decision, *, success=True, proposal=None, collision=False):
+        return Episode(
+            episode=n,
+            state=state,
+            decision=decision,
+            approved=False if proposal is not None else None,
+            proposal=proposal,
+            executed=executed,
+            reward=0.8 if success else -1.0,
+            success=success,
+            decision_score=None,
+            time_s=0.0,
+            metrics={"collision": collision},
+        )
+
+    # The push worked here, then the teacher rejected it and showed the lift.
+    history = [ep(1, PUSH, "demonstrate"), ep(2, LIFT, "propose", proposal=PUSH)]
+    learner = InteractiveLearner(env, None, None, LearnerSettings())
+    learner.replay(history)
+    (part,) = [p for p in learner.parts if p.name == "broad_reach"]
+    assert part.vetting.blamed == {"push:target_0"} and part.vetting.harmless == set()
+    s = learner.features(obs)
+    X = candidates(learner, s, [PUSH, LIFT])
+    sure = torch.tensor([100.0, 100.0], dtype=torch.float64)
+    variance = torch.ones(2, dtype=torch.float64)
+    everything = torch.ones(2, dtype=torch.bool)
+    part.candidates(s)
+    # Whatever the model says, the push is not run alone: a failure of it may be a collision.
+    assert part.admit(s, X, sure, variance, everything).tolist() == [False, True]
+    # It failed here without a collision: its failures are harmless, and the
+    # strict bound decides (kappa = 5: 5.5 - 5 > 0, 5 - 5 is not).
+    learner.replay([ep(3, PUSH, "act", success=False)])
+    assert part.vetting.harmless == {"push:target_0"}
+    part.candidates(s)
+    mean = torch.tensor([5.5, 5.0], dtype=torch.float64)
+    assert part.admit(s, X[:1], mean[:1], variance[:1], everything[:1]).tolist() == [True]
+    assert part.admit(s, X[:1], mean[1:], variance[:1], everything[:1]).tolist() == [False]
+    # Once a sequence with it collides, it is not run alone again.
+    learner.replay([ep(4, PUSH, "act", success=False, collision=True)])
+    part.candidates(s)
+    assert part.admit(s, X[:1], sure[:1], variance[:1], everything[:1]).tolist() == [False]

@@ -7,6 +7,8 @@ each episode, not only after the last.
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 import torch
 
@@ -211,3 +213,22 @@ def test_a_guess_that_no_replaced_step_explains_stays():
     assert v.replaced == {"displace:store_a_0"}
     assert v.blamed == {"push:target_0", "displace:store_a_0"}
     assert v.failed_steps == {"push:target_0"}
+
+
+# ------------------------------------------------ failures known to be harmless
+def test_a_blamed_step_is_harmless_once_it_failed_without_a_collision_and_never_with_one():
+    v = Vetting(context=(4, 5), required=1, proven=100)
+    feed(v, shown(1, GRASP_DROP, cls=STURDY), shown(2, REACH_DROP, rejected=GRASP_DROP, cls=STURDY))
+    # Blamed by the rejection alone: what its failure would do is unknown.
+    assert v.blamed == {"grasp:item"} and v.harmless == set()
+    # Out of reach, nothing hit: its failures are harmless so far.
+    feed(v, shown(3, GRASP_SHELF, cls=FRAGILE), episode(4, GRASP_SHELF, success=False, cls=FRAGILE))
+    assert v.failed_safely == {str(s) for s in GRASP_SHELF}
+    assert v.harmless == {"grasp:item"}
+    # One collision of a sequence with the step, and it is not.
+    crash = dataclasses.replace(
+        episode(5, GRASP_DROP, success=False, cls=STURDY), metrics={"collision": True}
+    )
+    feed(v, crash)
+    assert v.collided == {str(s) for s in GRASP_DROP}
+    assert v.harmless == set()

@@ -139,8 +139,15 @@ class BroadReach(LearnerPart):
         suspect = torch.zeros_like(admitted)
         if vetting.blamed:
             # A blamed step works in some states of a class and not in others,
-            # along a boundary the learner cannot see: only close evidence counts.
-            suspect |= learner.rows_with_step(X, sorted(vetting.blamed))
+            # along a boundary the learner cannot see. Unless its failures are
+            # known to be harmless, it is not run alone; a harmless one runs
+            # alone on close evidence, and may fail near the boundary.
+            harmless = vetting.harmless
+            unsafe = sorted(vetting.blamed - harmless)
+            if unsafe:
+                admitted = admitted & ~learner.rows_with_step(X, unsafe)
+            if harmless:
+                suspect |= learner.rows_with_step(X, sorted(harmless))
         tainted = vetting.tainted_in(state)
         if tainted:
             suspect |= learner.rows_of(X, tainted)

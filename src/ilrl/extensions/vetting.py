@@ -93,6 +93,8 @@ class Vetting:
         self.successes: Counter[tuple[tuple[float, ...], str]] = Counter()
         self.tainted: set[tuple[tuple[float, ...], str]] = set()
         self.replaced: set[str] = set()
+        self.failed_safely: set[str] = set()
+        self.collided: set[str] = set()
         self.blamed: set[str] = set()
         self._failures: list[tuple[frozenset[str], frozenset[str]]] = []
         self.exonerated: set[str] = set()
@@ -131,6 +133,11 @@ class Vetting:
                 self._resolve()
             self.tainted.add(key)
         if not episode.success:
+            steps_run = {str(step) for step in episode.executed}
+            if episode.collision:
+                self.collided |= steps_run
+            else:
+                self.failed_safely |= steps_run
             if self.successes[executed] > 0:
                 # It worked elsewhere in this class and failed here, and no
                 # alternative was shown: one of its steps depends on the state.
@@ -159,6 +166,12 @@ class Vetting:
             failed |= (steps & self.replaced) or guess
         self.failed_steps = failed
         self.blamed = self.replaced | failed
+
+    @property
+    def harmless(self) -> set[str]:
+        """The blamed steps whose failures are known to be safe: each took part in
+        a failure without a collision, and never in a collision."""
+        return (self.blamed & self.failed_safely) - self.collided
 
     def _proof(self, step: str) -> tuple[int, int]:
         """How proven a step is: its shown or approved successes, then its primitive's."""
