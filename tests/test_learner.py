@@ -442,7 +442,7 @@ def test_the_reach_model_learns_from_successes_alone(library):
     assert bool((reach_part(only).model.train_targets > 0).all())
 
 
-def test_a_sequence_with_a_blamed_step_needs_the_strict_bound_in_any_class(library):
+def test_a_sequence_with_a_blamed_step_is_not_run_alone_in_any_class(library):
     from ilrl.actions import ActionSequence
 
     here = (0.1, 0.1, 0.3, 0.1)
@@ -461,23 +461,22 @@ def test_a_sequence_with_a_blamed_step_needs_the_strict_bound_in_any_class(libra
     ]
     push, lift = ActionSequence.parse(PUSH), ActionSequence.parse(LIFT)
     obs = torch.tensor([*here, *two], dtype=torch.float64)
-    # In the two-box class the push was never rejected, but its step is blamed:
-    # only the strict bound on its own close successes lets it run alone here.
-    for confidence, admitted in ((2.0, True), (1e6, False)):
+    # However close and many its own successes here, and however lenient the
+    # bound: nothing says that a failure of the push would be harmless.
+    for confidence in (2.0, 1e6):
         learner = tabletop_learner(library, strict_confidence=confidence)
         learner.replay(history)
         assert vetting_of(learner).blamed == {"push:target_0"}
+        assert vetting_of(learner).harmless == set()
         assert not vetting_of(learner).is_tainted(learner.features(obs), push)
-        state = learner.features(obs)
-        assert (learner.choose_autonomously(state, push) == push) is admitted
+        assert learner.choose_autonomously(learner.features(obs), push) is None
     # Without broad reach (no vetting) the same push is admitted: the safe set alone allows it.
     plain = tabletop_learner(library, broad_reach=False)
     plain.replay(history)
     assert plain.choose_autonomously(plain.features(obs), push) == push
     # The lift, one edit from the push, its steps cleared by the rejection, keeps
-    # the plain bound: with its own successes here it is chosen where the push's
-    # strict bound is out of reach.
-    lifted = tabletop_learner(library, strict_confidence=1e6)
+    # the plain bound: with its own successes here it is chosen.
+    lifted = tabletop_learner(library)
     lifted.replay(history + [at(n, here, LIFT, reward=0.85) for n in range(8, 13)])
     assert lifted.choose_autonomously(lifted.features(obs), push) == lift
 

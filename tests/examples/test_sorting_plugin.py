@@ -366,7 +366,7 @@ def test_the_recommended_settings_ask_far_less_than_the_papers(seed):
     ours = _run(seed, None)
     paper = _run(seed, LearnerSettings.paper())
     assert paper["teacher_requests"] >= 90
-    # At most 30% of the paper's: a blamed slide needs the strict bound, which
+    # At most 30% of the paper's: a blamed slide is not run alone, which
     # costs a few proposals (docs: results, "Random workspaces").
     assert ours["teacher_requests"] <= 0.3 * paper["teacher_requests"]
     assert ours["demonstrations"] <= 12

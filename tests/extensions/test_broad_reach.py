@@ -113,7 +113,7 @@ def test_the_recommended_learner_asks_before_pushing_past_the_wall(env):
     assert learner.choose_autonomously(learner.features(here), PUSH) == PUSH
 
 
-def test_once_the_push_is_blamed_it_runs_alone_only_on_close_evidence(env):
+def test_once_the_push_is_blamed_it_never_runs_alone_past_the_wall(env):
     # The teacher rejected the push somewhere the wall blocks it, after it had
     # worked in this class, and showed a lift: the push's step is blamed.
     blocked, info = outcome(env, (0.5, 0.25))
@@ -135,11 +135,11 @@ def test_once_the_push_is_blamed_it_runs_alone_only_on_close_evidence(env):
     obs, info = outcome(env, PAST)
     assert info["collision"]
     assert learner.choose_autonomously(learner.features(obs), PUSH) != PUSH
-    # Right where it was approved, the close evidence meets the strict bound,
-    # and there the push is clear.
-    here, info = outcome(env, CLEAR)
-    assert learner.choose_autonomously(learner.features(here), PUSH) == PUSH
-    assert info["success"] and not info["collision"]
+    # Not even right where it was approved: where the boundary lies is unknown,
+    # and nothing says that a failure of the push would be harmless.
+    assert reach.vetting.harmless == set()
+    here, _ = outcome(env, CLEAR)
+    assert learner.choose_autonomously(learner.features(here), PUSH) != PUSH
 
 
 def test_the_safe_sets_bound_alone_would_push_into_the_wall(env):

@@ -232,3 +232,21 @@ def test_a_blamed_step_is_harmless_once_it_failed_without_a_collision_and_never_
     feed(v, crash)
     assert v.collided == {str(s) for s in GRASP_DROP}
     assert v.harmless == set()
+
+
+PAD = ActionSequence.parse("reach:item place:pad grasp:pad place:shelf retract:rest")
+
+
+def test_a_rejection_answered_by_a_shorter_sequence_blames_and_taints_nothing():
+    v = Vetting(context=(4, 5), required=1, proven=100)
+    feed(v, shown(1, PAD, cls=FRAGILE))
+    # Near the shelf the teacher prefers the direct sequence, two steps shorter:
+    # the pad plan was roundabout there, not wrong.
+    feed(v, shown(2, GRASP_SHELF, rejected=PAD, cls=FRAGILE))
+    assert v.blamed == v.replaced == set() and v.exonerated == set()
+    assert not v.is_tainted(state(FRAGILE), PAD)
+    assert v.reaching(state(FRAGILE)) == []  # its steps are neither cleared nor proven
+    # Answered by a longer sequence, the rejection says the proposal fails there.
+    feed(v, shown(3, GRASP_SHELF, cls=FRAGILE), shown(4, PAD, rejected=GRASP_SHELF, cls=FRAGILE))
+    assert v.replaced == {"grasp:item"} and v.is_tainted(state(FRAGILE), GRASP_SHELF)
+    assert v.reaching(state(FRAGILE)) == [PAD]

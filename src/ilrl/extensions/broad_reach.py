@@ -14,9 +14,11 @@ keeps the teacher's evidence that tells them apart; this part uses it:
   would spread across the class;
 - sequences that reach join the autonomous search's candidates even when they
   are more than one edit from its start (a candidate source);
-- a candidate that holds a blamed step, in any class (its step works in some
-  states and not in others, along a boundary the learner cannot see), and one
-  that failed or was rejected in this class, need the strict bound
+- a candidate that holds a blamed step is not executed alone, in any class
+  (its step works in some states and not in others, along a boundary the
+  learner cannot see), unless the step's failures are known to be harmless
+  (:attr:`Vetting.harmless`); such a candidate, and one that failed or was
+  rejected in this class, need the strict bound
   ``mu - strict_confidence * sigma > 0``: close evidence (candidate filters);
 - eq. (4) measures the continuous features with ``scale`` too, so the safe
   set, not the distance, decides when a known class needs the teacher.
@@ -61,7 +63,8 @@ class BroadReachSettings:
         vetting: Shown or approved successes a sequence needs in a task class
             before it may reach across it.
         strict_confidence: ``kappa`` of the strict bound for a sequence with a
-            blamed step, or that failed or was rejected in the current class.
+            harmless blamed step, or that failed or was rejected in the
+            current class.
         proven: Shown or approved successes that prove a primitive, so that
             a vetted sequence of proven primitives reaches (see :class:`Vetting`).
     """
@@ -132,8 +135,9 @@ class BroadReach(LearnerPart):
     def admit(
         self, state: Tensor, X: Tensor, mean: Tensor, variance: Tensor, admitted: Tensor
     ) -> Tensor:
-        """The strict bound for candidates with a blamed step or tainted here, and
-        the reach model's bound for reaching ones."""
+        """No blamed steps alone unless harmless, the strict bound for harmless
+        blamed steps and tainted candidates, and the reach model's bound for
+        reaching ones."""
         learner, vetting = self.learner, self.vetting
         std = variance.clamp_min(0).sqrt()
         suspect = torch.zeros_like(admitted)

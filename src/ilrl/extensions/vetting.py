@@ -20,6 +20,8 @@ the episodes alone:
   worked where the others did not), and all of the demonstrated sequence's
   steps are **cleared** (they worked in the state where a blamed step did
   not);
+- a rejection answered by a *shorter* demonstration says the proposal was
+  roundabout there, not that it fails: it blames and taints nothing;
 - a primitive is **proven** once it took part in ``proven`` successes that the
   teacher showed or approved, in any class and state, and the teacher never
   replaced it by another primitive (its blamed steps are not matched by an
@@ -34,7 +36,9 @@ the episodes alone:
   gives way once the teacher replaces a step of the failed sequence (a
   rejection, above): that step explains both. The failures' steps are
   suspect from then on, so one collision stops a primitive from being proven
-  anywhere.
+  anywhere;
+- a blamed step is **harmless** once it took part in a failure without a
+  collision and never in a collision: its failures are known to be safe.
 
 A sequence **reaches** across its context when it was vetted at least
 ``required`` times there, is not tainted there, has no blamed step, and each
@@ -120,7 +124,10 @@ class Vetting:
         """Take in one finished episode; ``state`` is its model features."""
         executed = self._key(state, episode.executed)
         rejected = episode.rejected_proposal
-        if rejected is not None:
+        # A rejection answered with a shorter demonstration says the proposal
+        # was roundabout, not that it fails here.
+        roundabout = rejected is not None and len(episode.executed) < len(rejected)
+        if rejected is not None and not roundabout:
             key = self._key(state, rejected)
             if episode.success and self.successes[key] > 0:
                 # It worked elsewhere in this class and not here: its own steps
