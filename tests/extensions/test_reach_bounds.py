@@ -32,27 +32,35 @@ def env():
     env.close()
 
 
+def record(n, state, executed, decision, *, success=True, proposal=None, collision=False):
+    """Episode ``n`` at ``state``: a rejected-then-shown one when ``proposal`` is given."""
+    return Episode(
+        episode=n,
+        state=state,
+        decision=decision,
+        approved=False if proposal is not None else None,
+        proposal=proposal,
+        executed=executed,
+        reward=0.8 if success else -1.0,
+        success=success,
+        decision_score=None,
+        time_s=0.0,
+        metrics={"collision": collision},
+    )
+
+
 def learner_with(env, episodes, **reach) -> tuple[InteractiveLearner, BroadReach, torch.Tensor]:
     """A learner that plans only, after ``episodes`` (``(sequence, decision, success)``)."""
     obs, _ = env.reset(seed=0)
+    state = tuple(float(v) for v in obs)
     settings = LearnerSettings(broad_reach=BroadReachSettings(**reach))
     learner = InteractiveLearner(env, None, None, settings)
-    history = [
-        Episode(
-            episode=n,
-            state=tuple(float(v) for v in obs),
-            decision=decision,
-            approved=None,
-            proposal=None,
-            executed=seq,
-            reward=0.8 if success else -1.0,
-            success=success,
-            decision_score=None,
-            time_s=0.0,
-        )
-        for n, (seq, decision, success) in enumerate(episodes, start=1)
-    ]
-    learner.replay(history)
+    learner.replay(
+        [
+            record(n, state, seq, decision, success=success)
+            for n, (seq, decision, success) in enumerate(episodes, start=1)
+        ]
+    )
     (part,) = [p for p in learner.parts if p.name == "broad_reach"]
     return learner, part, learner.features(obs)
 
@@ -139,20 +147,8 @@ def test_a_blamed_step_runs_alone_only_once_its_failures_are_known_to_be_harmles
     obs, _ = env.reset(seed=0)
     state = tuple(float(v) for v in obs)
 
-    def ep(n, executed, decision, *, success=True, proposal=None, collision=False):
-        return Episode(
-            episode=n,
-            state=state,
-            decision=decision,
-            approved=False if proposal is not None else None,
-            proposal=proposal,
-            executed=executed,
-            reward=0.8 if success else -1.0,
-            success=success,
-            decision_score=None,
-            time_s=0.0,
-            metrics={"collision": collision},
-        )
+    def ep(n, executed, decision, **kw):
+        return record(n, state, executed, decision, **kw)
 
     # The push worked here, then the teacher rejected it and showed the lift.
     history = [ep(1, PUSH, "demonstrate"), ep(2, LIFT, "propose", proposal=PUSH)]
