@@ -17,7 +17,7 @@ keeps the teacher's evidence that tells them apart; this part uses it:
 - a candidate that holds a blamed step is not executed alone, in any class
   (its step works in some states and not in others, along a boundary the
   learner cannot see), unless the step's failures are known to be harmless
-  (:attr:`Vetting.harmless`); such a candidate, and one that failed or was
+  (:attr:`~ilrl.extensions.vetting.Vetting.harmless`); such a candidate, and one that failed or was
   rejected in this class, need the strict bound
   ``mu - strict_confidence * sigma > 0``: close evidence (candidate filters);
 - eq. (4) measures the continuous features with ``scale`` too, so the safe
