@@ -133,3 +133,21 @@ def test_eq4_uses_the_settings_alpha_q_max_and_the_parts_weights(env):
         assessment = learner.decide(state)
         assert assessment.score == pytest.approx(float(scores.min()), abs=1e-9)
         assert assessment.example_index == int(scores.argmin())
+
+
+def test_the_defaults_of_a_learner(env):
+    learner = InteractiveLearner(env, None, None)
+    assert learner.seed == 0
+    assert learner.layout is env.unwrapped.state_layout
+    assert learner.state_factors.dtype == torch.float64
+
+
+def test_the_papers_learner_still_reads_the_layout_and_keeps_float64(env):
+    import numpy as np
+
+    paper = InteractiveLearner(env, None, None, LearnerSettings.paper())
+    # It needs no layout, but it names the task classes from the env's.
+    assert paper.layout is env.unwrapped.state_layout
+    assert paper.state_factors.dtype == torch.float64
+    obs = np.zeros(env.observation_space.shape, dtype=np.float32)
+    assert paper.features(obs).dtype == torch.float64
