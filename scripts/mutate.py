@@ -18,7 +18,8 @@ crashes, over all mutants) and lists the survivors.
 
 ``--mutants`` takes mutmut's names or shell patterns (one module at a time):
 mutmut re-tests the matching mutants whatever their last verdict, e.g. the
-survivors after a new test; the others keep theirs.
+survivors after a new test. The score it prints afterwards may count only
+those; run the module plainly before reading the score.
 
 See docs/testing.md for the scores and the equivalent mutants.
 """
@@ -54,6 +55,8 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
             "tests/test_learner_features.py",
             "tests/test_learner_planning.py",
             "tests/test_learner_policies.py",
+            "tests/test_learner_wiring.py",
+            "tests/test_learner_gaps.py",
         ],
     ),
     "extensions": (["src/ilrl/extensions/*"], ["tests/extensions", "tests/test_learner.py"]),
@@ -66,6 +69,8 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
             "tests/test_store_meta.py",
             "tests/test_store_rows.py",
             "tests/test_store_limits.py",
+            "tests/test_store_io_errors.py",
+            "tests/test_store_edges.py",
         ],
     ),
 }

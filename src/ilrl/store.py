@@ -97,6 +97,7 @@ from ilrl.records import FIRST_EPISODE, DemonstrationRecord, Episode, _json_obje
 
 __all__ = [
     "APPLICATION_ID",
+    "LOCK_TIMEOUT_S",
     "SCHEMA_VERSION",
     "STORE_FILENAME",
     "ExperienceStore",
@@ -245,13 +246,23 @@ def _check_path(path: str | os.PathLike[str]) -> Path:
     return Path(path)
 
 
+def _name_max(directory: Path) -> int:
+    """The longest file name (in bytes) that ``directory``'s file system takes."""
+    try:
+        return os.pathconf(directory, "PC_NAME_MAX")
+    except (OSError, ValueError):  # no answer: the common limit
+        return 255
+
+
 def _sibling(path: Path) -> Path:
     """A fresh temporary name beside ``path``, to build a file and move it into place.
 
     Opened with mode ``"x"`` the file gets the umask's permissions (mkstemp
-    would make it private to its owner).
+    would make it private to its owner). The store's name is cut short in it,
+    so that the temporary name and its ``-journal`` fit wherever the store's
+    own name does.
     """
-    return path.with_name(f".{path.name}.{secrets.token_hex(6)}.tmp")
+    return path.with_name(f".{path.name[:64]}.{secrets.token_hex(6)}.tmp")
 
 
 #: The CHECK constraints of the ``episodes`` table, as a query for the rows that break them.
@@ -286,12 +297,16 @@ def _sidecars(path: Path) -> list[Path]:
     return [path.with_name(path.name + suffix) for suffix in ("-wal", "-shm", "-journal")]
 
 
+#: How long a statement waits for another connection's lock before it fails, in seconds.
+LOCK_TIMEOUT_S = 30.0
+
+
 def _connect(path: Path, *, read_only: bool) -> sqlite3.Connection:
     # mode=rw / mode=ro never create a file, unlike a plain connect.
     mode = "ro" if read_only else "rw"
     uri = f"{path.resolve().as_uri()}?mode={mode}"
     # isolation_level=None: no implicit transactions; we BEGIN and COMMIT ourselves.
-    return sqlite3.connect(uri, uri=True, isolation_level=None, timeout=30.0)
+    return sqlite3.connect(uri, uri=True, isolation_level=None, timeout=LOCK_TIMEOUT_S)
 
 
 def _configure(conn: sqlite3.Connection, *, read_only: bool) -> None:
@@ -363,17 +378,28 @@ class ExperienceStore:
             raise ValueError(f"seed must be a non-negative int, got {seed!r}")
         config_json = _json_object("config", {} if config is None else config)
         info_json = _json_object("run_info", {} if run_info is None else run_info)
-        if path.is_dir():
+        try:
+            is_dir, exists = path.is_dir(), path.exists()
+        except OSError as exc:  # e.g. a name longer than the file system allows
+            raise StoreError(f"cannot create {path}: {exc.strerror or exc}") from None
+        if is_dir:
             raise IsADirectoryError(
                 f"{path} is a directory; give the store's file, e.g. {path / STORE_FILENAME}"
             )
-        if path.exists() and not force:
+        if exists and not force:
             raise FileExistsError(
                 f"{path} already exists; refusing to overwrite it. Resume the run with "
                 f"--resume (ExperienceStore.open), choose another output directory, or "
                 f"pass --force (force=True) to replace it"
             )
         path.parent.mkdir(parents=True, exist_ok=True)
+        longest = _name_max(path.parent) - len("-wal")
+        if len(os.fsencode(path.name)) > longest:
+            raise StoreError(
+                f"cannot create {path}: its name is {len(os.fsencode(path.name))} bytes long, "
+                f"and SQLite's files beside it (its name with -wal and -shm added) would not "
+                f"fit this file system's names; choose a name of at most {longest} bytes"
+            )
         tmp = _sibling(path)
         tmp.open("xb").close()
         try:

@@ -120,24 +120,40 @@ def validate_ids(x: Tensor, name: str = "x") -> None:
 _HASH_WEIGHTS = np.random.default_rng(20130101).integers(1, 2**62, 4096, dtype=np.uint64) | 1
 
 
-def _unique_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``np.unique(rows, axis=0, return_inverse=True)`` up to order, but fast.
+def _hashed_unique_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """The unique rows of ``rows`` and each row's index among them, by row hash.
 
     Sorting 64-bit row hashes is many times faster than numpy's row-wise
-    unique; the result is checked, and a hash collision falls back to it.
+    unique. The result is checked: ``None`` when two different rows share a
+    hash, or when the rows are wider than the hash's weights.
+
+    Returns:
+        ``(uniq, inv)`` with ``uniq[inv] == rows`` and no row twice in
+        ``uniq`` (ordered by hash), or ``None``.
     """
-    n, width = rows.shape
-    if n < 2 or width > len(_HASH_WEIGHTS):
-        uniq, inv = np.unique(rows, axis=0, return_inverse=True)
-        return uniq, inv.reshape(-1)
+    width = rows.shape[1]
+    if width > len(_HASH_WEIGHTS):
+        return None
     keys = ((rows + 2).astype(np.uint64) * _HASH_WEIGHTS[:width]).sum(axis=1, dtype=np.uint64)
     _, first, inv = np.unique(keys, return_index=True, return_inverse=True)
     uniq = rows[first]
     inv = inv.reshape(-1)
     if not np.array_equal(uniq[inv], rows):
-        uniq, inv = np.unique(rows, axis=0, return_inverse=True)
-        inv = inv.reshape(-1)
+        return None
     return uniq, inv
+
+
+def _unique_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(rows, axis=0, return_inverse=True)`` up to order, but fast.
+
+    By :func:`_hashed_unique_rows`; where the hash cannot tell the rows apart,
+    by numpy's row-wise unique.
+    """
+    hashed = _hashed_unique_rows(rows)
+    if hashed is not None:
+        return hashed
+    uniq, inv = np.unique(rows, axis=0, return_inverse=True)
+    return uniq, inv.reshape(-1)
 
 
 def collapse_copies(x1: Tensor, x2: Tensor) -> tuple[Tensor, Tensor, torch.Size]:
