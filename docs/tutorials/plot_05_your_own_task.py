@@ -66,6 +66,13 @@ from ilrl_sorting import TASK, SortingSegmenter, SortingTable, SortingTeacher, m
 #
 # The observation space holds the continuous features' true bounds: the
 # learner measures each in units of its range.
+#
+# A layout may also name *local* primitives (``local=("push",)``): those
+# whose outcome depends on the positions in a way that a success elsewhere
+# does not show, such as the tabletop's push, whose straight path clears the
+# obstacle from one position and not from the next. No count of successes
+# proves a local primitive across a task class (see the concepts page,
+# "Broad reach"). The sorting task declares none.
 env = make_env(SortingTable())
 print(env.state_layout)
 print("low:", env.observation_space.low, "high:", env.observation_space.high)

@@ -23,6 +23,7 @@ from ilrl.tasks.tabletop.plugin import EnvTable, make_env
 
 LIFT = ActionSequence.parse("grasp:start_0 displace:target_0 retract:rest")
 PUSH = ActionSequence.parse("grasp:start_0 push:target_0 retract:rest")
+STORE = ActionSequence.parse("grasp:start_0 displace:store_a_0 retract:rest")
 
 
 @pytest.fixture(scope="module")
@@ -100,11 +101,16 @@ def test_the_strict_bound_of_a_tainted_sequence_must_be_above_zero(env):
 
 
 def test_reaching_candidates_meet_the_reach_models_bound(env):
-    # Both shown once, with every primitive proven at one success: both reach.
-    episodes = [(LIFT, "demonstrate", True), (PUSH, "demonstrate", True)]
+    # Both lifts shown once, with every primitive proven at one success: both
+    # reach. The push, shown too, does not: the tabletop declares it local.
+    episodes = [
+        (LIFT, "demonstrate", True),
+        (PUSH, "demonstrate", True),
+        (STORE, "demonstrate", True),
+    ]
     learner, part, state = learner_with(env, episodes, proven=1)
-    assert part.candidates(state) == [LIFT, PUSH]
-    X = candidates(learner, state, [LIFT, PUSH])
+    assert part.candidates(state) == [LIFT, STORE]
+    X = candidates(learner, state, [LIFT, STORE])
     bad = torch.full((2,), -1.0, dtype=torch.float64)  # the ordinary model says no
     variance = torch.ones(2, dtype=torch.float64)
     none = torch.zeros(2, dtype=torch.bool)

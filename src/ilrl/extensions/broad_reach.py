@@ -66,7 +66,8 @@ class BroadReachSettings:
             harmless blamed step, or that failed or was rejected in the
             current class.
         proven: Shown or approved successes that prove a primitive, so that
-            a vetted sequence of proven primitives reaches (see :class:`Vetting`).
+            a vetted sequence of proven primitives reaches (see :class:`Vetting`);
+            the primitives the env's layout declares local are never proven.
     """
 
     scale: float = 0.1
@@ -113,7 +114,14 @@ class BroadReach(LearnerPart):
                 "with context features; declare them in the env's state_layout, or turn "
                 "broad reach off (broad_reach=None)"
             )
-        self.vetting = Vetting(layout.context, s.vetting, s.proven)
+        unknown = sorted(set(layout.local) - set(learner.space.primitives))
+        if unknown:
+            raise ValueError(
+                f"the state layout declares local primitives {unknown} that the action space "
+                f"does not have (its primitives: {', '.join(learner.space.primitives)}); "
+                f"fix StateLayout.local"
+            )
+        self.vetting = Vetting(layout.context, s.vetting, s.proven, layout.local)
         reach = torch.as_tensor(layout.factors(s.scale), dtype=torch.float64)
         # From the model's state features to the reach model's (and eq. 4's).
         self.factor = reach / learner.state_factors

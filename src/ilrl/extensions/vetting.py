@@ -25,9 +25,11 @@ the episodes alone:
 - a primitive is **proven** once it took part in ``proven`` successes that the
   teacher showed or approved, in any class and state, and the teacher never
   replaced it by another primitive (its blamed steps are not matched by an
-  exonerated step of the same primitive). A state-sensitive primitive is
-  found out long before that: on the 20 seeds of the stack experiment the
-  teacher rejected a push after at most 3 approved or shown pushes;
+  exonerated step of the same primitive). A primitive the task declares
+  *local* (:attr:`~ilrl.tasks.layout.StateLayout.local`: its outcome depends
+  on the positions, as a push's straight path does) is never proven by
+  count: near an obstacle's corner, 10 clear pushes in a row are the usual
+  case, and the 11th collides;
 - when a sequence that had worked in a context fails there (a collision, say),
   one of its steps depends on the state: a step of it that is already blamed
   explains the failure, or else its least proven steps are the guess (those
@@ -72,6 +74,8 @@ class Vetting:
             that take a few discrete values, such as the number of boxes).
         required: How many vetted successes in a context a sequence needs.
         proven: How many shown or approved successes make a primitive proven.
+        local: Primitives that no count of successes proves (the task's
+            :attr:`~ilrl.tasks.layout.StateLayout.local`).
 
     Example:
         >>> vetting = Vetting(context=(4, 5), required=3)
@@ -80,7 +84,13 @@ class Vetting:
         >>> vetting.reaches(state, sequence)
     """
 
-    def __init__(self, context: Sequence[int], required: int, proven: int = 10) -> None:
+    def __init__(
+        self,
+        context: Sequence[int],
+        required: int,
+        proven: int = 10,
+        local: Sequence[str] = (),
+    ) -> None:
         if isinstance(required, bool) or not isinstance(required, int) or required < 1:
             raise ValueError(f"required must be an integer >= 1, got {required!r}")
         if isinstance(proven, bool) or not isinstance(proven, int) or proven < 1:
@@ -88,9 +98,14 @@ class Vetting:
         context = tuple(context)
         if any(isinstance(i, bool) or not isinstance(i, int) or i < 0 for i in context):
             raise ValueError(f"context must hold feature indices (integers >= 0), got {context}")
+        if isinstance(local, str) or not isinstance(local, Sequence | frozenset | set):
+            raise TypeError(f"local must be a sequence of primitive names, got {local!r}")
+        if not all(isinstance(p, str) for p in local):
+            raise TypeError(f"local must hold primitive names, got {local!r}")
         self.context = context
         self.required = required
         self.proven = proven
+        self.local = frozenset(local)
         self.step_successes: Counter[str] = Counter()
         self.primitive_successes: Counter[str] = Counter()
         self.vetted: Counter[tuple[tuple[float, ...], str]] = Counter()
@@ -204,9 +219,13 @@ class Vetting:
         return replaced | {step.split(":", 1)[0] for step in self.failed_steps}
 
     def is_proven(self, primitive: str) -> bool:
-        """Whether ``primitive`` took part in enough shown or approved successes
-        and was never replaced by another."""
-        return self.primitive_successes[primitive] >= self.proven and primitive not in self.suspect
+        """Whether ``primitive`` took part in enough shown or approved successes,
+        was never replaced by another, and is not local."""
+        return (
+            primitive not in self.local
+            and self.primitive_successes[primitive] >= self.proven
+            and primitive not in self.suspect
+        )
 
     def reaching(self, state: Tensor) -> list[ActionSequence]:
         """The sequences that reach across ``state``'s class, in the order first vetted."""

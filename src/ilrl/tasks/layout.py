@@ -8,6 +8,12 @@ A state is a flat vector of features in two groups:
   many boxes, which one is highlighted): states of different classes need
   different sequences, and ilrl's extensions keep their evidence per class.
 
+A layout may also name the **local** primitives: those whose outcome depends
+on the continuous features in ways a success elsewhere does not show (a push
+that slides a box along the table works where its straight path is clear of
+the obstacle, and collides a few centimetres away). No count of successes
+proves them across a task class (docs: concepts, "Broad reach").
+
 An env declares its layout as the attribute ``state_layout``; the learner
 reads it from ``env.unwrapped.state_layout``. Every setting of the learner is
 expressed per group (a scale for the continuous group, another for the reach
@@ -48,9 +54,12 @@ class StateLayout:
         context: Indices of the features that name a task class.
         names: One name per feature, in index order (``None``: ``state_0``,
             ``state_1``, ...); used for the columns of ``episodes.csv``.
+        local: Names of the primitives whose successes speak only for the
+            states near them (see the module docs); ``()`` for none.
 
     Raises:
-        TypeError: If an index is not an int or a name not a str.
+        TypeError: If an index is not an int, a name not a str, or ``local``
+            not a sequence of primitive names.
         ValueError: If the groups overlap, repeat an index, or do not cover
             ``0 .. size - 1`` exactly; or the names do not fit.
     """
@@ -58,8 +67,18 @@ class StateLayout:
     continuous: tuple[int, ...]
     context: tuple[int, ...] = ()
     names: tuple[str, ...] | None = None
+    local: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        if isinstance(self.local, (str, bytes)) or not isinstance(self.local, Sequence):
+            raise TypeError(
+                f"StateLayout.local must be a sequence of primitive names, got {self.local!r}"
+            )
+        if not all(isinstance(n, str) and n for n in self.local):
+            raise TypeError(
+                f"StateLayout.local must hold non-empty primitive names, got {self.local!r}"
+            )
+        object.__setattr__(self, "local", tuple(self.local))
         continuous = _indices("continuous", self.continuous)
         context = _indices("context", self.context)
         object.__setattr__(self, "continuous", continuous)

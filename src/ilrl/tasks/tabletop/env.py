@@ -57,11 +57,14 @@ from ilrl.teaching import EpisodeFrames, Frame
 __all__ = ["STATE_LAYOUT", "TabletopStackEnv"]
 
 #: The tabletop's state: the start and target positions are continuous; the box
-#: count and the highlighted box name the task class.
+#: count and the highlighted box name the task class. A push slides its box
+#: along a straight path on the table, which is clear of the obstacle from some
+#: positions and not from others next to them: it is local.
 STATE_LAYOUT = StateLayout(
     continuous=(0, 1, 2, 3),
     context=(4, 5),
     names=("start_x", "start_y", "target_x", "target_y", "n_boxes", "box"),
+    local=("push",),
 )
 
 _BOX_COLOR = (0.2, 0.4, 0.85, 1.0)
