@@ -30,14 +30,12 @@ from ilrl.actions import ActionSequence
 from ilrl.decision import DEMONSTRATE, PROPOSE
 from ilrl.extensions import LearnerPart
 from ilrl.learner import InteractiveLearner, LearnerSettings
-from ilrl.records import Episode, metrics_from_info
+from ilrl.records import metrics_from_info
 from ilrl.seeding import int_seed
 from ilrl.tasks.tabletop import PrimitiveLibrary, ScriptedTeacher
 from ilrl.tasks.tabletop.plugin import EnvTable, make_env
+from test_learner_planning import HISTORY, LIFT, PUSH, stored
 
-LIFT = ActionSequence.parse("grasp:start_0 displace:target_0 retract:rest")
-PUSH = ActionSequence.parse("grasp:start_0 push:target_0 retract:rest")
-FAR_B = ActionSequence.parse("displace:store_b_0 retract:target_2 push:store_a_2")
 SAID = ActionSequence.parse("grasp:start_0 push:store_a_0 retract:rest")
 # Continuous features 0-3 (positions), context features 4-5 (n_boxes, box).
 FACTORS = (0.5, 0.5, 0.5, 0.5, 1.0, 1.0)  # LearnerSettings().state_scale on the continuous
@@ -53,31 +51,6 @@ def env():
 @pytest.fixture(scope="module")
 def library():
     return PrimitiveLibrary.default()
-
-
-def stored(env, seeds_rewards):
-    """Shown episodes at the table's states of ``seeds``: ``(seed, sequence, reward)`` each."""
-    out = []
-    for n, (seed, seq, reward) in enumerate(seeds_rewards, start=1):
-        obs, _ = env.reset(seed=seed)
-        out.append(
-            Episode(
-                episode=n,
-                state=tuple(map(float, obs)),
-                decision="demonstrate",
-                approved=None,
-                proposal=None,
-                executed=seq,
-                reward=reward,
-                success=reward > 0,
-                decision_score=None,
-                time_s=0.0,
-            )
-        )
-    return out
-
-
-HISTORY = [(0, LIFT, 0.8), (1, PUSH, -1.0), (2, LIFT, 0.6), (3, FAR_B, 0.3)]
 
 
 def paper_learner(env, parts=(), **fields):

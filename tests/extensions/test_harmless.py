@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import pytest
 import torch
+from vetting_episodes import record
 
 from ilrl.actions import ActionSequence
 from ilrl.extensions.vetting import Vetting
@@ -19,25 +20,6 @@ LIFT = ActionSequence.parse("grasp:start_0 displace:target_0 retract:rest")
 PUSH = ActionSequence.parse("grasp:start_0 push:target_0 retract:rest")
 PUSH_A = ActionSequence.parse("grasp:start_0 push:store_a_0 retract:rest")
 LIFT_A = ActionSequence.parse("grasp:start_0 displace:store_a_0 retract:rest")
-STATE = (0.1, 0.2, 0.3, 0.4, 0.0, 0.0)
-
-
-def record(
-    n, executed, decision="act", *, success=True, proposal=None, collision=False, state=STATE
-):
-    return Episode(
-        episode=n,
-        state=state,
-        decision=decision,
-        approved=False if proposal is not None else None,
-        proposal=proposal,
-        executed=executed,
-        reward=0.8 if success else -1.0,
-        success=success,
-        decision_score=None,
-        time_s=0.0,
-        metrics={"collision": collision},
-    )
 
 
 def feed(v: Vetting, *episodes: Episode) -> None:

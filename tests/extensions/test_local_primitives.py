@@ -12,6 +12,7 @@ import dataclasses
 
 import pytest
 import torch
+from vetting_episodes import STATE, record
 
 from ilrl.actions import ActionSequence
 from ilrl.extensions.vetting import Vetting
@@ -20,22 +21,10 @@ from ilrl.tasks import StateLayout
 
 LIFT = ActionSequence.parse("grasp:start_0 displace:target_0 retract:rest")
 PUSH = ActionSequence.parse("grasp:start_0 push:target_0 retract:rest")
-STATE = (0.1, 0.2, 0.3, 0.4, 0.0, 0.0)
 
 
 def shown(n: int, executed: ActionSequence) -> Episode:
-    return Episode(
-        episode=n,
-        state=STATE,
-        decision="demonstrate",
-        approved=None,
-        proposal=None,
-        executed=executed,
-        reward=0.8,
-        success=True,
-        decision_score=None,
-        time_s=0.0,
-    )
+    return record(n, executed, "demonstrate")
 
 
 def fed(vetting: Vetting, episodes) -> Vetting:

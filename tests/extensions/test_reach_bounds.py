@@ -15,10 +15,11 @@ from botorch.utils.testing import MockModel, MockPosterior
 pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
 pytest.importorskip("gymnasium", exc_type=ModuleNotFoundError)
 
+from vetting_episodes import record
+
 from ilrl.actions import ActionSequence
 from ilrl.extensions import BroadReach, BroadReachSettings
 from ilrl.learner import InteractiveLearner, LearnerSettings
-from ilrl.records import Episode
 from ilrl.tasks.tabletop.plugin import EnvTable, make_env
 
 LIFT = ActionSequence.parse("grasp:start_0 displace:target_0 retract:rest")
@@ -33,23 +34,6 @@ def env():
     env.close()
 
 
-def record(n, state, executed, decision, *, success=True, proposal=None, collision=False):
-    """Episode ``n`` at ``state``: a rejected-then-shown one when ``proposal`` is given."""
-    return Episode(
-        episode=n,
-        state=state,
-        decision=decision,
-        approved=False if proposal is not None else None,
-        proposal=proposal,
-        executed=executed,
-        reward=0.8 if success else -1.0,
-        success=success,
-        decision_score=None,
-        time_s=0.0,
-        metrics={"collision": collision},
-    )
-
-
 def learner_with(env, episodes, **reach) -> tuple[InteractiveLearner, BroadReach, torch.Tensor]:
     """A learner that plans only, after ``episodes`` (``(sequence, decision, success)``)."""
     obs, _ = env.reset(seed=0)
@@ -58,7 +42,7 @@ def learner_with(env, episodes, **reach) -> tuple[InteractiveLearner, BroadReach
     learner = InteractiveLearner(env, None, None, settings)
     learner.replay(
         [
-            record(n, state, seq, decision, success=success)
+            record(n, seq, decision, success=success, state=state)
             for n, (seq, decision, success) in enumerate(episodes, start=1)
         ]
     )
@@ -154,7 +138,7 @@ def test_a_blamed_step_runs_alone_only_once_its_failures_are_known_to_be_harmles
     state = tuple(float(v) for v in obs)
 
     def ep(n, executed, decision, **kw):
-        return record(n, state, executed, decision, **kw)
+        return record(n, executed, decision, state=state, **kw)
 
     # The push worked here, then the teacher rejected it and showed the lift.
     history = [ep(1, PUSH, "demonstrate"), ep(2, LIFT, "propose", proposal=PUSH)]
