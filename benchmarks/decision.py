@@ -12,7 +12,11 @@ episode: decide + the learner's search with its safe set (``safe``) + update.
 +reach: the same episode with broad reach, the learner's default, which adds a
 second model's bounds for 3 candidates (those whose sequence reaches) and its
 update, fitted to the successes alone; the vetting's own bookkeeping (a few
-sequences per task class in Python sets) is left out. search: ``optimize_neighborhood`` with
+sequences per task class in Python sets) is left out. +local: the +reach episode
+with broad reach's local model too (the tabletop's: its layout declares the push
+local), fitted to every experience with the positions scaled 1.0 / 0.5, which
+judges the candidates that hold a push and that the safe set admitted (as the
+learner does) and is updated every episode. search: ``optimize_neighborhood`` with
 ExpectedDeviation alone, broken down into kernel (time in both components'
 cross-covariance calls, memoised string-kernel values included), solve (the
 rest of the components' predictions, mostly triangular solves) and acq+rest
@@ -128,13 +132,29 @@ def bench(n: int, repeats: int, weighting: str = "precision") -> dict[str, float
     reach = MixtureQModel(
         XR[:n][won], Y[:n][won], state_dim=STATE_DIM, max_length=12, weighting=weighting
     )
+    # The local model: every experience, positions scaled 1.0 / 0.5.
+    narrow = torch.tensor([2.0] * 4 + [1.0] * (X.shape[-1] - 4), dtype=X.dtype)
+    XL = X * narrow
+    local = MixtureQModel(XL[:n], Y[:n], state_dim=STATE_DIM, max_length=12, weighting=weighting)
+    push = float(space.primitives.index("push"))
     long_seq = ActionSequence(
         [Step("grasp", "start_1"), Step("displace", "store_a_0")] * 2
         + [Step("grasp", "start_0"), Step("push", "target_0")] * 2
         + [Step("grasp", "store_a_0"), Step("displace", "target_1"), Step("retract", "rest")]
     )
     rows: dict[str, list[float]] = {
-        k: [] for k in ("episode", "reach", "decide", "search", "safe", "update", "kernel", "solve")
+        k: []
+        for k in (
+            "episode",
+            "reach",
+            "local",
+            "decide",
+            "search",
+            "safe",
+            "update",
+            "kernel",
+            "solve",
+        )
     }
     for r in range(repeats):
         state = torch.rand(
@@ -154,7 +174,7 @@ def bench(n: int, repeats: int, weighting: str = "precision") -> dict[str, float
         t0 = time.perf_counter()
         candidates = neighborhood_inputs(space, state, long_seq)
         _, mean, variance = expected_deviation_and_posterior(model, candidates, best_f)
-        _ = mean - 2.0 * variance.clamp_min(0).sqrt() > 0
+        safe = mean - 2.0 * variance.clamp_min(0).sqrt() > 0
         t_safe = time.perf_counter() - t0
         # Broad reach: ED and the bounds from one posterior, then the reach model on
         # the few candidates whose sequence reaches (here 3), and a second update.
@@ -162,12 +182,19 @@ def bench(n: int, repeats: int, weighting: str = "precision") -> dict[str, float
         expected_deviation_and_posterior(model, candidates, best_f)
         expected_deviation_and_posterior(reach, candidates[:3] * factor, best_f)
         t_reach = time.perf_counter() - t0
+        # The local model on the candidates with a push, and its update.
+        t0 = time.perf_counter()
+        pushing = safe & (candidates[:, 0, STATE_DIM : STATE_DIM + 12] == push).any(-1)
+        expected_deviation_and_posterior(local, candidates[pushing] * narrow, 0.0)
+        t_local = time.perf_counter() - t0
         new = n + r
         t_update = timed(model.add_observations, X[new : new + 1], Y[new : new + 1])
         if Y[new, 0] > 0:
             t_reach += timed(reach.add_observations, XR[new : new + 1], Y[new : new + 1])
+        t_local += timed(local.add_observations, XL[new : new + 1], Y[new : new + 1])
         rows["episode"].append(t_decide + t_safe + t_update)
         rows["reach"].append(t_decide + t_reach + t_update)
+        rows["local"].append(t_decide + t_reach + t_local + t_update)
         rows["safe"].append(t_safe)
         rows["decide"].append(t_decide)
         rows["search"].append(t_search)
@@ -177,6 +204,7 @@ def bench(n: int, repeats: int, weighting: str = "precision") -> dict[str, float
     out = {k: statistics.median(v) * 1e3 for k, v in rows.items()}
     out["build"] = build * 1e3
     out["candidates"] = neighborhood_inputs(space, state, long_seq).shape[0]
+    out["pushing"] = int(pushing.sum())
     return out
 
 
@@ -199,6 +227,7 @@ def main() -> None:
         "n",
         "episode",
         "+reach",
+        "+local",
         "decide",
         "search",
         "safe",
@@ -216,6 +245,7 @@ def main() -> None:
             n,
             r["episode"],
             r["reach"],
+            r["local"],
             r["decide"],
             r["search"],
             r["safe"],
@@ -226,7 +256,10 @@ def main() -> None:
             r["build"],
         )
         print(" ".join(f"{v:>9.1f}" if isinstance(v, float) else f"{v:>9}" for v in vals))
-    print(f"candidates per search: {int(r['candidates'])}")
+    print(
+        f"candidates per search: {int(r['candidates'])}, of which the local model "
+        f"judges {int(r['pushing'])}"
+    )
 
 
 if __name__ == "__main__":

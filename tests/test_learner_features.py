@@ -280,6 +280,31 @@ def test_rows_with_step_finds_a_step_at_any_position(env, states):
     assert learner.rows_with_step(two, ["push:target_0", "retract:rest", "grasp:start_0"]).all()
 
 
+def test_rows_with_primitive_finds_a_primitive_at_any_position(env, states):
+    learner = InteractiveLearner(env, None, None, LearnerSettings())
+    state = learner.features(next(iter(states.values()))[0])
+    X = neighborhood_inputs(learner.space, state, PUSH)
+    seqs = decoded(learner, X)
+    for primitives in (["push"], ["retract", "displace"], ["grasp"]):
+        got = learner.rows_with_primitive(X, primitives)
+        expected = [any(p in primitives for p in s.primitives) for s in seqs]
+        assert 0 < sum(expected) < len(seqs)
+        assert got.dtype == torch.bool and got.shape == (X.shape[0],)
+        assert got.tolist() == expected
+        assert learner.rows_with_primitive(X.float(), primitives).tolist() == expected
+    # Only the primitive ids count: some rows without a push hold a reference
+    # whose id is the push's.
+    L, push = learner.space.max_length, float(learner.space.primitives.index("push"))
+    refs = X[:, 0, learner.state_dim + L :]
+    decoy = (refs == push).any(-1) & ~torch.tensor(["push" in s.primitives for s in seqs])
+    assert decoy.any() and not learner.rows_with_primitive(X, ["push"])[decoy].any()
+    assert learner.rows_with_primitive(X[:0], ["push"]).shape == (0,)
+    with pytest.raises(
+        ValueError, match=r"^primitives \['fly'\] are not of the action space \(its primitives: "
+    ):
+        learner.rows_with_primitive(X, ["push", "fly"])
+
+
 # ------------------------------------------------------------------- replay
 def history(states, demonstrated):
     group = sorted(states)[0]

@@ -167,6 +167,18 @@ def test_the_strict_bound_may_equal_the_safe_sets_but_not_fall_below_it():
     )
 
 
+def test_the_local_scale_may_equal_the_state_scale_but_not_fall_below_it():
+    same = LearnerSettings(state_scale=0.5, broad_reach=BroadReachSettings(local_scale=0.5))
+    assert same.broad_reach.local_scale == same.state_scale == 0.5
+    assert refusal(state_scale=0.8, broad_reach=BroadReachSettings(local_scale=0.6)) == (
+        "broad_reach.local_scale (0.6) can only narrow the local primitives' state kernel: "
+        "give a value >= state_scale (0.8)"
+    )
+    for bad in (0.0, -1.0, float("nan"), True, "1"):
+        with pytest.raises(ValueError, match=r"^broad_reach\.local_scale must be a number > 0"):
+            BroadReachSettings(local_scale=bad)
+
+
 def test_the_parts_follow_the_settings_in_order():
     s = LearnerSettings(
         safe_set=SafeSetSettings(1.5), broad_reach=BroadReachSettings(strict_confidence=4.0)

@@ -67,12 +67,14 @@ from ilrl_sorting import TASK, SortingSegmenter, SortingTable, SortingTeacher, m
 # The observation space holds the continuous features' true bounds: the
 # learner measures each in units of its range.
 #
-# A layout may also name *local* primitives (``local=("push",)``): those
-# whose outcome depends on the positions in a way that a success elsewhere
-# does not show, such as the tabletop's push, whose straight path clears the
-# obstacle from one position and not from the next. No count of successes
-# proves a local primitive across a task class (see the concepts page,
-# "Broad reach"). The sorting task declares none.
+# A layout may also name *local* primitives: those whose outcome depends on
+# the positions in a way that a success elsewhere does not show, such as the
+# tabletop's push, whose straight path clears the obstacle from one position
+# and not from the next. The sorting task declares its ``slide`` local
+# (``local=("slide",)``): it drags the item along the belt, past the tote or
+# into it. A local primitive's success never carries across a task class,
+# and speaks for a quarter as far as another's (see the concepts page,
+# "Broad reach").
 env = make_env(SortingTable())
 print(env.state_layout)
 print("low:", env.observation_space.low, "high:", env.observation_space.high)

@@ -166,6 +166,16 @@ class LearnerSettings:
                     "broad_reach scales the continuous features, so it needs state_scale "
                     "(and a state layout)"
                 )
+            elif (
+                isinstance(self.broad_reach, BroadReachSettings)
+                and isinstance(self.state_scale, (int, float))
+                and self.broad_reach.local_scale < self.state_scale
+            ):
+                problems.append(
+                    f"broad_reach.local_scale ({self.broad_reach.local_scale}) can only narrow "
+                    f"the local primitives' state kernel: give a value >= state_scale "
+                    f"({self.state_scale})"
+                )
         problems = [p for p in problems if p]
         if problems:
             raise ValueError("invalid LearnerSettings: " + "; ".join(problems))
@@ -264,7 +274,9 @@ class Eq4Policy:
 
     When eq. (4) says act but the search admits no candidate (the safe set
     found none confidently good), the learner proposes its best known
-    sequence instead (ours), so a proposal may carry a score below ``theta``.
+    sequence instead (ours), or what its parts propose in its place
+    (:meth:`~ilrl.extensions.base.LearnerPart.proposal`), so a proposal may
+    carry a score below ``theta``.
     """
 
     name = "ilrl"
@@ -281,12 +293,21 @@ class Eq4Policy:
                 why = f"the eq. 4 score {score:.3f} is below θ = {theta:g}: it acts alone"
                 return Plan(ACT, choice, score, why, "score", theta)
             t0 = time.perf_counter()
-            proposal = learner.best_known_sequence(state)
+            best = learner.best_known_sequence(state)
+            proposal = best
+            for part in learner.parts:
+                proposal = part.proposal(state, proposal)
             learner.timings["model"] += time.perf_counter() - t0
             why = (
                 f"the eq. 4 score {score:.3f} is below θ = {theta:g}, but no candidate of its "
                 f"search is safe enough to try alone, so it asks about its best known sequence"
             )
+            if proposal != best:
+                why = (
+                    f"the eq. 4 score {score:.3f} is below θ = {theta:g}, but no candidate of "
+                    f"its search is safe enough to try alone, so it asks about a sequence whose "
+                    f"approval carries further than one of its best known sequence ({best})"
+                )
             return Plan(PROPOSE, proposal, score, why, "no_safe_candidate", theta)
         if decision.kind == DEMONSTRATE:
             why = "it has no success yet to start from"
@@ -539,6 +560,23 @@ class InteractiveLearner:
         A = X[:, 0, self.state_dim :]
         hit = (A[:, :L, None] == codes[:, 0]) & (A[:, L:, None] == codes[:, L])
         return hit.any(-1).any(-1)
+
+    def rows_with_primitive(self, X: Tensor, primitives: list[str]) -> Tensor:
+        """Which candidate rows of ``X`` hold a step of one of ``primitives``, a ``b`` bool tensor.
+
+        Raises:
+            ValueError: If a name is not a primitive of the action space.
+        """
+        known = self.space.primitives
+        unknown = [p for p in primitives if p not in known]
+        if unknown:
+            raise ValueError(
+                f"primitives {unknown} are not of the action space (its primitives: "
+                f"{', '.join(known)})"
+            )
+        L = self.space.max_length
+        ids = torch.tensor([known.index(p) for p in primitives], dtype=X.dtype, device=X.device)
+        return (X[:, 0, self.state_dim : self.state_dim + L, None] == ids).any(-1).any(-1)
 
     def in_new_task_class(self, state: Tensor) -> bool:
         """Whether no success shares the context features of ``state`` (model features).

@@ -89,6 +89,7 @@ def test_the_state_layout_and_the_true_bounds(env):
     assert isinstance(layout, StateLayout)
     assert layout.continuous == (1, 2) and layout.context == (0, 3)
     assert layout.feature_names == ("kind", "item_x", "tote_x", "fragile")
+    assert layout.local == ("slide",)  # dragged along the belt, past the tote or into it
     box = env.observation_space
     np.testing.assert_array_equal(box.low, [0, 0, 0, 0])
     np.testing.assert_array_equal(box.high, [2, 1.2, 1.2, 1])
@@ -390,13 +391,8 @@ def test_the_recommended_settings_learn_the_task(recommended_runs):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="zero collisions on a task no one tuned on (docs: results, 'Any task') is not met "
-    "yet: on seeds 0-5 the recommended settings collide once in seeds 0, 2 and 5, each time "
-    "sliding a sturdy item of kind 1 alone before slide:bin_1 had ever failed (only slides "
-    "into other bins were blamed: steps are blamed per reference point, and every kind has "
-    "its own bin)",
-)
 def test_the_recommended_settings_never_collide(recommended_runs):
-    assert sum(run["collisions"] for run in recommended_runs) == 0
+    # Before the plugin declared its slide local, seeds 0, 2 and 5 collided
+    # once each: a slide tried alone next to the tote's edge, before any slide
+    # into that bin had failed (docs: results, "Any task").
+    assert [run["collisions"] for run in recommended_runs] == [0] * len(SEEDS)

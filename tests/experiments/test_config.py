@@ -23,6 +23,8 @@ from ilrl.tasks.registry import experiments
 from ilrl.tasks.tabletop.plugin import EnvTable
 
 EXPERIMENTS = {name: default_config(name) for name in experiments()}
+#: The experiments whose [env] table is the tabletop's (the generated tables are).
+TABLETOP = sorted(name for name, cfg in EXPERIMENTS.items() if isinstance(cfg.env, EnvTable))
 
 
 @pytest.fixture
@@ -275,9 +277,7 @@ def configs(draw) -> ExperimentConfig:
         safe_set={"confidence": draw(st.floats(0, 5))},
     )
     try:
-        return default_config(draw(st.sampled_from(sorted(EXPERIMENTS)))).replace(
-            env=env, learner=learner
-        )
+        return default_config(draw(st.sampled_from(TABLETOP))).replace(env=env, learner=learner)
     except ConfigError:
         assume(False)  # storage on the obstacle: refused, as it should be
 
@@ -300,6 +300,16 @@ def test_broad_reach_settings_are_validated_and_round_trip(write):
     assert "can only tighten" in problem
     (problem,) = problems_of(write("[learner.safe_set]\nenabled = false\n"))
     assert "broad reach widens the safe set" in problem
+    (problem,) = problems_of(
+        write("[learner]\nstate_scale = 0.6\n[learner.broad_reach]\nlocal_scale = 0.5\n")
+    )
+    assert problem.endswith(
+        "broad_reach.local_scale: 0.5 is below [learner] state_scale (0.6); it can only "
+        "narrow the local primitives' state kernel, so give a value >= it"
+    )
+    wide = load_config(write("[learner.broad_reach]\nlocal_scale = 3.0\n"), "stack")
+    assert wide.learner.settings().broad_reach.local_scale == 3.0
+    assert load_config(write(wide.to_toml()), "stack") == wide
     config = load_config(
         write("[learner.broad_reach]\nenabled = false\nscale = 0.2\nstrict_confidence = 4.0\n"),
         "stack",

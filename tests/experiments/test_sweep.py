@@ -407,3 +407,23 @@ def test_the_ray_backend_gives_the_local_runs(tmp_path: Path):
             reference / "episodes.csv"
         )
     assert "| ilrl | 2/2 |" in (out / "sweep.md").read_text()
+
+
+def test_the_workspace_figure_says_when_no_workspace_collided():
+    pytest.importorskip("matplotlib")
+    from ilrl.experiments.sweep import plot_workspaces
+
+    def rows(collisions):
+        return [
+            {"workspace": w, "learner": "ilrl", "runs": 2, "teacher_requests": 14.0,
+             "collisions": c, "runs_collided": min(c, 2)}
+            for w, c in zip((1000, 1001, 1002), collisions, strict=True)
+        ]  # fmt: skip
+
+    _, none = plot_workspaces(rows([0, 0, 0])).axes
+    assert [t.get_text() for t in none.texts] == ["no collision in any workspace"]
+    assert none.get_ylim() == pytest.approx((0, 1.1))
+    _, some = plot_workspaces(rows([0, 3, 1])).axes
+    assert len(some.texts) == 0 and some.get_ylim() == pytest.approx((0, 3.3))
+    ticks = [t for t in some.get_yticks() if 0 <= t <= 3.3]
+    assert ticks == [int(t) for t in ticks] and 3 in ticks

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
+import torch
 
 pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
 pytest.importorskip("gymnasium", exc_type=ModuleNotFoundError)
@@ -95,12 +96,6 @@ def learner_on(env, settings: LearnerSettings) -> InteractiveLearner:
     return learner
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="open (docs: results, 'Random workspaces'): before the teacher or a failure has "
-    "shown that the push depends on the positions, the safe set's bound extends its one "
-    "approval 0.14 along, across the wall",
-)
 def test_the_recommended_learner_asks_before_pushing_past_the_wall(env):
     obs, _ = outcome(env, PAST)
     learner = learner_on(env, LearnerSettings())
@@ -111,6 +106,31 @@ def test_the_recommended_learner_asks_before_pushing_past_the_wall(env):
     # Right where it was approved, the push may run alone.
     here, _ = outcome(env, CLEAR)
     assert learner.choose_autonomously(learner.features(here), PUSH) == PUSH
+
+
+def test_a_local_push_needs_the_local_models_bound(env):
+    # What keeps it from the wall: the push is local (the tabletop's layout),
+    # so its candidate needs mu - 2 sigma > 0 under the local model too, whose
+    # positions are scaled by local_scale = 2.0 instead of 0.5: the approval
+    # 0.14 away speaks for a quarter as far. The ordinary model's bound is
+    # positive past the wall.
+    settings = LearnerSettings()
+    learner = learner_on(env, settings)
+    (reach,) = [p for p in learner.parts if p.name == "broad_reach"]
+    kappa = settings.safe_set.confidence
+    d = learner.state_dim
+
+    def lower(model, obs, factor=1.0):
+        state = learner.features(obs) * factor
+        x = torch.cat([state, learner.space.encode(PUSH)[0]]).reshape(1, 1, -1)
+        posterior = model.posterior(x)
+        return float(posterior.mean) - kappa * float(posterior.variance.sqrt())
+
+    assert torch.equal(reach.local_factor[:d], torch.tensor([4.0, 4.0, 4.0, 4.0, 1.0, 1.0]))
+    for start, admitted in ((PAST, False), (CLEAR, True)):
+        obs, _ = outcome(env, start)
+        assert lower(learner.model, obs) > 0
+        assert (lower(reach.local_model, obs, reach.local_factor) > 0) is admitted
 
 
 def test_once_the_push_is_blamed_it_never_runs_alone_past_the_wall(env):
@@ -143,12 +163,12 @@ def test_once_the_push_is_blamed_it_never_runs_alone_past_the_wall(env):
 
 
 def test_the_safe_sets_bound_alone_would_push_into_the_wall(env):
-    # The rule that the case needs: with the strict bound as lenient as the
-    # safe set's, the learner runs the push alone, and the push collides.
+    # The rule that the case needs: with the local model as wide as the
+    # ordinary one, the learner runs the push alone, and the push collides.
     settings = LearnerSettings()
     lenient = dataclasses.replace(
         settings,
-        broad_reach=dataclasses.replace(settings.broad_reach, strict_confidence=2.0),
+        broad_reach=dataclasses.replace(settings.broad_reach, local_scale=settings.state_scale),
     )
     learner = learner_on(env, lenient)
     obs, info = outcome(env, PAST)

@@ -1,9 +1,10 @@
-"""Local primitives: those a task declares in its state layout are never proven by count.
+"""Local primitives: those a task declares in its state layout never reach across a class.
 
 A push that slides a box along the table works where its straight path is
 clear of the obstacle and collides a few centimetres away; ten clear pushes
-say nothing about the eleventh. Such a primitive reaches across a task class
-only through a step the teacher cleared, never through a count of successes.
+say nothing about the eleventh, and a push the teacher showed in one state
+says nothing about the next. Neither a count of successes nor a cleared step
+carries such a primitive across a task class.
 """
 
 from __future__ import annotations
@@ -46,18 +47,21 @@ def test_a_local_primitive_is_never_proven_by_count(local):
     assert v.reaching(state) == ([LIFT] if local else [LIFT, PUSH])
 
 
-def test_a_local_primitive_reaches_through_a_cleared_step():
+@pytest.mark.parametrize("local", [(), ("push",)])
+def test_a_cleared_step_reaches_unless_its_primitive_is_local(local):
     # The teacher rejected a lift and showed the push instead: the shown steps
-    # are cleared (they worked where the blamed one did not), so the push
-    # reaches although no count proves it.
-    v = Vetting(context=(4, 5), required=1, proven=100, local=("push",))
+    # are cleared (they worked where the blamed one did not). That carries an
+    # ordinary primitive across the class, but a local one worked in that one
+    # state only.
+    v = Vetting(context=(4, 5), required=1, proven=100, local=local)
     fed(v, [shown(1, LIFT)])
     answer = dataclasses.replace(shown(2, PUSH), decision="propose", approved=False, proposal=LIFT)
     fed(v, [answer])
     state = torch.tensor(STATE, dtype=torch.float64)
     assert {"grasp:start_0", "push:target_0", "retract:rest"} <= v.cleared
     assert not v.is_proven("push")
-    assert v.reaches(state, PUSH)
+    assert v.reaches(state, PUSH) is (local == ())
+    assert v.reaching(state) == ([] if local else [PUSH])
 
 
 @pytest.mark.parametrize(

@@ -40,7 +40,7 @@ def test_a_lower_bound_of_exactly_zero_is_not_admitted(dtype):
 
 
 # ----------------------------------------------------------------- broad reach
-@pytest.mark.parametrize("name", ["scale", "strict_confidence"])
+@pytest.mark.parametrize("name", ["scale", "strict_confidence", "local_scale"])
 def test_a_bool_is_not_a_number_of_broad_reach(name):
     with pytest.raises(ValueError, match=rf"broad_reach\.{name} must be a number > 0, got True"):
         BroadReachSettings(**{name: True})

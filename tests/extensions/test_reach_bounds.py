@@ -8,6 +8,8 @@ and variances are given, as the learner passes them, or come from BoTorch's
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 import torch
 from botorch.utils.testing import MockModel, MockPosterior
@@ -32,6 +34,15 @@ def env():
     env = make_env(EnvTable(max_boxes=1))
     yield env
     env.close()
+
+
+@pytest.fixture
+def nonlocal_env(env):
+    """The tabletop with a layout that declares no local primitive (the push judged as any)."""
+    layout = env.unwrapped.state_layout
+    env.unwrapped.state_layout = dataclasses.replace(layout, local=())
+    yield env
+    env.unwrapped.state_layout = layout
 
 
 def learner_with(env, episodes, **reach) -> tuple[InteractiveLearner, BroadReach, torch.Tensor]:
@@ -76,11 +87,11 @@ def test_the_part_is_built_from_its_settings(env):
 def test_the_strict_bound_of_a_tainted_sequence_must_be_above_zero(env):
     learner, part, state = learner_with(env, [(LIFT, "act", False)])
     assert part.vetting.tainted_in(state) == [LIFT]
-    X = candidates(learner, state, [LIFT, LIFT, PUSH])
+    X = candidates(learner, state, [LIFT, LIFT, STORE])
     mean = torch.tensor([5.0, 5.5, 5.0], dtype=torch.float64)
     variance = torch.ones(3, dtype=torch.float64)
     admitted = part.admit(state, X, mean, variance, torch.ones(3, dtype=torch.bool))
-    # kappa = 5: 5 - 5 * 1 = 0 is not above zero; the push is not tainted.
+    # kappa = 5: 5 - 5 * 1 = 0 is not above zero; the other lift is not tainted.
     assert admitted.tolist() == [False, True, True]
 
 
@@ -133,7 +144,8 @@ def test_only_successes_join_the_reach_model(env):
     assert part.model.success_gp.train_X.shape[0] == 2
 
 
-def test_a_blamed_step_runs_alone_only_once_its_failures_are_known_to_be_harmless(env):
+def test_a_blamed_step_runs_alone_only_once_its_failures_are_known_to_be_harmless(nonlocal_env):
+    env = nonlocal_env
     obs, _ = env.reset(seed=0)
     state = tuple(float(v) for v in obs)
 

@@ -36,6 +36,7 @@ TOML file; every key is optional. For the tabletop's ``stack``::
     vetting = 1
     strict_confidence = 5.0
     proven = 10
+    local_scale = 2.0
 
 :func:`load_config` validates strictly and names the file, table and key of
 every problem: unknown tables and keys (with the closest valid name), wrong
@@ -126,6 +127,7 @@ class BroadReachTable(Table):
     vetting: int = Field(1, ge=1, le=1000)
     strict_confidence: float = Field(5.0, ge=0.0, le=1e6)
     proven: int = Field(10, ge=1, le=1000)
+    local_scale: float = Field(2.0, gt=0.0, le=1e6)
 
 
 class LearnerConfig(Table):
@@ -177,6 +179,12 @@ class LearnerConfig(Table):
                 f"the safe set's confidence ({self.safe_set.confidence}); it can only tighten "
                 f"the safe set, so give a value >= it"
             )
+        if self.broad_reach.enabled and self.broad_reach.local_scale < self.state_scale:
+            raise ValueError(
+                f"broad_reach.local_scale: {self.broad_reach.local_scale} is below "
+                f"[learner] state_scale ({self.state_scale}); it can only narrow the local "
+                f"primitives' state kernel, so give a value >= it"
+            )
         return self
 
     def settings(self) -> Any:
@@ -190,7 +198,7 @@ class LearnerConfig(Table):
             b = self.broad_reach
             reach = BroadReachSettings(
                 scale=b.scale, vetting=b.vetting, strict_confidence=b.strict_confidence,
-                proven=b.proven,
+                proven=b.proven, local_scale=b.local_scale,
             )  # fmt: skip
         return LearnerSettings(
             theta=self.theta,

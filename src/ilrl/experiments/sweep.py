@@ -1194,6 +1194,20 @@ def plot_workspaces(rows: Sequence[Mapping[str, Any]]) -> Figure:
     top.legend(loc="best", fontsize=8)
     bottom.set_ylabel("collisions\n(sum over the seeds)")
     bottom.grid(axis="y", alpha=0.3)
+    # Counts: whole-number ticks from 0, and words where a bar of 0 shows nothing.
+    most = max((row["collisions"] for row in rows), default=0)
+    bottom.set_ylim(0, max(1, most) * 1.1)
+    bottom.yaxis.get_major_locator().set_params(integer=True)
+    if most == 0:
+        bottom.text(
+            0.5,
+            0.5,
+            "no collision in any workspace",
+            transform=bottom.transAxes,
+            ha="center",
+            va="center",
+            color="0.3",
+        )
     step = max(1, len(workspaces) // 12)
     bottom.set_xticks(x[::step], [str(w) for w in workspaces[::step]])
     bottom.set_xlabel("random workspace (seed)")

@@ -10,6 +10,8 @@ nothing by default:
   (a *candidate source*);
 - :meth:`~LearnerPart.admit` may narrow, or widen, which candidates the
   search may execute (a *candidate filter*);
+- :meth:`~LearnerPart.proposal` may replace the sequence the learner asks
+  about when the filters admit no candidate;
 - :meth:`~LearnerPart.observe` sees every experience added to the value model;
 - :meth:`~LearnerPart.record` sees every finished (or replayed) episode.
 
@@ -65,6 +67,19 @@ class LearnerPart:
             A ``b`` bool tensor.
         """
         return admitted
+
+    def proposal(self, state: Tensor, proposal: ActionSequence) -> ActionSequence:
+        """What to ask the teacher about at ``state`` when no candidate may run alone.
+
+        Args:
+            state: The current state's model features, ``d_s``.
+            proposal: What the parts before this one would propose (first: the
+                learner's best known sequence).
+
+        Returns:
+            The sequence to propose.
+        """
+        return proposal
 
     def observe(self, X: Tensor, Y: Tensor) -> None:
         """An experience ``X`` (``1 x d``) with reward ``Y`` (``1 x 1``) joined the value model."""

@@ -17,11 +17,24 @@ keeps the teacher's evidence that tells them apart; this part uses it:
 - a candidate that holds a blamed step is not executed alone, in any class
   (its step works in some states and not in others, along a boundary the
   learner cannot see), unless the step's failures are known to be harmless
-  (:attr:`~ilrl.extensions.vetting.Vetting.harmless`); such a candidate, and one that failed or was
-  rejected in this class, need the strict bound
+  (:attr:`~ilrl.extensions.vetting.Vetting.harmless`); such a candidate, and
+  one that failed or was rejected in this class, need the strict bound
   ``mu - strict_confidence * sigma > 0``: close evidence (candidate filters);
+- a candidate with a step of a primitive the layout declares local
+  (:attr:`~ilrl.tasks.layout.StateLayout.local`) needs the safe set's bound
+  under a third value model too, the *local model*, whose continuous
+  features are scaled by ``local_scale`` (four times the learner's
+  ``state_scale`` by default), so that its successes speak for a quarter as far:
+  a local primitive's outcome can change a few centimetres from a success
+  (candidate filters);
 - eq. (4) measures the continuous features with ``scale`` too, so the safe
-  set, not the distance, decides when a known class needs the teacher.
+  set, not the distance, decides when a known class needs the teacher;
+- when no candidate may run alone, the learner asks about a sequence whose
+  approval carries: of the sequences that ever succeeded, one that would
+  reach across the class once vetted there
+  (:meth:`~ilrl.extensions.vetting.Vetting.would_reach`) and that the
+  ordinary model predicts to succeed here (the highest posterior mean, if
+  above zero); else the best known sequence.
 
 It needs the safe set, and a :class:`~ilrl.tasks.layout.StateLayout` whose context
 group names the task class (docs: concepts, "Broad reach").
@@ -67,16 +80,20 @@ class BroadReachSettings:
             current class.
         proven: Shown or approved successes that prove a primitive, so that
             a vetted sequence of proven primitives reaches (see :class:`Vetting`);
-            the primitives the env's layout declares local are never proven.
+            the primitives the env's layout declares local never reach.
+        local_scale: Factor of the continuous features in the local model,
+            which judges the candidates with a step of a local primitive
+            (at least the learner's ``state_scale``: it can only narrow).
     """
 
     scale: float = 0.1
     vetting: int = 1
     strict_confidence: float = 5.0
     proven: int = 10
+    local_scale: float = 2.0
 
     def __post_init__(self) -> None:
-        for name in ("scale", "strict_confidence"):
+        for name in ("scale", "strict_confidence", "local_scale"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
                 raise ValueError(f"broad_reach.{name} must be a number > 0, got {v!r}")
@@ -126,14 +143,20 @@ class BroadReach(LearnerPart):
         # From the model's state features to the reach model's (and eq. 4's).
         self.factor = reach / learner.state_factors
         self.model: MixtureQModel = learner.new_model()
+        self.local_model: MixtureQModel | None = None
+        if layout.local:
+            narrow = torch.as_tensor(layout.factors(s.local_scale), dtype=torch.float64)
+            self.local_factor = narrow / learner.state_factors
+            self.local_model = learner.new_model()
 
     def decision_weights(self) -> Tensor:
         """Eq. (4) measures the continuous features with ``scale``."""
         return self.factor
 
-    def _inputs(self, X: Tensor) -> Tensor:
+    def _inputs(self, X: Tensor, factor: Tensor | None = None) -> Tensor:
         d = self.learner.state_dim
-        return torch.cat([X[..., :d] * self.factor, X[..., d:]], -1)
+        f = self.factor if factor is None else factor
+        return torch.cat([X[..., :d] * f, X[..., d:]], -1)
 
     def candidates(self, state: Tensor) -> list[ActionSequence]:
         """The sequences that reach across the current class."""
@@ -144,8 +167,8 @@ class BroadReach(LearnerPart):
         self, state: Tensor, X: Tensor, mean: Tensor, variance: Tensor, admitted: Tensor
     ) -> Tensor:
         """No blamed steps alone unless harmless, the strict bound for harmless
-        blamed steps and tainted candidates, and the reach model's bound for
-        reaching ones."""
+        blamed steps and tainted candidates, the local model's bound for local
+        primitives, and the reach model's bound for reaching ones."""
         learner, vetting = self.learner, self.vetting
         std = variance.clamp_min(0).sqrt()
         suspect = torch.zeros_like(admitted)
@@ -166,6 +189,19 @@ class BroadReach(LearnerPart):
         if suspect.any():
             strict = mean - self.settings.strict_confidence * std > 0
             admitted = admitted & (strict | ~suspect)
+        if self.local_model is not None:
+            # A local primitive's success speaks for the states near it only.
+            rows = admitted & learner.rows_with_primitive(X, sorted(vetting.local))
+            idx = torch.nonzero(rows).reshape(-1)
+            if idx.numel():
+                _, m, v = expected_deviation_and_posterior(
+                    self.local_model,
+                    self._inputs(X[idx], self.local_factor),
+                    0.0,
+                    q_max=learner.settings.q_max,
+                )
+                admitted = admitted.clone()
+                admitted[idx[m - self.confidence * v.clamp_min(0).sqrt() <= 0]] = False
         if self._reaching:
             # Few candidates reach, so only they meet the reach model.
             idx = torch.nonzero(learner.rows_of(X, self._reaching) & ~admitted).reshape(-1)
@@ -178,10 +214,34 @@ class BroadReach(LearnerPart):
                 admitted[idx[lower > 0]] = True
         return admitted
 
+    def proposal(self, state: Tensor, proposal: ActionSequence) -> ActionSequence:
+        """A sequence that would reach once approved here, if one is predicted to succeed.
+
+        An approval of ``proposal`` vouches for it near ``state`` only, when
+        it would not reach (a local step, one not proven); an approval of a
+        sequence that would reach lets it run alone across the class from then
+        on (see the module docs).
+        """
+        learner, vetting = self.learner, self.vetting
+        if vetting.would_reach(state, proposal):
+            return proposal
+        known = dict.fromkeys(learner.space.decode(learner.positives[:, learner.state_dim :]))
+        carrying = [seq for seq in known if vetting.would_reach(state, seq)]
+        if not carrying:
+            return proposal
+        A = learner.space.encode(carrying, dtype=state.dtype, device=state.device)
+        rows = torch.cat([state.expand(A.shape[0], -1), A], -1).unsqueeze(-2)
+        with torch.no_grad():
+            mean = learner.model.posterior(rows).mean.reshape(-1)
+        best = int(mean.argmax())
+        return carrying[best] if float(mean[best]) > 0 else proposal
+
     def observe(self, X: Tensor, Y: Tensor) -> None:
-        """Successes join the reach model."""
+        """Successes join the reach model, every experience the local model."""
         if float(Y) > 0:
             self.model.add_observations(self._inputs(X), Y)
+        if self.local_model is not None:
+            self.local_model.add_observations(self._inputs(X, self.local_factor), Y)
 
     def record(self, episode: Episode, state: Tensor) -> None:
         """Episodes update the vetting record."""

@@ -29,7 +29,8 @@ the episodes alone:
   *local* (:attr:`~ilrl.tasks.layout.StateLayout.local`: its outcome depends
   on the positions, as a push's straight path does) is never proven by
   count: near an obstacle's corner, 10 clear pushes in a row are the usual
-  case, and the 11th collides;
+  case, and the 11th collides. Nor does a cleared step of it reach: it
+  worked in the one state the teacher showed it in;
 - when a sequence that had worked in a context fails there (a collision, say),
   one of its steps depends on the state: a step of it that is already blamed
   explains the failure, or else its least proven steps are the guess (those
@@ -44,7 +45,8 @@ the episodes alone:
 
 A sequence **reaches** across its context when it was vetted at least
 ``required`` times there, is not tainted there, has no blamed step, and each
-of its steps is cleared or has a proven primitive. The learner then judges it
+of its steps is of a primitive that is not local, and is cleared or proven
+(so a sequence with a local step never reaches). The learner then judges it
 with a second value model whose state kernel is much wider in the continuous
 features (:attr:`~ilrl.extensions.broad_reach.BroadReachSettings.scale`);
 every other sequence needs the local evidence of the ordinary model.
@@ -74,8 +76,8 @@ class Vetting:
             that take a few discrete values, such as the number of boxes).
         required: How many vetted successes in a context a sequence needs.
         proven: How many shown or approved successes make a primitive proven.
-        local: Primitives that no count of successes proves (the task's
-            :attr:`~ilrl.tasks.layout.StateLayout.local`).
+        local: Primitives that never reach across a class, by count or by a
+            cleared step (the task's :attr:`~ilrl.tasks.layout.StateLayout.local`).
 
     Example:
         >>> vetting = Vetting(context=(4, 5), required=3)
@@ -201,13 +203,23 @@ class Vetting:
 
     def reaches(self, state: Tensor, sequence: ActionSequence) -> bool:
         """Whether ``sequence``'s successes may speak for every state of ``state``'s class."""
-        key = self._key(state, sequence)
-        if key in self.tainted or self.vetted[key] < self.required:
+        if self.vetted[self._key(state, sequence)] < self.required:
             return False
-        steps = {str(step) for step in sequence}
-        if steps & self.blamed:
+        return self.would_reach(state, sequence)
+
+    def would_reach(self, state: Tensor, sequence: ActionSequence) -> bool:
+        """Whether ``sequence`` reaches across ``state``'s class once vetted enough there:
+        it is not tainted there, and each of its steps is unblamed, of a primitive
+        that is not local, and cleared or proven."""
+        if self._key(state, sequence) in self.tainted:
             return False
-        return all(str(step) in self.cleared or self.is_proven(step.primitive) for step in sequence)
+        if {str(step) for step in sequence} & self.blamed:
+            return False
+        return all(
+            step.primitive not in self.local
+            and (str(step) in self.cleared or self.is_proven(step.primitive))
+            for step in sequence
+        )
 
     @property
     def suspect(self) -> set[str]:

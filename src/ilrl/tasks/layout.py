@@ -11,8 +11,9 @@ A state is a flat vector of features in two groups:
 A layout may also name the **local** primitives: those whose outcome depends
 on the continuous features in ways a success elsewhere does not show (a push
 that slides a box along the table works where its straight path is clear of
-the obstacle, and collides a few centimetres away). No count of successes
-proves them across a task class (docs: concepts, "Broad reach").
+the obstacle, and collides a few centimetres away). Their successes never
+reach across a task class, and a candidate with a local step runs alone only
+on close evidence, the strict bound (docs: concepts, "Broad reach").
 
 An env declares its layout as the attribute ``state_layout``; the learner
 reads it from ``env.unwrapped.state_layout``. Every setting of the learner is

@@ -90,9 +90,11 @@ def state_layout(names: tuple[str, ...] = FEATURES) -> StateLayout:
     """The sorting state's layout: kind and fragility name the task class.
 
     Features 0 (kind) and 3 (fragile) are context features, 1 and 2 (the
-    item's and the tote's positions) continuous ones.
+    item's and the tote's positions) continuous ones. A slide is local: it
+    drags the item along the belt, clear of the tote from one position and
+    into it from the next.
     """
-    return StateLayout(continuous=(1, 2), context=(0, 3), names=names)
+    return StateLayout(continuous=(1, 2), context=(0, 3), names=names, local=("slide",))
 
 
 @dataclass(frozen=True)
