@@ -223,39 +223,25 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(2)
     print(f"threads={torch.get_num_threads()}, medians of {args.repeats} episodes, milliseconds")
-    header = (
-        "n",
-        "episode",
-        "+reach",
-        "+local",
-        "decide",
-        "search",
-        "safe",
-        "update",
-        "kernel",
-        "solve",
-        "acq+rest",
-        "build",
-    )
-    print(" ".join(f"{h:>9}" for h in header))
+    # Columns: heading, and the figure of bench()'s result (acq+rest is the search's remainder).
+    columns = {
+        "episode": "episode",
+        "+reach": "reach",
+        "+local": "local",
+        "decide": "decide",
+        "search": "search",
+        "safe": "safe",
+        "update": "update",
+        "kernel": "kernel",
+        "solve": "solve",
+        "acq+rest": "rest",
+        "build": "build",
+    }
+    print(" ".join(f"{h:>9}" for h in ("n", *columns)))
     for n in args.sizes:
         r = bench(n, args.repeats, args.weighting)
-        rest = r["search"] - r["kernel"] - r["solve"]
-        vals = (
-            n,
-            r["episode"],
-            r["reach"],
-            r["local"],
-            r["decide"],
-            r["search"],
-            r["safe"],
-            r["update"],
-            r["kernel"],
-            r["solve"],
-            rest,
-            r["build"],
-        )
-        print(" ".join(f"{v:>9.1f}" if isinstance(v, float) else f"{v:>9}" for v in vals))
+        r["rest"] = r["search"] - r["kernel"] - r["solve"]
+        print(f"{n:>9} " + " ".join(f"{r[key]:>9.1f}" for key in columns.values()))
     print(
         f"candidates per search: {int(r['candidates'])}, of which the local model "
         f"judges {int(r['pushing'])}"

@@ -30,6 +30,7 @@ __all__ = [
     "best_known_sequence",
     "decide",
     "decision_scores",
+    "known_sequence_means",
 ]
 
 
@@ -173,6 +174,33 @@ def _best_score(
     return best_i, best
 
 
+def known_sequence_means(
+    model: Model, space: ActionSpace, state: Tensor, positives: Tensor
+) -> tuple[list[ActionSequence], Tensor]:
+    """The distinct sequences of ``positives``, in first-seen order, and their means at ``state``.
+
+    Args:
+        model: The value model.
+        space: The action space of the encoding.
+        state: The current state, a ``d_s`` tensor.
+        positives: A non-empty ``n+ x (d_s + 2*max_length)`` tensor of experiences.
+
+    Returns:
+        The ``k`` sequences and their posterior means, a ``k`` tensor.
+    """
+    if positives.dim() != 2 or positives.shape[0] == 0:
+        raise ValueError(
+            f"best_known_sequence needs a non-empty n x d tensor of positives, got shape "
+            f"{tuple(positives.shape)}; ask for a demonstration first"
+        )
+    sequences = list(dict.fromkeys(space.decode(positives[:, state.shape[0] :])))
+    A = space.encode(sequences, dtype=state.dtype, device=state.device)
+    X = torch.cat([state.expand(A.shape[0], -1), A], dim=-1).unsqueeze(-2)
+    with torch.no_grad():
+        mu = model.posterior(X).mean.reshape(-1)
+    return sequences, mu
+
+
 def best_known_sequence(
     model: Model, space: ActionSpace, state: Tensor, positives: Tensor
 ) -> ActionSequence:
@@ -187,16 +215,7 @@ def best_known_sequence(
     Returns:
         The sequence with the highest posterior mean at ``state`` (ties: the first).
     """
-    if positives.dim() != 2 or positives.shape[0] == 0:
-        raise ValueError(
-            f"best_known_sequence needs a non-empty n x d tensor of positives, got shape "
-            f"{tuple(positives.shape)}; ask for a demonstration first"
-        )
-    sequences = list(dict.fromkeys(space.decode(positives[:, state.shape[0] :])))
-    A = space.encode(sequences, dtype=state.dtype, device=state.device)
-    X = torch.cat([state.expand(A.shape[0], -1), A], dim=-1).unsqueeze(-2)
-    with torch.no_grad():
-        mu = model.posterior(X).mean.reshape(-1)
+    sequences, mu = known_sequence_means(model, space, state, positives)
     return sequences[int(mu.argmax())]
 
 

@@ -298,16 +298,16 @@ class Eq4Policy:
             for part in learner.parts:
                 proposal = part.proposal(state, proposal)
             learner.timings["model"] += time.perf_counter() - t0
+            asks = (
+                "its best known sequence"
+                if proposal == best
+                else f"a sequence whose approval carries further than one of its best known "
+                f"sequence ({best})"
+            )
             why = (
                 f"the eq. 4 score {score:.3f} is below θ = {theta:g}, but no candidate of its "
-                f"search is safe enough to try alone, so it asks about its best known sequence"
+                f"search is safe enough to try alone, so it asks about {asks}"
             )
-            if proposal != best:
-                why = (
-                    f"the eq. 4 score {score:.3f} is below θ = {theta:g}, but no candidate of "
-                    f"its search is safe enough to try alone, so it asks about a sequence whose "
-                    f"approval carries further than one of its best known sequence ({best})"
-                )
             return Plan(PROPOSE, proposal, score, why, "no_safe_candidate", theta)
         if decision.kind == DEMONSTRATE:
             why = "it has no success yet to start from"

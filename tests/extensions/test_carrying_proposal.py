@@ -18,6 +18,7 @@ import torch
 from vetting_episodes import STATE, record
 
 from ilrl.actions import ActionSequence
+from ilrl.decision import known_sequence_means
 from ilrl.extensions import LearnerPart, SafeSet
 from ilrl.extensions.vetting import Vetting
 
@@ -161,6 +162,9 @@ def test_broad_reach_asks_about_a_sequence_whose_approval_carries(env):
         s: m for s, m in known_at(learner, state).items() if part.vetting.would_reach(state, s)
     }
     assert max(means, key=means.get) == LIFT and means[LIFT] > 0
+    # The shared lookup gives the same sequences and means, in one query.
+    seqs, mean = known_sequence_means(learner.model, learner.space, state, learner.positives)
+    assert dict(zip(seqs, mean.tolist(), strict=True)) == pytest.approx(known_at(learner, state))
 
 
 def test_only_a_sequence_that_ever_succeeded_is_asked_about(env):
@@ -198,20 +202,23 @@ def test_broad_reach_keeps_the_proposal_when_none_is_predicted_to_succeed(env):
     episodes = shown_at(env, [(1, LIFT), (2, STORE), (3, PUSH)])
     learner, part = tabletop_learner(env, episodes, proven=1)
     state = learner.features(env.reset(seed=7)[0])
-    carrying = [s for s in known_at(learner, state) if part.vetting.would_reach(state, s)]
-    assert carrying == [LIFT, STORE]
+    known = list(known_at(learner, state))
+    carrying = [s for s in known if part.vetting.would_reach(state, s)]
+    assert known == [LIFT, STORE, PUSH] and carrying == [LIFT, STORE]
     real = learner.model
-    for value, expected in ((0.0, PUSH), (-0.5, PUSH), (1e-9, LIFT)):
-        # Every mean the same: at or below zero, nothing is predicted to
-        # succeed; above it, the first of the ties.
-        mean = torch.full((len(carrying), 1, 1), value, dtype=torch.float64)
+
+    def means(*values):
+        mean = torch.tensor(values, dtype=torch.float64).reshape(-1, 1, 1)
         mock = MockModel(MockPosterior(mean=mean, variance=torch.ones_like(mean)))
         mock.success_gp = real.success_gp  # the known successes, which the part reads too
         learner.model = mock
+
+    for value, expected in ((0.0, PUSH), (-0.5, PUSH), (1e-9, LIFT)):
+        # The same mean for every known sequence: at or below zero, nothing is
+        # predicted to succeed; above it, the first of the ties.
+        means(value, value, value)
         assert part.proposal(state, PUSH) == expected, value
-    # Unequal means: the highest wins, wherever it stands.
-    mean = torch.tensor([0.2, 0.7], dtype=torch.float64).reshape(2, 1, 1)
-    mock = MockModel(MockPosterior(mean=mean, variance=torch.ones_like(mean)))
-    mock.success_gp = real.success_gp
-    learner.model = mock
+    # Unequal means: the highest of those that would carry wins; the push,
+    # rated higher still, would not carry.
+    means(0.2, 0.7, 5.0)
     assert part.proposal(state, PUSH) == STORE

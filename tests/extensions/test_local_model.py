@@ -20,11 +20,10 @@ from botorch.utils.testing import MockModel, MockPosterior
 pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
 pytest.importorskip("gymnasium", exc_type=ModuleNotFoundError)
 
-from vetting_episodes import record
+from vetting_episodes import candidate_rows as rows
+from vetting_episodes import learner_after
 
 from ilrl.actions import ActionSequence
-from ilrl.extensions import BroadReach, BroadReachSettings
-from ilrl.learner import InteractiveLearner, LearnerSettings
 from ilrl.tasks.tabletop.plugin import EnvTable, make_env
 
 LIFT = ActionSequence.parse("grasp:start_0 displace:target_0 retract:rest")
@@ -40,24 +39,6 @@ def env():
     env = make_env(EnvTable(max_boxes=1))
     yield env
     env.close()
-
-
-def learner_after(env, episodes, **reach) -> tuple[InteractiveLearner, BroadReach, torch.Tensor]:
-    obs, _ = env.reset(seed=0)
-    state = tuple(float(v) for v in obs)
-    settings = LearnerSettings(broad_reach=BroadReachSettings(**reach))
-    learner = InteractiveLearner(env, None, None, settings)
-    learner.replay([
-        record(n, seq, decision, success=ok, state=state)
-        for n, (seq, decision, ok) in enumerate(episodes, start=1)
-    ])  # fmt: skip
-    (part,) = [p for p in learner.parts if p.name == "broad_reach"]
-    return learner, part, learner.features(obs)
-
-
-def rows(learner, state, seqs) -> torch.Tensor:
-    A = learner.space.encode(seqs, dtype=state.dtype)
-    return torch.cat([state.expand(len(seqs), -1), A], -1).unsqueeze(1)
 
 
 def test_the_local_model_learns_every_experience_at_its_own_scale(env):

@@ -17,10 +17,11 @@ from botorch.utils.testing import MockModel, MockPosterior
 pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
 pytest.importorskip("gymnasium", exc_type=ModuleNotFoundError)
 
+from vetting_episodes import candidate_rows as candidates
+from vetting_episodes import learner_after as learner_with
 from vetting_episodes import record
 
 from ilrl.actions import ActionSequence
-from ilrl.extensions import BroadReach, BroadReachSettings
 from ilrl.learner import InteractiveLearner, LearnerSettings
 from ilrl.tasks.tabletop.plugin import EnvTable, make_env
 
@@ -43,28 +44,6 @@ def nonlocal_env(env):
     env.unwrapped.state_layout = dataclasses.replace(layout, local=())
     yield env
     env.unwrapped.state_layout = layout
-
-
-def learner_with(env, episodes, **reach) -> tuple[InteractiveLearner, BroadReach, torch.Tensor]:
-    """A learner that plans only, after ``episodes`` (``(sequence, decision, success)``)."""
-    obs, _ = env.reset(seed=0)
-    state = tuple(float(v) for v in obs)
-    settings = LearnerSettings(broad_reach=BroadReachSettings(**reach))
-    learner = InteractiveLearner(env, None, None, settings)
-    learner.replay(
-        [
-            record(n, seq, decision, success=success, state=state)
-            for n, (seq, decision, success) in enumerate(episodes, start=1)
-        ]
-    )
-    (part,) = [p for p in learner.parts if p.name == "broad_reach"]
-    return learner, part, learner.features(obs)
-
-
-def candidates(learner, state, seqs) -> torch.Tensor:
-    """The ``b x 1 x d`` candidate rows of ``seqs`` at ``state``, as the learner builds them."""
-    A = learner.space.encode(seqs, dtype=state.dtype)
-    return torch.cat([state.expand(len(seqs), -1), A], -1).unsqueeze(1)
 
 
 def test_the_part_is_built_from_its_settings(env):

@@ -50,6 +50,7 @@ from torch import Tensor
 
 from ilrl.acquisition import expected_deviation_and_posterior
 from ilrl.actions import ActionSequence
+from ilrl.decision import known_sequence_means
 from ilrl.extensions.base import LearnerPart
 from ilrl.extensions.vetting import Vetting
 
@@ -225,16 +226,12 @@ class BroadReach(LearnerPart):
         learner, vetting = self.learner, self.vetting
         if vetting.would_reach(state, proposal):
             return proposal
-        known = dict.fromkeys(learner.space.decode(learner.positives[:, learner.state_dim :]))
-        carrying = [seq for seq in known if vetting.would_reach(state, seq)]
-        if not carrying:
+        known, mean = known_sequence_means(learner.model, learner.space, state, learner.positives)
+        carrying = torch.tensor([vetting.would_reach(state, seq) for seq in known])
+        if not carrying.any():
             return proposal
-        A = learner.space.encode(carrying, dtype=state.dtype, device=state.device)
-        rows = torch.cat([state.expand(A.shape[0], -1), A], -1).unsqueeze(-2)
-        with torch.no_grad():
-            mean = learner.model.posterior(rows).mean.reshape(-1)
-        best = int(mean.argmax())
-        return carrying[best] if float(mean[best]) > 0 else proposal
+        best = int(mean.masked_fill(~carrying, float("-inf")).argmax())
+        return known[best] if float(mean[best]) > 0 else proposal
 
     def observe(self, X: Tensor, Y: Tensor) -> None:
         """Successes join the reach model, every experience the local model."""
