@@ -317,15 +317,26 @@ def test_the_teachers_plan_beats_every_sequence_of_up_to_three_steps(env, option
     assert (approved == 0) == (options["kind"] == CRATE and options["box"] < options["slot"])
 
 
-def test_a_crate_behind_the_box_needs_the_box_moved_first(env):
+@pytest.mark.parametrize(
+    ("width", "slot", "box", "plan"),
+    [
+        (1.4, 0.9, 0.3, make_room_plan("lift")),
+        (1.4, 0.5, 0.1, make_room_plan("lift")),
+        # On a long shelf the box's nearest free place is the slot's place a level up.
+        (2.0, 0.5, 0.1, make_room_plan("lift", "slot_1")),
+        (2.0, 1.6, 1.2, make_room_plan("lift")),
+    ],
+)
+def test_a_crate_behind_the_box_needs_the_box_moved_first(width, slot, box, plan):
     # Every five-step sequence that moves something in two steps, then slides the
-    # crate: the plan (lifting the box to the level's end) is the best of them.
-    env.reset(seed=0, options=task(CRATE, 0, 0.9, 0.3, 20.0))
+    # crate: the plan is the best of them.
+    env = make_env(RestockTable(width=width))
+    env.reset(seed=0, options=task(CRATE, 0, slot, box, 20.0))
     steps = env.action_sequence_space.steps
     tail = [Step.parse("grasp:item"), Step.parse("slide:slot_0"), Step.parse("retract:rest")]
     family = [ActionSequence((a, b, *tail)) for a, b in itertools.product(steps, repeat=2)]
-    assert RestockTeacher().plan(env) == make_room_plan("lift")
-    assert _check_plan_against(env, family) >= 2  # by lift and by slide, at least
+    assert RestockTeacher().plan(env) == plan
+    assert _check_plan_against(env, family) >= 4  # at least the four ways of ROOM
 
 
 def test_the_plan_succeeds_in_every_sampled_state_and_uses_every_way(env):
@@ -443,6 +454,8 @@ def test_the_teacher_refuses_another_env():
         RestockTeacher().plan(object())
     with pytest.raises(ValueError, match="lift, slide or hoist"):
         make_room_plan("throw")
+    with pytest.raises(ValueError, match="end, slot_1 or slot_2"):
+        make_room_plan("lift", "slot_0")
 
 
 # ------------------------------------------------------------ the plugin

@@ -72,7 +72,7 @@ class RestockTable(Table):
         work_scale: ``W`` (J) at which a success earns reward 0.5.
     """
 
-    width: float = Field(1.4, ge=1.2, le=3.0)
+    width: float = Field(1.4, ge=1.2, le=2.0)
     parcel_fraction: float = Field(1.0 / 3.0, ge=0.0, le=1.0)
     crate_fraction: float = Field(1.0 / 3.0, ge=0.0, le=1.0)
     lift_payload: float = Field(10.0, gt=0.0, le=14.0)

@@ -25,7 +25,9 @@ on the trolley; ``slot_0`` .. ``slot_2``, the slot's ``x`` on each level;
   ``hoist_payload`` kg at any height, but is slow and costs more work;
 - ``slide:R`` keeps the object standing on its board and drags it along to
   ``R``'s ``x`` (from the trolley onto level 0, or along a level). Whatever
-  stands in the swept stretch is hit: a **collision**;
+  stands in the swept stretch is hit: a **collision**. Towards ``rest``, in
+  front of the shelf, it drags the object over the board's front edge, where
+  it drops;
 - ``retract:R`` opens the gripper and flies to ``R``.
 
 Setting an object down where another one stands is a collision too; flights
@@ -115,6 +117,7 @@ _LIFT_CLEAR = 0.05  # an object is raised this much (m) over its board to carry 
 _CARRY_PER_KG_M = 0.5  # carrying, per kg and metre
 _HOIST_MOVE, _HOIST_TOOL = 3.0, 3.0  # the hoist's set-up (J), and its arms' extra load (kg)
 _SLIDE_MOVE, _SLIDE_PER_M = 1.5, 1.0  # lowering and aligning the hand; dragging it, per metre
+_FRONT_DEPTH = 0.3  # from where objects stand on a board to its front edge (m)
 
 
 def state_layout(names: tuple[str, ...] = FEATURES) -> StateLayout:
@@ -171,8 +174,8 @@ class RestockGeometry:
             problems.append("parcel_fraction + crate_fraction must be at most 1")
         if self.lift_payload_top > self.lift_payload:
             problems.append("lift_payload_top must not exceed lift_payload")
-        if not 1.2 <= self.width <= 3.0:
-            problems.append(f"width must lie in [1.2, 3] m, got {self.width!r}")
+        if not 1.2 <= self.width <= 2.0:
+            problems.append(f"width must lie in [1.2, 2] m, got {self.width!r}")
         if self.hoist_payload >= _MASS["crate"][0]:
             problems.append(f"hoist_payload must be below a crate's {_MASS['crate'][0]:g} kg")
         if problems:
@@ -427,7 +430,7 @@ class RestockEnv(gym.Env):
             surface = self._surface_of(ref)
             start, closed = hand.pos, hand.closed
             if prim == "slide":
-                hit, w = self._slide(hand, float(target[0]), objects)
+                hit, w = self._slide(hand, target, surface is None, objects)
                 work += w
                 end = hand.pos
             else:
@@ -525,10 +528,18 @@ class RestockEnv(gym.Env):
             obj.surface, obj.x = surface, x
         return hit, work, False
 
-    def _slide(self, hand: _Hand, x1: float, objects: tuple[_Object, ...]) -> tuple[bool, float]:
-        """Drag the hand (and what it holds) along its surface to ``x1``: (collision, work)."""
+    def _slide(
+        self, hand: _Hand, target: np.ndarray, off_front: bool, objects: tuple[_Object, ...]
+    ) -> tuple[bool, float]:
+        """Drag the hand (and what it holds) along its surface to ``target``'s ``x``.
+
+        Towards the rest pose (``off_front``), which lies in front of the
+        shelf, the hand drags what it holds over the board's front edge,
+        where it drops to the floor, and carries on to rest. Returns
+        ``(collision, work)``.
+        """
         g = self.geometry
-        x0 = float(hand.pos[0])
+        x0, x1 = float(hand.pos[0]), float(target[0])
         dx = abs(x1 - x0)
         obj = hand.holding
         if hand.surface is None:  # in the air: the hand sweeps along, touching nothing
@@ -537,6 +548,13 @@ class RestockEnv(gym.Env):
         s = hand.surface
         width = obj.width if obj is not None else _HAND_WIDTH
         mass = obj.mass if obj is not None else 0.0
+        if off_front:
+            work = _SLIDE_MOVE + _FRONT_DEPTH * (_SLIDE_PER_M + g.friction * mass * _G)
+            if obj is not None:
+                obj.surface, hand.holding, hand.closed = None, None, False
+            work += _flight(np.array([x0, 0.0, LEVEL_Z[s]]), target)
+            hand.pos, hand.surface = target.copy(), None
+            return False, work
         work = _SLIDE_MOVE + dx * (_SLIDE_PER_M + g.friction * mass * _G)
         low, high = min(x0, x1) - 0.5 * width, max(x0, x1) + 0.5 * width
         for o in objects:

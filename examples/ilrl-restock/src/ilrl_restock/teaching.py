@@ -26,6 +26,7 @@ from ilrl.motion import Trajectory
 from ilrl_restock.env import FEATURES, LEVEL_Z, PATH_Y, RestockEnv
 
 __all__ = [
+    "ROOM",
     "RestockSegmenter",
     "RestockTeacher",
     "hoist_plan",
@@ -50,11 +51,21 @@ def slide_plan() -> ActionSequence:
     return ActionSequence.parse("grasp:item slide:slot_0 retract:rest")
 
 
-def make_room_plan(how: str = "lift") -> ActionSequence:
-    """Move the box to the level's far end (``how``: ``lift`` or ``slide``), then slide the item."""
+def make_room_plan(how: str = "lift", to: str = "end") -> ActionSequence:
+    """Move the box (by ``how``: ``lift``, ``slide`` or ``hoist``) to ``to``, then slide the item.
+
+    ``to`` is where the box goes: the far end of its level (``end``), or the
+    slot's place on another level (``slot_1``, ``slot_2``).
+    """
     if how not in ("lift", "slide", "hoist"):
         raise ValueError(f"the box is moved by lift, slide or hoist, not {how!r}")
-    return ActionSequence.parse(f"grasp:box {how}:end grasp:item slide:slot_0 retract:rest")
+    if to not in ("end", "slot_1", "slot_2"):
+        raise ValueError(f"the box goes to end, slot_1 or slot_2, not {to!r}")
+    return ActionSequence.parse(f"grasp:box {how}:{to} grasp:item slide:slot_0 retract:rest")
+
+
+#: The ways of making room for a crate that a person would consider.
+ROOM = (("lift", "end"), ("slide", "end"), ("lift", "slot_1"), ("lift", "slot_2"))
 
 
 def _station(env: Any) -> RestockEnv:
@@ -82,14 +93,19 @@ class RestockTeacher:
 
         Lifting costs less work than hoisting or sliding wherever the arm can
         carry the item that high; a crate can only be slid, straight in where
-        the box stands beyond the slot, and after lifting the box to the
-        level's far end where it stands between the trolley and the slot.
+        the box stands beyond the slot. Where the box stands between the
+        trolley and the slot, it is first moved out of the way, whichever of
+        the ways in :data:`ROOM` costs least (on the default shelf: lifted
+        to the level's far end).
         """
         station = _station(env)
         _, level, slot_x, box_x, mass = station.state
         k = int(level)
         if station.kind == "crate":
-            return slide_plan() if box_x > slot_x else make_room_plan("lift")
+            if box_x > slot_x:
+                return slide_plan()
+            ways = [make_room_plan(how, to) for how, to in ROOM]
+            return max(ways, key=lambda seq: station.simulate(seq)["reward"])
         if mass <= station.geometry.lift_limit(LEVEL_Z[k]):
             return lift_plan(k)
         return hoist_plan(k)
@@ -99,19 +115,14 @@ class RestockTeacher:
 
         For a book or a parcel: the lift and the hoist into its slot, and on
         level 0 the slide off the trolley. For a crate: the straight slide,
-        the slide after moving the box by lift or by slide, and the lift and
-        the hoist (too heavy for either).
+        the slide after moving the box each way of :data:`ROOM`, and the lift
+        and the hoist (too heavy for either).
         """
         station = _station(env)
         k = station.level
         if station.kind == "crate":
-            return [
-                slide_plan(),
-                make_room_plan("lift"),
-                make_room_plan("slide"),
-                lift_plan(0),
-                hoist_plan(0),
-            ]
+            rooms = [make_room_plan(how, to) for how, to in ROOM]
+            return [slide_plan(), *rooms, lift_plan(0), hoist_plan(0)]
         return [lift_plan(k), hoist_plan(k), *([slide_plan()] if k == 0 else [])]
 
     def demonstrate(self, env: Any) -> Demonstration:
