@@ -10,3 +10,6 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 if importlib.util.find_spec("ilrl_sorting") is None:
     sys.path.insert(0, str(EXAMPLES / "ilrl-sorting" / "src"))
+
+if importlib.util.find_spec("ilrl_workshop") is None:
+    sys.path.insert(0, str(EXAMPLES / "ilrl-workshop" / "src"))

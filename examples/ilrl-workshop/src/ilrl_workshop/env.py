@@ -142,10 +142,11 @@ def state_layout(names: tuple[str, ...] = FEATURES) -> StateLayout:
 
 def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     """The distance from point ``p`` to the segment ``a``-``b`` (2-D)."""
-    ab = b - a
-    n = float(ab @ ab)
-    u = 0.0 if n == 0.0 else min(1.0, max(0.0, float((p - a) @ ab) / n))
-    return float(np.linalg.norm(p - (a + u * ab)))
+    ax, ay, px, py = float(a[0]), float(a[1]), float(p[0]), float(p[1])
+    dx, dy = float(b[0]) - ax, float(b[1]) - ay
+    n = dx * dx + dy * dy
+    u = 0.0 if n == 0.0 else min(1.0, max(0.0, ((px - ax) * dx + (py - ay) * dy) / n))
+    return math.hypot(px - ax - u * dx, py - ay - u * dy)
 
 
 @dataclass(frozen=True)
@@ -234,7 +235,8 @@ class WorkshopGeometry:
 
     def liftable(self, tool: int, xy: np.ndarray) -> bool:
         """Whether the arm can hold the tool in the air at ``xy``."""
-        return bool(np.linalg.norm(np.asarray(xy) - self.shoulder) <= self.reach(tool))
+        dx, dy = float(xy[0]) - 0.5 * self.bench_length, float(xy[1]) + self.shoulder_y
+        return math.hypot(dx, dy) <= self.reach(tool)
 
     def home(self, tool: int) -> str:
         """The reference point of the tool's rack."""
@@ -256,7 +258,7 @@ def candidate_plans(tool: int, target: int, geometry: WorkshopGeometry) -> list[
     """
     goal = "bin" if target == 1 else geometry.home(tool)
     ending = [Step("press", goal)] if goal == "charger" else []
-    moves = [Step(p, w) for w in WAYPOINTS if w != goal for p in ("slide", "lift")]
+    moves = [Step(p, w) for w in WAYPOINTS for p in ("slide", "lift")]
     plans = []
     for n in range(3):
         for via in itertools.product(moves, repeat=n):
@@ -442,7 +444,7 @@ class WorkshopEnv(gym.Env):
     def solvable(self) -> bool:
         """Whether a plan of :func:`candidate_plans` succeeds in the current state."""
         return any(
-            self.simulate(plan)["success"]
+            self.simulate(plan, trajectory=False)["success"]
             for plan in candidate_plans(self.tool, self.target, self.geometry)
         )
 
@@ -487,8 +489,13 @@ class WorkshopEnv(gym.Env):
         grinder = self.state[4:6]
         return _segment_distance(grinder, start, end) <= g.grinder_radius + 0.5 * width
 
-    def simulate(self, action: Any) -> dict[str, Any]:
+    def simulate(self, action: Any, *, trajectory: bool = True) -> dict[str, Any]:
         """Run a sequence on the current task without ending the episode.
+
+        Args:
+            action: As for :meth:`step`.
+            trajectory: Whether to build ``info["trajectory"]`` (``None``
+                otherwise: faster, for a teacher that only needs the outcome).
 
         Returns:
             The ``info`` of :meth:`step`: ``reward``, ``success``,
@@ -504,15 +511,13 @@ class WorkshopEnv(gym.Env):
         tool = int(self.state[0])
         mass, width = g.masses[tool], g.widths[tool]
         refs = self.reference_positions()
-        w = _World(
-            hand=refs["rest"][:2].copy(), hand_z=REST_Z, tool_xy=self.state[2:4].copy()
-        )
+        w = _World(hand=refs["rest"][:2].copy(), hand_z=REST_Z, tool_xy=self.state[2:4].copy())
         work, collision_step, stalled = 0.0, None, 0
         points, grip = [refs["rest"]], [False]
         for i, step in enumerate(seq):
             ref, target = step.reference, refs[step.reference]
             xy = target[:2]
-            dist = float(np.linalg.norm(xy - w.hand))
+            dist = math.hypot(float(xy[0] - w.hand[0]), float(xy[1] - w.hand[1]))
             if step.primitive == "slide":
                 held = w.holding
                 points.append(np.array([*(0.5 * (w.hand + xy)), BENCH_Z]))
@@ -590,7 +595,7 @@ class WorkshopEnv(gym.Env):
             "stalled": stalled,
             "steps_run": len(seq) if collision_step is None else collision_step + 1,
             "collision_step": collision_step,
-            "trajectory": self._trajectory(points, grip, refs),
+            "trajectory": self._trajectory(points, grip, refs) if trajectory else None,
             "sequence": str(seq),
         }
 
@@ -599,7 +604,10 @@ class WorkshopEnv(gym.Env):
         """Whether the tool (not held) is at reference point ``ref``."""
         if ref not in _ON_BENCH:
             return ref == w.place  # hung on that hook, or in the bin
-        return w.place == "bench" and bool(np.allclose(w.tool_xy, refs[ref][:2], atol=1e-9))
+        xy = refs[ref]
+        return w.place == "bench" and bool(
+            abs(w.tool_xy[0] - xy[0]) <= 1e-9 and abs(w.tool_xy[1] - xy[1]) <= 1e-9
+        )
 
     @staticmethod
     def _release(w: _World) -> None:

@@ -72,7 +72,7 @@ class WorkshopTeacher:
         workshop = _workshop(env)
         best, best_key = None, None
         for plan in candidate_plans(workshop.tool, workshop.target, workshop.geometry):
-            info = workshop.simulate(plan)
+            info = workshop.simulate(plan, trajectory=False)
             if info["success"]:
                 key = (-info["reward"], len(plan))
                 if best_key is None or key < best_key:
@@ -124,7 +124,7 @@ class WorkshopTeacher:
 
     def judge(self, env: Any, sequence: ActionSequence) -> bool:
         """Approve exactly the sequences that put the tool away without a collision."""
-        info = _workshop(env).simulate(sequence)
+        info = _workshop(env).simulate(sequence, trajectory=False)
         return bool(info["success"] and not info["collision"])
 
 
