@@ -661,8 +661,3 @@ class WorkshopEnv(gym.Env):
         hand = np.stack([np.asarray(p, dtype=np.float64) for p in points])
         t = np.arange(len(points), dtype=np.float64)
         return Trajectory(t, hand, np.asarray(grip, dtype=bool), refs)
-
-
-def distance_from_shoulder(geometry: WorkshopGeometry, xy: Any) -> float:
-    """The horizontal distance (m) of ``xy`` from the arm's shoulder."""
-    return float(math.dist(tuple(np.asarray(xy, dtype=float)), tuple(geometry.shoulder)))
