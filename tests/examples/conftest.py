@@ -8,8 +8,10 @@ from pathlib import Path
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
-if importlib.util.find_spec("ilrl_sorting") is None:
-    sys.path.insert(0, str(EXAMPLES / "ilrl-sorting" / "src"))
-
-if importlib.util.find_spec("ilrl_restock") is None:
-    sys.path.insert(0, str(EXAMPLES / "ilrl-restock" / "src"))
+for package, folder in (
+    ("ilrl_sorting", "ilrl-sorting"),
+    ("ilrl_restock", "ilrl-restock"),
+    ("ilrl_workshop", "ilrl-workshop"),
+):
+    if importlib.util.find_spec(package) is None:
+        sys.path.insert(0, str(EXAMPLES / folder / "src"))
