@@ -8,15 +8,13 @@ learner's experience does. One episode = ``decide`` (eq. 4 over the positives)
 (about 900 candidates) + adding the executed experience to the model.
 
 Prints, for n = 150, 1000, 5000: the median episode time and its breakdown.
-episode: decide + the learner's search with its safe set (``safe``) + update.
-+reach: the same episode with broad reach, the learner's default, which adds a
-second model's bounds for 3 candidates (those whose sequence reaches) and its
-update, fitted to the successes alone; the vetting's own bookkeeping (a few
-sequences per task class in Python sets) is left out. +local: the +reach episode
-with broad reach's local model too (the tabletop's: its layout declares the push
-local), fitted to every experience with the positions scaled 1.0 / 0.5, which
-judges the candidates that hold a push and that the safe set admitted (as the
-learner does) and is updated every episode. search: ``optimize_neighborhood`` with
+episode: decide + the search with a value bound on every candidate (``safe``) + update.
++evidence: the learner's default episode, with its evidence part
+(:class:`~ilrl.extensions.Evidence`, the tabletop's layout: four positions, two
+context features, ``push`` local): eq. (4) with its per-positive weights, the
+search through ``optimize_neighborhood`` with its candidates and filter, the
+value model's update and the outcome model's (one refit of the sequence's GP
+and of the shared prior median). search: ``optimize_neighborhood`` with
 ExpectedDeviation alone, broken down into kernel (time in both components'
 cross-covariance calls, memoised string-kernel values included), solve (the
 rest of the components' predictions, mostly triangular solves) and acq+rest
@@ -42,8 +40,11 @@ from ilrl.acquisition import (
     optimize_neighborhood,
 )
 from ilrl.actions import ActionSequence, ActionSpace, Step
-from ilrl.decision import decide
+from ilrl.decision import Decision, decide
+from ilrl.extensions import Evidence, PartView
 from ilrl.models import MixtureQModel
+from ilrl.records import Episode
+from ilrl.tasks.layout import StateLayout
 from ilrl.tasks.tabletop.vocabulary import action_space
 
 STATE_DIM = 6
@@ -73,6 +74,8 @@ def experiences(space: ActionSpace, n: int, seed: int = 0) -> tuple[torch.Tensor
         seqs.append(seq)
     g = torch.Generator().manual_seed(seed)
     S = torch.rand(n, STATE_DIM, generator=g, dtype=torch.float64)
+    # The last two features name a task class (the box count and the highlighted box).
+    S[:, 4:] = torch.randint(0, 3, (n, 2), generator=g).to(S) / 2
     X = torch.cat([S, space.encode(seqs)], -1)
     Y = torch.where(
         torch.rand(n, 1, generator=g, dtype=torch.float64) < 0.8,
@@ -125,18 +128,15 @@ def bench(n: int, repeats: int, weighting: str = "precision") -> dict[str, float
     t0 = time.perf_counter()
     model = MixtureQModel(X[:n], Y[:n], state_dim=STATE_DIM, max_length=12, weighting=weighting)
     build = time.perf_counter() - t0
-    # Broad reach's second model: the successes alone, positions scaled 0.1 / 0.5.
-    factor = torch.tensor([0.2] * 4 + [1.0] * (X.shape[-1] - 4), dtype=X.dtype)
-    XR = X * factor
-    won = Y[:n, 0] > 0
-    reach = MixtureQModel(
-        XR[:n][won], Y[:n][won], state_dim=STATE_DIM, max_length=12, weighting=weighting
+    evidence = Evidence()
+    layout = StateLayout(continuous=(0, 1, 2, 3), context=(4, 5), local=("push",))
+    evidence.attach(PartView(space, layout, STATE_DIM, 1.0))
+    t0 = time.perf_counter()
+    evidence.model.add(X[:n], torch.where(Y[:n, 0] > 0, 1.0, -1.0).to(X))
+    build_evidence = time.perf_counter() - t0
+    learner_model = MixtureQModel(
+        X[:n], Y[:n], state_dim=STATE_DIM, max_length=12, weighting=weighting
     )
-    # The local model: every experience, positions scaled 1.0 / 0.5.
-    narrow = torch.tensor([2.0] * 4 + [1.0] * (X.shape[-1] - 4), dtype=X.dtype)
-    XL = X * narrow
-    local = MixtureQModel(XL[:n], Y[:n], state_dim=STATE_DIM, max_length=12, weighting=weighting)
-    push = float(space.primitives.index("push"))
     long_seq = ActionSequence(
         [Step("grasp", "start_1"), Step("displace", "store_a_0")] * 2
         + [Step("grasp", "start_0"), Step("push", "target_0")] * 2
@@ -146,8 +146,7 @@ def bench(n: int, repeats: int, weighting: str = "precision") -> dict[str, float
         k: []
         for k in (
             "episode",
-            "reach",
-            "local",
+            "evidence",
             "decide",
             "search",
             "safe",
@@ -174,27 +173,16 @@ def bench(n: int, repeats: int, weighting: str = "precision") -> dict[str, float
         t0 = time.perf_counter()
         candidates = neighborhood_inputs(space, state, long_seq)
         _, mean, variance = expected_deviation_and_posterior(model, candidates, best_f)
-        safe = mean - 2.0 * variance.clamp_min(0).sqrt() > 0
+        bound = mean - 2.0 * variance.clamp_min(0).sqrt()
+        bool((bound > 0).any())
         t_safe = time.perf_counter() - t0
-        # Broad reach: ED and the bounds from one posterior, then the reach model on
-        # the few candidates whose sequence reaches (here 3), and a second update.
-        t0 = time.perf_counter()
-        expected_deviation_and_posterior(model, candidates, best_f)
-        expected_deviation_and_posterior(reach, candidates[:3] * factor, best_f)
-        t_reach = time.perf_counter() - t0
-        # The local model on the candidates with a push, and its update.
-        t0 = time.perf_counter()
-        pushing = safe & (candidates[:, 0, STATE_DIM : STATE_DIM + 12] == push).any(-1)
-        expected_deviation_and_posterior(local, candidates[pushing] * narrow, 0.0)
-        t_local = time.perf_counter() - t0
         new = n + r
         t_update = timed(model.add_observations, X[new : new + 1], Y[new : new + 1])
-        if Y[new, 0] > 0:
-            t_reach += timed(reach.add_observations, XR[new : new + 1], Y[new : new + 1])
-        t_local += timed(local.add_observations, XL[new : new + 1], Y[new : new + 1])
+        t_evidence = timed(
+            evidence_episode, learner_model, evidence, space, state, X[new], Y[new, 0]
+        )
         rows["episode"].append(t_decide + t_safe + t_update)
-        rows["reach"].append(t_decide + t_reach + t_update)
-        rows["local"].append(t_decide + t_reach + t_local + t_update)
+        rows["evidence"].append(t_evidence)
         rows["safe"].append(t_safe)
         rows["decide"].append(t_decide)
         rows["search"].append(t_search)
@@ -203,9 +191,55 @@ def bench(n: int, repeats: int, weighting: str = "precision") -> dict[str, float
         rows["solve"].append(t_solve)
     out = {k: statistics.median(v) * 1e3 for k, v in rows.items()}
     out["build"] = build * 1e3
+    out["build_evidence"] = build_evidence * 1e3
     out["candidates"] = neighborhood_inputs(space, state, long_seq).shape[0]
-    out["pushing"] = int(pushing.sum())
+    out["groups"] = len(evidence.model.groups())
     return out
+
+
+def evidence_episode(
+    model: MixtureQModel,
+    evidence: Evidence,
+    space: ActionSpace,
+    state: torch.Tensor,
+    new: torch.Tensor,
+    reward: torch.Tensor,
+) -> None:
+    """One episode of the learner with its evidence part, as InteractiveLearner runs it."""
+    positives = model.success_gp.train_X
+    decision = decide(
+        model,
+        space,
+        state,
+        positives,
+        theta=0.25,
+        alpha=0.25,
+        state_weights=evidence.decision_weights(positives),
+    )
+    start = decision.example_sequence
+    best_f = float(model.posterior(torch.cat([state, space.encode(start)[0]])[None, None]).mean)
+    acq = ExpectedDeviation(model, best_f=best_f)
+
+    def admit(X, mean, variance):
+        everything = torch.ones(X.shape[0], dtype=torch.bool)
+        return evidence.admit(state, X, mean, variance, everything)
+
+    optimize_neighborhood(acq, space, state, start, extra=evidence.candidates(state), admit=admit)
+    model.add_observations(new.unsqueeze(0), reward.reshape(1, 1))
+    executed = space.decode(new[STATE_DIM:].unsqueeze(0))[0]
+    episode = Episode(
+        episode=1,
+        state=tuple(new[:STATE_DIM].tolist()),
+        decision=Decision.ACT,
+        approved=None,
+        proposal=None,
+        executed=executed,
+        reward=float(reward),
+        success=bool(reward > 0),
+        decision_score=None,
+        time_s=0.0,
+    )
+    evidence.record(episode, new[:STATE_DIM])
 
 
 def main() -> None:
@@ -226,8 +260,7 @@ def main() -> None:
     # Columns: heading, and the figure of bench()'s result (acq+rest is the search's remainder).
     columns = {
         "episode": "episode",
-        "+reach": "reach",
-        "+local": "local",
+        "+evidence": "evidence",
         "decide": "decide",
         "search": "search",
         "safe": "safe",
@@ -243,8 +276,8 @@ def main() -> None:
         r["rest"] = r["search"] - r["kernel"] - r["solve"]
         print(f"{n:>9} " + " ".join(f"{r[key]:>9.1f}" for key in columns.values()))
     print(
-        f"candidates per search: {int(r['candidates'])}, of which the local model "
-        f"judges {int(r['pushing'])}"
+        f"candidates per search: {int(r['candidates'])}; outcome GPs (class x sequence): "
+        f"{int(r['groups'])}; building them took {r['build_evidence']:.0f} ms"
     )
 
 

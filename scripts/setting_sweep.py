@@ -1,15 +1,15 @@
 """How the teacher's burden and the safety change with one learner setting.
 
 Runs the learner with the scripted teacher on an experiment for each value of
-one ``[learner]`` setting (``theta``, ``state_scale``, ``act_confidence``,
+one ``[learner]`` setting (``theta``, ``state_scale``, ``evidence.confidence``,
 ...) and each seed, in a process pool; prints a table of medians and ranges,
 and writes the per-run counts as JSON and a figure (teacher requests and
 collisions against the setting, one point per seed). ``ilrl sweep`` compares
 learners; this script traces one learner's trade-off.
 
     python scripts/setting_sweep.py --experiment stack --setting state_scale \\
-        --values 0.25 0.3 0.4 0.5 --seeds 20 --fix broad_reach.enabled=false \\
-        --out docs/_static/position_scale_sweep_stack
+        --values 0.25 0.3 0.4 0.5 --seeds 20 --fix evidence.confidence=3 \\
+        --out state_scale_sweep_stack
 
 ``--fix KEY=VALUE`` (repeatable, VALUE in TOML syntax) holds another
 ``[learner]`` setting at a value other than its default.
@@ -65,7 +65,7 @@ def run_one(job: tuple[str, int, int, str, float, dict]) -> dict:
 
 
 def nest(flat: dict) -> dict:
-    """``{"safe_set.confidence": 3}`` as ``{"safe_set": {"confidence": 3}}``."""
+    """``{"evidence.confidence": 3}`` as ``{"evidence": {"confidence": 3}}``."""
     out: dict = {}
     for key, value in flat.items():
         *tables, name = key.split(".")
@@ -104,7 +104,7 @@ def main() -> None:
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help="hold a [learner] setting at VALUE (TOML syntax), e.g. broad_reach.enabled=false",
+        help="hold a [learner] setting at VALUE (TOML syntax), e.g. evidence.confidence=3",
     )
     args = parser.parse_args()
     import tomllib
@@ -129,7 +129,7 @@ def main() -> None:
     if field_type(LearnerConfig, args.setting) is not float:
         parser.error(
             f"--setting {args.setting!r} is not a numeric [learner] setting; give a key like "
-            "theta, state_scale or safe_set.confidence"
+            "theta, state_scale or evidence.confidence"
         )
 
     episodes = args.episodes or default_config(args.experiment).episodes

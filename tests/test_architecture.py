@@ -204,3 +204,19 @@ def test_the_checks_see_real_edges():
     assert "push" in " ".join(
         _code_strings(ast.parse(MODULES["ilrl.tasks.tabletop.vocabulary"].read_text()))
     )
+
+
+def test_the_parts_do_not_know_the_learner():
+    """A part sees a :class:`~ilrl.extensions.PartView`, not the loop: no part module
+    imports :mod:`ilrl.learner`, not even for its annotations."""
+    parts = [n for n in MODULES if n == "ilrl.extensions" or n.startswith("ilrl.extensions.")]
+    assert "ilrl.extensions.base" in parts and "ilrl.extensions.evidence" in parts
+    for name in parts:
+        tree = ast.parse(MODULES[name].read_text())
+        named = {
+            node.module
+            for node in ast.walk(tree)
+            if isinstance(node, ast.ImportFrom) and node.module
+        } | {a.name for node in ast.walk(tree) if isinstance(node, ast.Import) for a in node.names}
+        assert not {m for m in named if m == "ilrl.learner" or m.startswith("ilrl.learner.")}, name
+    assert "ilrl.extensions" in GRAPH["ilrl.learner"]  # the loop knows its parts

@@ -238,9 +238,10 @@ def test_terminal_teacher_through_stdin(tmp_path: Path, capsys, monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     # Episode 1 has no experience: a demonstration (the typed sequence). Episode
-    # 2 proposes (answered "y"), or asks again (the "y" is refused, the sequence
-    # read next); then the input ends and the teacher quits.
-    monkeypatch.setattr(sys, "stdin", io.StringIO(f"{SEQUENCE}\ny\n{SEQUENCE}\n"))
+    # 2 asks again (one success is not enough to act alone); then the input ends
+    # and the teacher quits. (With a "y" for episode 2, episode 3 acts alone and
+    # the run completes.)
+    monkeypatch.setattr(sys, "stdin", io.StringIO(f"{SEQUENCE}\n"))
     out = tmp_path / "t"
     argv = ["run", "single-box", "--episodes", "3", "--teacher", "terminal", "--out", str(out)]
     rc, stdout, stderr = run_cli([*argv, "--no-figures"], capsys)
@@ -250,7 +251,7 @@ def test_terminal_teacher_through_stdin(tmp_path: Path, capsys, monkeypatch):
     assert "teacher quit" in stderr and "--episodes 3 --resume --teacher terminal" in stderr
     with ExperienceStore.open(out / STORE_FILENAME, read_only=True) as store:
         episodes = list(store.episodes())
-        assert 2 <= len(episodes) < 3
+        assert len(episodes) == 1
         assert episodes[0].outcome == "demonstration"
         assert str(store.demonstration(1).intended) == SEQUENCE
         assert str(episodes[0].executed) == SEQUENCE

@@ -1,15 +1,14 @@
-"""The learner's view of experience: model features, task classes, candidate rows, replay.
+"""The learner's view of experience: model features, task classes, candidate codes, replay.
 
 Every check has a second computation beside it: the features of an
 observation against the same observation declared in other units (a
 Gymnasium wrapper), the task class against the stored episodes' context
-features, the candidate rows against the decoded sequences, the replayed
+features, the candidate codes against the decoded sequences, the replayed
 demonstrations against the episodes' own count.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import time
 
 import gymnasium as gym
@@ -21,7 +20,7 @@ pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
 
 from ilrl.acquisition import neighborhood_inputs
 from ilrl.actions import ActionSequence
-from ilrl.extensions import BroadReachSettings, SafeSetSettings
+from ilrl.extensions import EvidenceSettings, PartView
 from ilrl.learner import InteractiveLearner, LearnerSettings
 from ilrl.records import Episode
 from ilrl.tasks import StateLayout
@@ -85,7 +84,7 @@ class Affine(gym.ObservationWrapper):
 # ----------------------------------------------------------------- features
 @pytest.mark.parametrize("scale", [0.5, 0.2])
 def test_the_features_do_not_depend_on_the_units_the_space_declares(env, scale):
-    settings = dataclasses.replace(LearnerSettings(), state_scale=scale)
+    settings = LearnerSettings(state_scale=scale)
     plain = InteractiveLearner(env, None, None, settings)
     wrapped_env = Affine(env)
     wrapped = InteractiveLearner(wrapped_env, None, None, settings)
@@ -155,16 +154,18 @@ def test_a_learner_builds_its_model_and_parts_from_its_settings(env):
         success_lengthscale=0.3,
         failure_lengthscale=0.07,
         weighting="reduction",
-        safe_set=SafeSetSettings(1.5),
-        broad_reach=BroadReachSettings(strict_confidence=4.0),
+        evidence=EvidenceSettings(confidence=1.5, lengthscale=0.3),
     )
     learner = InteractiveLearner(env, None, None, settings, seed=11)
     assert learner.settings is settings and learner.seed == 11
     assert learner.state_dim == 6 and learner.next_episode == 1
     assert learner.layout is env.unwrapped.state_layout
     assert learner.timings == {"simulation": 0.0, "model": 0.0, "teacher": 0.0}
-    assert [p.name for p in learner.parts] == ["safe_set", "broad_reach"]
-    assert all(p.learner is learner for p in learner.parts)
+    assert [p.name for p in learner.parts] == ["evidence"]
+    assert learner.parts[0].settings == settings.evidence
+    # A part sees a view of the learner, not the learner itself.
+    view = PartView(learner.space, learner.layout, learner.state_dim, settings.q_max)
+    assert all(p.learner == view for p in learner.parts)
     model = learner.model
     assert model.num_train == 0 and learner.positives.shape == (0, 6 + 2 * 3)
     fresh = learner.new_model()
@@ -202,7 +203,7 @@ def test_every_state_is_of_one_class_without_context_features(env, states):
     env_layout = env.unwrapped.state_layout
     try:
         env.unwrapped.state_layout = flat.state_layout
-        learner = InteractiveLearner(flat, None, None, LearnerSettings(broad_reach=None))
+        learner = InteractiveLearner(flat, None, None, LearnerSettings())
     finally:
         env.unwrapped.state_layout = env_layout
     assert learner.layout.context == ()
@@ -239,70 +240,36 @@ def decoded(learner, X):
     return learner.space.decode(X[:, 0, learner.state_dim :])
 
 
-def test_rows_of_finds_exactly_the_rows_holding_a_sequence(env, states):
-    learner = InteractiveLearner(env, None, None, LearnerSettings())
-    state = learner.features(next(iter(states.values()))[0])
-    X = neighborhood_inputs(learner.space, state, LIFT)
-    seqs = decoded(learner, X)
-    # One in the neighbourhood, one not, one that shares all but its last step with LIFT.
-    near = ActionSequence.parse("grasp:start_0 displace:target_0 retract:store_a_0")
-    far = ActionSequence.parse("push:store_b_2 push:store_b_2 push:store_b_2")
-    for wanted in ([LIFT], [near, far], [far], [LIFT, near, PUSH]):
-        got = learner.rows_of(X, wanted)
-        assert got.dtype == torch.bool and got.shape == (X.shape[0],)
-        assert got.tolist() == [s in wanted for s in seqs]
-    # A batch of two rows and three sequences: the shapes must not be confused.
-    two = X[[0, 5]]
-    got = learner.rows_of(two, [far, seqs[5], near])
-    assert got.tolist() == [seqs[0] in (far, seqs[5], near), True]
-    # float32 candidates too.
-    assert learner.rows_of(X.float(), [PUSH]).tolist() == [s == PUSH for s in seqs]
-
-
-def test_rows_with_step_finds_a_step_at_any_position(env, states):
+def test_holds_primitive_finds_a_primitive_at_any_position(env, states):
     learner = InteractiveLearner(env, None, None, LearnerSettings())
     state = learner.features(next(iter(states.values()))[0])
     X = neighborhood_inputs(learner.space, state, PUSH)
-    seqs = decoded(learner, X)
-    for steps in (["push:target_0"], ["retract:rest", "grasp:store_a_0"], ["displace:start_2"]):
-        got = learner.rows_with_step(X, steps)
-        expected = [
-            any(f"{p}:{r}" in steps for p, r in zip(s.primitives, s.references, strict=True))
-            for s in seqs
-        ]
-        assert 0 < sum(expected) < len(seqs)
-        assert got.dtype == torch.bool and got.shape == (X.shape[0],)
-        assert got.tolist() == expected
-    # The primitive and the reference must be of the same step: "grasp" at target_0 is
-    # nowhere in PUSH, though "grasp" and "target_0" both are.
-    assert not learner.rows_with_step(X[:1], ["grasp:target_0"]).any()
-    two = X[:2]
-    assert learner.rows_with_step(two, ["push:target_0", "retract:rest", "grasp:start_0"]).all()
-
-
-def test_rows_with_primitive_finds_a_primitive_at_any_position(env, states):
-    learner = InteractiveLearner(env, None, None, LearnerSettings())
-    state = learner.features(next(iter(states.values()))[0])
-    X = neighborhood_inputs(learner.space, state, PUSH)
+    codes = X[:, 0, learner.state_dim :]
+    space = learner.space
     seqs = decoded(learner, X)
     for primitives in (["push"], ["retract", "displace"], ["grasp"]):
-        got = learner.rows_with_primitive(X, primitives)
+        got = space.holds_primitive(codes, primitives)
         expected = [any(p in primitives for p in s.primitives) for s in seqs]
         assert 0 < sum(expected) < len(seqs)
         assert got.dtype == torch.bool and got.shape == (X.shape[0],)
         assert got.tolist() == expected
-        assert learner.rows_with_primitive(X.float(), primitives).tolist() == expected
+        assert space.holds_primitive(codes.float(), primitives).tolist() == expected
+        # Any leading shape: the candidates' ``b x 1 x 2L`` as well.
+        assert space.holds_primitive(X[:, :, learner.state_dim :], primitives).shape == (
+            X.shape[0],
+            1,
+        )
     # Only the primitive ids count: some rows without a push hold a reference
     # whose id is the push's.
-    L, push = learner.space.max_length, float(learner.space.primitives.index("push"))
-    refs = X[:, 0, learner.state_dim + L :]
+    L, push = space.max_length, float(space.primitives.index("push"))
+    refs = codes[:, L:]
     decoy = (refs == push).any(-1) & ~torch.tensor(["push" in s.primitives for s in seqs])
-    assert decoy.any() and not learner.rows_with_primitive(X, ["push"])[decoy].any()
-    assert learner.rows_with_primitive(X[:0], ["push"]).shape == (0,)
+    assert decoy.any() and not space.holds_primitive(codes, ["push"])[decoy].any()
+    assert space.holds_primitive(codes[:0], ["push"]).shape == (0,)
     with pytest.raises(
         ValueError, match=r"^primitives \['fly'\] are not of the action space \(its primitives: "
     ):
-        learner.rows_with_primitive(X, ["push", "fly"])
+        space.holds_primitive(codes, ["push", "fly"])
 
 
 # ------------------------------------------------------------------- replay

@@ -3,7 +3,7 @@
 Each test pins one behaviour that the tabletop with ilrl's parts cannot tell
 apart from a slightly wrong one: where time is charged, two parts' eq. (4)
 weights together, observations that are not flat (or a space with one bound),
-candidate rows on another device, a teacher's demonstration without ``exact``,
+candidate codes on another device, a teacher's demonstration without ``exact``,
 the episode a rejection question names, an env whose ``info`` says nothing of
 success, and what an episode's outcome carries. The envs are the real
 tabletop, seen through small Gymnasium wrappers; the teachers are the scripted
@@ -12,7 +12,6 @@ one with one method changed; the parts are :class:`LearnerPart` subclasses.
 
 from __future__ import annotations
 
-import dataclasses
 import itertools
 import time
 from types import SimpleNamespace
@@ -55,7 +54,7 @@ def library():
 
 def paper_learner(env, parts=(), **fields):
     """The paper's learner with ``parts`` and ``fields`` changed, after :data:`HISTORY`."""
-    settings = dataclasses.replace(LearnerSettings.paper(), **fields)
+    settings = LearnerSettings(**{**LearnerSettings.paper().model_dump(), **fields})
     learner = InteractiveLearner(env, None, None, settings, parts=list(parts))
     learner.replay(stored(env, HISTORY))
     return learner
@@ -150,10 +149,17 @@ class Weigh(LearnerPart):
 
     name = "weigh"
 
-    def __init__(self, weights):
+    def __init__(self, weights, per_positive=False):
         self.weights = torch.as_tensor(weights, dtype=torch.float64)
+        self.per_positive = per_positive
+        self.seen: list[torch.Tensor] = []
 
-    def decision_weights(self):
+    def decision_weights(self, positives):
+        self.seen.append(positives)
+        if self.per_positive:
+            # One row per positive: the i-th positive's weights are ``(i + 1) * weights``.
+            n = positives.shape[0]
+            return torch.arange(1, n + 1, dtype=torch.float64).unsqueeze(-1) * self.weights
         return self.weights
 
 
@@ -181,6 +187,32 @@ def test_the_weights_of_two_parts_are_multiplied(env):
         # Neither part's weights alone, nor their ratio, give that score.
         for other in (b, [x / y for x, y in zip(a, b, strict=True)]):
             assert abs(float(scores(state, other).min()) - assessment.score) > 1e-3
+
+
+def test_per_positive_weights_weigh_each_positive_and_multiply_with_the_others(env):
+    a = [2.0, 1.0, 0.5, 3.0, 1.0, 2.0]
+    b = [3.0, 4.0, 2.0, 0.5, 1.0, 1.5]
+    rows, flat = Weigh(a, per_positive=True), Weigh(b)
+    learner = paper_learner(env, [rows, flat])
+    d = learner.state_dim
+    positives = learner.positives
+    n = positives.shape[0]
+    assert n >= 2  # the rows must differ
+    with torch.no_grad():
+        mu = learner.model.posterior(positives.unsqueeze(-2)).mean.reshape(-1)
+    scale = torch.arange(1, n + 1, dtype=torch.float64).unsqueeze(-1)
+    w = scale * torch.tensor(a, dtype=torch.float64) * torch.tensor(b, dtype=torch.float64)
+    for seed in (7, 8, 9):
+        state = learner.features(env.reset(seed=seed)[0])
+        expected = 1.0 * (1.0 - mu) + torch.linalg.vector_norm(
+            (positives[:, :d] - state) * w, dim=-1
+        )
+        assessment = learner.decide(state)
+        assert assessment.score == pytest.approx(float(expected.min()), abs=1e-9)
+        assert assessment.example_index == int(expected.argmin())
+    # Each part was given the positives, every time eq. (4) was asked.
+    assert len(rows.seen) == len(flat.seen) == 3
+    assert all(torch.equal(p, positives) for p in rows.seen + flat.seen)
 
 
 # ----------------------------------------------------- non-flat observations
@@ -256,29 +288,26 @@ def test_a_space_with_a_lower_bound_only_is_not_rescaled(env):
     assert torch.equal(learner.features(obs), expected)
 
 
-# ------------------------------------------------------ rows on any device
-def test_the_candidate_row_helpers_answer_on_the_candidates_device(env):
+# ------------------------------------------------------ codes on any device
+def test_holds_primitive_answers_on_the_candidates_device(env):
     learner = paper_learner(env)
     d = learner.state_dim
     state = learner.features(env.reset(seed=4)[0])
     X = neighborhood_inputs(learner.space, state, LIFT)
-    rows = learner.space.decode(X[:, 0, d:])
-    wanted = [PUSH, ActionSequence.parse("grasp:start_0 displace:target_0 retract:target_0")]
-    assert all(seq in rows for seq in wanted)
-    expected = torch.tensor([seq in wanted for seq in rows])
-    assert torch.equal(learner.rows_of(X, wanted), expected)
-    steps = ["push:target_0", "retract:target_0"]
-    expected_steps = torch.tensor([any(str(step) in steps for step in seq) for seq in rows])
-    assert 0 < int(expected_steps.sum()) < len(rows)
-    assert torch.equal(learner.rows_with_step(X, steps), expected_steps)
+    codes = X[:, 0, d:]
+    rows = learner.space.decode(codes)
+    primitives = ["push", "retract"]
+    expected = torch.tensor([any(p in primitives for p in seq.primitives) for seq in rows])
+    assert PUSH in rows and 0 < int(expected.sum()) <= len(rows)
+    assert torch.equal(learner.space.holds_primitive(codes, primitives), expected)
+    only_push = torch.tensor(["push" in seq.primitives for seq in rows])
+    assert 0 < int(only_push.sum()) < len(rows)
     devices = ["meta"] + (["cuda"] if torch.cuda.is_available() else [])
     for device in devices:
-        X_there = X.to(device)
-        for got, want in (
-            (learner.rows_of(X_there, wanted), expected),
-            (learner.rows_with_step(X_there, steps), expected_steps),
-        ):
-            assert got.device == X_there.device and got.dtype == torch.bool
+        there = codes.to(device)
+        for names, want in ((primitives, expected), (["push"], only_push)):
+            got = learner.space.holds_primitive(there, names)
+            assert got.device == there.device and got.dtype == torch.bool
             assert got.shape == want.shape
             if device != "meta":  # a meta tensor has no values
                 assert torch.equal(got.cpu(), want)

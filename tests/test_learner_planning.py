@@ -9,7 +9,6 @@ demonstration.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 
@@ -122,7 +121,7 @@ def brute_force(learner, state, start, candidates):
 
 def learner_with(env, part, at=4, **fields):
     """The paper's learner with ``part`` after :data:`HISTORY`, and the state of seed ``at``."""
-    settings = dataclasses.replace(LearnerSettings.paper(), **fields)
+    settings = LearnerSettings(**{**LearnerSettings.paper().model_dump(), **fields})
     learner = InteractiveLearner(env, None, None, settings, parts=[part])
     learner.replay(stored(env, HISTORY))
     obs, _ = env.reset(seed=at)
@@ -185,11 +184,72 @@ def test_the_search_returns_none_when_no_part_admits_a_candidate(env):
         learner.best_known_sequence(state),
         decision.score,
         f"the eq. 4 score {decision.score:.3f} is below θ = {theta:g}, but no candidate "
-        f"of its search is safe enough to try alone, so it asks about its best known "
-        f"sequence",
+        f"of its search is sure enough to try alone",
         "no_safe_candidate",
         theta,
     )
+
+
+class Asking(LearnerPart):
+    """Replaces every proposal with ``instead`` and says ``note`` of it (``None``: nothing)."""
+
+    name = "asking"
+
+    def __init__(self, instead, note, admit_none=False):
+        self.instead, self.note, self.admit_none = instead, note, admit_none
+        self.proposals: list[ActionSequence] = []
+        self.explained: list[ActionSequence] = []
+
+    def admit(self, state, X, mean, variance, admitted):
+        return admitted & False if self.admit_none else admitted
+
+    def proposal(self, state, proposal):
+        self.proposals.append(proposal)
+        return self.instead
+
+    def explain(self, state, sequence):
+        self.explained.append(sequence)
+        return None if self.note is None else f"{self.note} ({sequence})"
+
+
+@pytest.mark.parametrize("theta, admit_none", [(10.0, True), (1e-9, False)])
+def test_every_proposal_goes_through_the_parts_and_ends_with_their_notes(env, theta, admit_none):
+    # In order: each part's proposal sees the one before it; every part explains the last.
+    first = Asking(FAR_A, "first says", admit_none=admit_none)
+    silent = Asking(FAR_B, None)
+    settings = LearnerSettings(**{**LearnerSettings.paper().model_dump(), "theta": theta})
+    learner = InteractiveLearner(env, None, None, settings, parts=[first, silent])
+    learner.replay(stored(env, HISTORY))
+    state = learner.features(env.reset(seed=4)[0])
+    decision = learner.decide(state)
+    plan = learner.plan(state)
+    assert plan.kind is PROPOSE and plan.sequence == FAR_B
+    asked = learner.best_known_sequence(state) if admit_none else decision.proposal
+    assert first.proposals == [asked] and silent.proposals == [FAR_A]
+    assert first.explained == silent.explained == [FAR_B]
+    if admit_none:
+        base = (
+            f"the eq. 4 score {decision.score:.3f} is below θ = 10, but no candidate of its "
+            f"search is sure enough to try alone"
+        )
+        assert plan.cause == "no_safe_candidate"
+    else:
+        base = (
+            f"the eq. 4 score {decision.score:.3f} is not below θ = 1e-09: no success it "
+            f"knows is near enough and good enough here"
+        )
+        assert plan.cause == "score"
+    assert plan.reason == f"{base}. first says ({FAR_B})"
+    # Two notes are joined with a semicolon; a plan to act asks nothing of them.
+    both = InteractiveLearner(
+        env, None, None, settings, parts=[Asking(LIFT, "one"), Asking(PUSH, "two")]
+    )
+    both.replay(stored(env, HISTORY))
+    if not admit_none:
+        assert both.plan(state).reason.endswith(f". one ({PUSH}); two ({PUSH})")
+    else:
+        acting = both.plan(state)
+        assert acting.kind is ACT and ". one" not in acting.reason
 
 
 def test_the_search_charges_its_time_to_the_model(env):
@@ -251,7 +311,10 @@ def test_a_new_task_class_is_named_in_the_proposal(library):
             decision.proposal,
             decision.score,
             f"this is a new task class for it (no success yet with these context features "
-            f"n_boxes, box); the eq. 4 score {decision.score:.3f} is not below θ = 1e-09",
+            f"n_boxes, box); the eq. 4 score {decision.score:.3f} is not below θ = 1e-09. "
+            # The evidence part's note: the sequence has no outcome in this class.
+            f"it has not tried {decision.proposal} in this task class yet (it acts alone "
+            f"above 97.7 %)",
             "new_task_class",
             1e-9,
         )

@@ -60,7 +60,6 @@ SETTINGS = LearnerSettings(
     weighting="precision",
     alpha=0.6,
     q_max=1.5,
-    model_kwargs={"prior_variance": 2.0},
 )
 
 
@@ -78,7 +77,6 @@ def test_the_value_model_is_built_with_the_learners_settings(env):
         success_lengthscale=0.3,
         failure_lengthscale=0.07,
         weighting="precision",
-        prior_variance=2.0,
     )
     g = torch.Generator().manual_seed(0)
     queries = X[torch.randint(X.shape[0], (8,), generator=g)].clone()
@@ -95,14 +93,8 @@ def test_the_value_model_is_built_with_the_learners_settings(env):
         {"success_lengthscale": 0.25},
         {"failure_lengthscale": 0.055},
         {"weighting": "reduction"},
-        {"prior_variance": 1.0},
     ):
-        kw = dict(
-            success_lengthscale=0.3,
-            failure_lengthscale=0.07,
-            weighting="precision",
-            prior_variance=2.0,
-        )
+        kw = dict(success_lengthscale=0.3, failure_lengthscale=0.07, weighting="precision")
         kw.update(changed)
         other = MixtureQModel(
             X, Y, state_dim=learner.state_dim, max_length=learner.space.max_length, **kw
@@ -116,13 +108,15 @@ def test_eq4_uses_the_settings_alpha_q_max_and_the_parts_weights(env):
     learner = InteractiveLearner(env, None, None, SETTINGS)
     learner.replay(history(env))
     positives = learner.positives
-    weights = torch.ones(learner.state_dim, dtype=torch.float64)
+    d = learner.state_dim
+    # Per positive and feature: a part may weigh each positive's distance its own way.
+    weights = torch.ones(positives.shape[0], d, dtype=torch.float64)
     for part in learner.parts:
-        w = part.decision_weights()
+        w = part.decision_weights(positives)
         if w is not None:
             weights = weights * w
-    assert not torch.equal(weights, torch.ones_like(weights))  # broad reach gives weights
-    d = learner.state_dim
+    assert learner.parts  # the evidence part gives weights
+    assert not torch.equal(weights, torch.ones_like(weights))
     with torch.no_grad():
         mu = learner.model.posterior(positives.unsqueeze(-2)).mean.reshape(-1)
     for seed in (7, 8, 9):

@@ -92,16 +92,16 @@ def test_damaged_meta_values(path: Path, statement: str, why: str):
 def test_meta_schema_version_must_match_the_file(path: Path):
     sql(path, "UPDATE meta SET value = '1' WHERE key = 'schema_version'")
     message = (
-        f"{path}: meta schema_version 1 disagrees with the file's user_version 2; "
+        f"{path}: meta schema_version 1 disagrees with the file's user_version 3; "
         f"the store is damaged"
     )
     with pytest.raises(StoreError, match=exact(message)):
         ExperienceStore.open(path)
 
 
-def _older(written_by: str) -> str:
+def _older(written_by: str, schema: int = 1) -> str:
     return (
-        "was written by an older ilrl (store schema 1; this ilrl reads schema 2), whose "
+        f"was written by an older ilrl (store schema {schema}; this ilrl reads schema 3), whose "
         "settings meant other things; start a new run (or read it with the ilrl that "
         f"wrote it, {written_by})"
     )
@@ -113,6 +113,15 @@ def test_older_schema_names_the_version_that_wrote_it(path: Path):
         ExperienceStore.open(path)
     sql(path, "UPDATE meta SET value = '0.0.9' WHERE key = 'ilrl_version'")
     with pytest.raises(OlderSchemaError, match=exact(f"{path} {_older('version 0.0.9')}")):
+        ExperienceStore.open(path)
+
+
+def test_a_schema_2_store_of_the_old_parts_is_refused(path: Path):
+    # Schema 2 stored the safe set's and broad reach's settings: they mean nothing now.
+    sql(path, "PRAGMA user_version=2")
+    with pytest.raises(
+        OlderSchemaError, match=exact(f"{path} {_older('version ' + __version__, schema=2)}")
+    ):
         ExperienceStore.open(path)
 
 
@@ -136,7 +145,7 @@ def test_meta_table_holds_what_create_was_given(path: Path):
     assert rows.pop("created") != ""
     assert rows == {
         "application": "ilrl.experience",
-        "schema_version": "2",
+        "schema_version": "3",
         "experiment": "stack",
         "seed": "3",
         "config": '{"a": 1}',

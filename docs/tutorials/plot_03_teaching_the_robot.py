@@ -40,20 +40,19 @@ result = run_experiment("single-box", out, seed=0, episodes=EPISODES, figures=Fa
 
 # %%
 # What the run counted, beside the full run of 60 episodes. The documentation
-# is built in a fast smoke mode (``ILRL_SMOKE=1``) that stops after 8 episodes,
-# while the learner is still being taught: it asks the teacher until a
-# primitive has taken part in 10 successes the teacher showed or approved
-# (see :ref:`method-broad-reach`), so nearly every early episode is a
-# request. The full run's column was measured with the same seed and the real
-# command, ``ilrl run single-box --seed 0`` (8.4 s on 2 cores): 10 requests,
-# all by episode 11 (one demonstration and nine approved proposals), then 50
-# episodes on its own, with no collision or failure.
+# is built in a fast smoke mode (``ILRL_SMOKE=1``) that stops after 8 episodes.
+# The full run's column was measured with the same seed and the real command,
+# ``ilrl run single-box --seed 0`` (19 s on the shared 2-core machine): one
+# demonstration in episode 1 and one approved proposal in episode 2, then 58
+# episodes on its own, with no collision or failure. The lift it was shown
+# worked in both states, with no failure near them, so its outcome model fits
+# a lengthscale that carries it across the table (see :ref:`method-evidence`).
 FULL_RUN = {
     "episodes": 60,
-    "teacher_requests": 10,
+    "teacher_requests": 2,
     "demonstrations": 1,
-    "accepted_proposals": 9,
-    "autonomous": 50,
+    "accepted_proposals": 1,
+    "autonomous": 58,
     "collisions": 0,
     "failures": 0,
     "mean_reward": 0.855,

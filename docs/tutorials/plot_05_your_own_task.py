@@ -72,9 +72,10 @@ from ilrl_sorting import TASK, SortingSegmenter, SortingTable, SortingTeacher, m
 # tabletop's push, whose straight path clears the obstacle from one position
 # and not from the next. The sorting task declares its ``slide`` local
 # (``local=("slide",)``): it drags the item along the belt, past the tote or
-# into it. A local primitive's success never carries across a task class,
-# and speaks for a quarter as far as another's (see the concepts page,
-# "Broad reach").
+# into it. A sequence with a local step keeps the outcome model's shortest
+# lengthscale, a quarter of the default, however its successes fit, and never
+# runs alone in a task class before it was tried there (see the method page,
+# :ref:`method-evidence`).
 env = make_env(SortingTable())
 print(env.state_layout)
 print("low:", env.observation_space.low, "high:", env.observation_space.high)
@@ -188,7 +189,7 @@ def run(settings: LearnerSettings | None, seed: int = 0) -> dict:
 # ----------
 # The learner is built with no settings: ``LearnerSettings()``, ilrl's
 # recommended method, reads the env's layout to scale the positions and to
-# keep the safe set's evidence per task class. The sorting task sets nothing
+# keep the outcome model's evidence per task class. The sorting task sets nothing
 # of its own. Beside it, :meth:`~ilrl.learner.LearnerSettings.paper` is the
 # paper's method as written. Each run has 100 episodes, seed 0; in the lines
 # below an episode is ``D`` (a demonstration), ``P`` (an approved proposal),

@@ -316,6 +316,31 @@ class ActionSpace:
             return torch.empty(0, 2 * L, dtype=dtype, device=device)
         return torch.tensor(rows, dtype=dtype, device=device)
 
+    def holds_primitive(self, codes: Tensor, primitives: Iterable[str]) -> Tensor:
+        """Which encoded sequences hold a step of one of ``primitives``.
+
+        Args:
+            codes: Encodings, ``... x 2*max_length`` (as :meth:`encode` gives them).
+            primitives: Names of primitives of this space.
+
+        Returns:
+            A ``...`` bool tensor.
+
+        Raises:
+            ValueError: If a name is not a primitive of this space.
+        """
+        primitives = list(primitives)
+        unknown = [p for p in primitives if p not in self._primitive_id]
+        if unknown:
+            raise ValueError(
+                f"primitives {unknown} are not of the action space (its primitives: "
+                f"{', '.join(self.primitives)})"
+            )
+        ids = torch.tensor(
+            [self._primitive_id[p] for p in primitives], dtype=codes.dtype, device=codes.device
+        )
+        return (codes[..., : self.max_length, None] == ids).any(-1).any(-1)
+
     def decode(self, X: Tensor) -> list[ActionSequence]:
         """Decode an encoding back into sequences: the exact inverse of :meth:`encode`.
 

@@ -5,10 +5,9 @@ it chooses what to do in an episode, and the rest of the loop (the teacher's
 part, executing, recording, the experience store and the replay of
 ``--resume``) is the :class:`~ilrl.learner.InteractiveLearner`'s own, so every
 baseline is as deterministic per seed as ilrl, and a killed and resumed
-baseline run repeats an uninterrupted one bit for bit. The safe set and broad
-reach (:mod:`ilrl.extensions.safe_set`, :mod:`ilrl.extensions.broad_reach`)
-are ilrl's own: :func:`make_learner` builds a
-baseline without them, so eq. (4)'s distance is unweighted for it.
+baseline run repeats an uninterrupted one bit for bit. The evidence part
+(:mod:`ilrl.extensions.evidence`) is ilrl's own: :func:`make_learner` builds a
+baseline without it, so eq. (4)'s distance is unweighted for it.
 ``ilrl run --learner NAME`` and ``ilrl sweep --learners`` select them by the
 names of :data:`LEARNERS`:
 
@@ -130,7 +129,9 @@ class PureRL:
         with torch.no_grad():
             best_f = float(learner.model.posterior(learner._input(state, start).unsqueeze(0)).mean)
         acq = LogExpectedImprovement(learner.model, best_f=best_f)
-        choice, _ = optimize_neighborhood(acq, learner.space, state, start)
+        found = optimize_neighborhood(acq, learner.space, state, start)
+        assert found is not None  # nothing filters the candidates
+        choice = found[0]
         learner.timings["model"] += time.perf_counter() - t0
         return Plan("act", choice, score)
 

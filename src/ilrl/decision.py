@@ -258,10 +258,12 @@ def decide(
             f"{space.dim}), got {tuple(positives.shape)}"
         )
     if state_weights is not None and (
-        state_weights.shape != state.shape or bool((state_weights < 0).any())
+        state_weights.shape not in (state.shape, (positives.shape[0], state_dim))
+        or bool((state_weights < 0).any())
     ):
         raise ValueError(
-            f"state_weights must be {state_dim} non-negative weights, got {state_weights.tolist()}"
+            f"state_weights must be {state_dim} non-negative weights, or one row of them per "
+            f"positive, got {state_weights.tolist()}"
         )
     if positives.shape[0] == 0:
         return Assessment(kind=DEMONSTRATE)

@@ -12,13 +12,13 @@ whether it knows enough to act alone, and then
 - **asks for a demonstration** (``demonstrate``) directly when it has no
   positive experience.
 
-Parts (:mod:`ilrl.extensions.safe_set`, :mod:`ilrl.extensions.broad_reach`)
-add to this loop: candidate sources and candidate filters of the autonomous
+Parts (:mod:`ilrl.extensions`: the evidence part and its outcome model) add
+to this loop: candidate sources and candidate filters of the autonomous
 search, weights of eq. (4), observers of the experience.
-:class:`LearnerSettings` holds ilrl's recommended method: the safe set and
-broad reach, with the state's continuous features scaled as their group
-says. :meth:`LearnerSettings.paper` is the paper's method as written; with no
-parts the loop is exactly that. The baselines of :mod:`ilrl.baselines` are
+:class:`LearnerSettings` holds ilrl's recommended method: the evidence part,
+with the state's continuous features scaled as their group says.
+:meth:`LearnerSettings.paper` is the paper's method as written; with no parts
+the loop is exactly that. The baselines of :mod:`ilrl.baselines` are
 other planning policies in the same loop.
 
 Every executed sequence and every rejected proposal becomes an experience of
@@ -34,18 +34,17 @@ The env follows Gymnasium: ``reset(seed=...)`` returns the state vector,
 
 from __future__ import annotations
 
-import dataclasses
-import math
 import time
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
-from typing import Any, Protocol
+from dataclasses import dataclass
+from typing import Any, Literal, Protocol
 
 import numpy as np
 import torch
+from pydantic import Field
 from torch import Tensor
 
-from ilrl.acquisition import expected_deviation_and_posterior, neighborhood_inputs
+from ilrl.acquisition import ExpectedDeviation, optimize_neighborhood
 from ilrl.actions import ActionSequence, ActionSpace
 from ilrl.decision import (
     ACT,
@@ -56,10 +55,11 @@ from ilrl.decision import (
     best_known_sequence,
     decide,
 )
-from ilrl.extensions import BroadReachSettings, LearnerPart, SafeSetSettings
+from ilrl.extensions import EvidenceSettings, LearnerPart, PartView
 from ilrl.models import MixtureQModel
 from ilrl.records import DemonstrationRecord, Episode, metrics_from_info
 from ilrl.seeding import int_seed
+from ilrl.tables import Table
 from ilrl.tasks.layout import StateLayout, state_layout_of
 from ilrl.teaching import Question, Segmenter, Teacher
 
@@ -72,26 +72,17 @@ __all__ = [
     "PlanningPolicy",
 ]
 
-_WEIGHTINGS = ("precision", "reduction")
 
-
-def _number(name: str, value: object, *, low: float, low_open: bool = True) -> str | None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        return f"{name} must be a finite number, got {value!r}"
-    if value < low or (low_open and value == low):
-        return f"{name} must be {'>' if low_open else '>='} {low:g}, got {value!r}"
-    return None
-
-
-@dataclass(frozen=True)
-class LearnerSettings:
+class LearnerSettings(Table):
     """The learner's parameters; the defaults are ilrl's recommended method.
 
-    Every setting is expressed per feature group of the env's
-    :class:`~ilrl.tasks.layout.StateLayout`, so none names a feature index: the same
-    defaults serve any task that declares its layout. They were tuned on the
-    tabletop's seeds 0–39 and judged on other seeds and tasks (docs: results).
-    :meth:`paper` gives the paper's method as written.
+    The one declaration of them: the ``[learner]`` table of a config file
+    (:class:`~ilrl.experiments.config.LearnerConfig`) is this schema. Every
+    setting is expressed per feature group of the env's
+    :class:`~ilrl.tasks.layout.StateLayout`, so none names a feature index:
+    the same defaults serve any task that declares its layout. They were
+    tuned on the tabletop's seeds 0–39 and judged on other seeds and tasks
+    (docs: results). :meth:`paper` gives the paper's method as written.
 
     Attributes:
         theta: Act alone when the eq. (4) score is below this.
@@ -112,77 +103,22 @@ class LearnerSettings:
         weighting: The mixture's per-query weighting rule (see
             :class:`~ilrl.models.MixtureQModel`): ``"precision"`` (ours) or
             ``"reduction"``.
-        safe_set: The safe set's settings (ours; ``None``: every candidate
-            may be executed, as in the paper).
-        broad_reach: Broad reach's settings (ours; needs ``safe_set`` and a
-            layout with context features; ``None``: off).
-        model_kwargs: Further keyword arguments of :class:`MixtureQModel`.
+        evidence: The evidence part's settings (ours; ``None``: every
+            candidate may be executed, as in the paper).
     """
 
-    theta: float = 0.25
-    alpha: float = 0.25
-    q_max: float = 1.0
-    success_lengthscale: float = 0.25
-    failure_lengthscale: float = 0.25
-    state_scale: float | None = 0.5
-    weighting: str = "precision"
-    safe_set: SafeSetSettings | None = field(default_factory=SafeSetSettings)
-    broad_reach: BroadReachSettings | None = field(default_factory=BroadReachSettings)
-    model_kwargs: dict[str, Any] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        problems = [
-            _number("theta", self.theta, low=0),
-            _number("alpha", self.alpha, low=0, low_open=False),
-            _number("q_max", self.q_max, low=0),
-            _number("success_lengthscale", self.success_lengthscale, low=0),
-            _number("failure_lengthscale", self.failure_lengthscale, low=0),
-        ]
-        if self.state_scale is not None:
-            problems.append(_number("state_scale", self.state_scale, low=0))
-        if self.weighting not in _WEIGHTINGS:
-            problems.append(f"weighting must be one of {_WEIGHTINGS}, got {self.weighting!r}")
-        if self.safe_set is not None and not isinstance(self.safe_set, SafeSetSettings):
-            problems.append(f"safe_set must be SafeSetSettings or None, got {self.safe_set!r}")
-        if self.broad_reach is not None:
-            if not isinstance(self.broad_reach, BroadReachSettings):
-                problems.append(
-                    f"broad_reach must be BroadReachSettings or None, got {self.broad_reach!r}"
-                )
-            if self.safe_set is None:
-                problems.append("broad_reach widens the safe set, so it needs safe_set")
-            elif (
-                isinstance(self.broad_reach, BroadReachSettings)
-                and isinstance(self.safe_set, SafeSetSettings)
-                and self.broad_reach.strict_confidence < self.safe_set.confidence
-            ):
-                problems.append(
-                    f"broad_reach.strict_confidence ({self.broad_reach.strict_confidence}) "
-                    f"can only tighten the safe set: give a value >= safe_set.confidence "
-                    f"({self.safe_set.confidence})"
-                )
-            if self.state_scale is None:
-                problems.append(
-                    "broad_reach scales the continuous features, so it needs state_scale "
-                    "(and a state layout)"
-                )
-            elif (
-                isinstance(self.broad_reach, BroadReachSettings)
-                and isinstance(self.state_scale, (int, float))
-                and self.broad_reach.local_scale < self.state_scale
-            ):
-                problems.append(
-                    f"broad_reach.local_scale ({self.broad_reach.local_scale}) can only narrow "
-                    f"the local primitives' state kernel: give a value >= state_scale "
-                    f"({self.state_scale})"
-                )
-        problems = [p for p in problems if p]
-        if problems:
-            raise ValueError("invalid LearnerSettings: " + "; ".join(problems))
+    theta: float = Field(0.25, gt=0.0, le=1e6)
+    alpha: float = Field(0.25, ge=0.0, le=1e6)
+    q_max: float = Field(1.0, gt=0.0, le=1e6)
+    success_lengthscale: float = Field(0.25, ge=1e-6, le=1e6)
+    failure_lengthscale: float = Field(0.25, ge=1e-6, le=1e6)
+    state_scale: float | None = Field(0.5, gt=0.0, le=1e6)
+    weighting: Literal["precision", "reduction"] = "precision"
+    evidence: EvidenceSettings | None = EvidenceSettings()
 
     @classmethod
     def paper(cls) -> LearnerSettings:
-        """The paper's method as written: no state scaling, no safe set, no broad reach.
+        """The paper's method as written: no state scaling, no evidence part.
 
         The paper's ``theta = 0.25`` and failure width 0.055; ``alpha = 1``
         (the paper gives none) and the fraction-of-variance weighting.
@@ -192,27 +128,21 @@ class LearnerSettings:
             failure_lengthscale=0.055,
             state_scale=None,
             weighting="reduction",
-            safe_set=None,
-            broad_reach=None,
+            evidence=None,
         )
 
     def without_extensions(self) -> LearnerSettings:
-        """These settings with the safe set and broad reach off (the baselines use them)."""
-        return dataclasses.replace(self, safe_set=None, broad_reach=None)
+        """These settings with ilrl's parts off (the baselines use them)."""
+        return self.model_copy(update={"evidence": None})
 
     def parts(self) -> list[LearnerPart]:
         """The learner parts these settings ask for, in the order they run."""
-        parts: list[LearnerPart] = []
-        if self.safe_set is not None:
-            parts.append(self.safe_set.build())
-            if self.broad_reach is not None:
-                parts.append(self.broad_reach.build(self.safe_set.confidence))
-        return parts
+        return [self.evidence.build()] if self.evidence is not None else []
 
     @property
     def needs_layout(self) -> bool:
         """Whether these settings need the env's :class:`~ilrl.tasks.layout.StateLayout`."""
-        return self.state_scale is not None or self.broad_reach is not None
+        return self.state_scale is not None or self.evidence is not None
 
 
 @dataclass(frozen=True)
@@ -272,11 +202,13 @@ class PlanningPolicy(Protocol):
 class Eq4Policy:
     """ilrl's policy: eq. (4) decides; acting searches by expected deviation.
 
-    When eq. (4) says act but the search admits no candidate (the safe set
-    found none confidently good), the learner proposes its best known
-    sequence instead (ours), or what its parts propose in its place
-    (:meth:`~ilrl.extensions.base.LearnerPart.proposal`), so a proposal may
-    carry a score below ``theta``.
+    When eq. (4) says act but the search admits no candidate (its parts' filters
+    found none sure enough), the learner proposes instead, so a proposal may
+    carry a score below ``theta``. What it proposes is its best known sequence,
+    or what its parts propose in its place
+    (:meth:`~ilrl.extensions.base.LearnerPart.proposal`); the reason it gives
+    ends with what its parts say of that proposal here
+    (:meth:`~ilrl.extensions.base.LearnerPart.explain`).
     """
 
     name = "ilrl"
@@ -286,45 +218,45 @@ class Eq4Policy:
         decision = learner.decide(state)
         theta = learner.settings.theta
         score = decision.score
-        if decision.kind == ACT:
-            assert score is not None
-            choice = learner.choose_autonomously(state, decision.proposal)
-            if choice is not None:
-                why = f"the eq. 4 score {score:.3f} is below θ = {theta:g}: it acts alone"
-                return Plan(ACT, choice, score, why, "score", theta)
-            t0 = time.perf_counter()
-            best = learner.best_known_sequence(state)
-            proposal = best
-            for part in learner.parts:
-                proposal = part.proposal(state, proposal)
-            learner.timings["model"] += time.perf_counter() - t0
-            asks = (
-                "its best known sequence"
-                if proposal == best
-                else f"a sequence whose approval carries further than one of its best known "
-                f"sequence ({best})"
-            )
-            why = (
-                f"the eq. 4 score {score:.3f} is below θ = {theta:g}, but no candidate of its "
-                f"search is safe enough to try alone, so it asks about {asks}"
-            )
-            return Plan(PROPOSE, proposal, score, why, "no_safe_candidate", theta)
         if decision.kind == DEMONSTRATE:
             why = "it has no success yet to start from"
             return Plan(DEMONSTRATE, None, score, why, "no_success")
         assert score is not None
-        if learner.in_new_task_class(state):
-            names = learner.context_names()
+        if decision.kind == ACT:
+            choice = learner.choose_autonomously(state, decision.proposal)
+            if choice is not None:
+                why = f"the eq. 4 score {score:.3f} is below θ = {theta:g}: it acts alone"
+                return Plan(ACT, choice, score, why, "score", theta)
+            cause = "no_safe_candidate"
             why = (
-                f"this is a new task class for it (no success yet with these {names}); the "
-                f"eq. 4 score {score:.3f} is not below θ = {theta:g}"
+                f"the eq. 4 score {score:.3f} is below θ = {theta:g}, but no candidate of its "
+                f"search is sure enough to try alone"
             )
-            return Plan(PROPOSE, decision.proposal, score, why, "new_task_class", theta)
-        why = (
-            f"the eq. 4 score {score:.3f} is not below θ = {theta:g}: no success it knows is "
-            f"near enough and good enough here"
-        )
-        return Plan(PROPOSE, decision.proposal, score, why, "score", theta)
+            proposal = learner.best_known_sequence(state)
+        elif learner.in_new_task_class(state):
+            cause = "new_task_class"
+            why = (
+                f"this is a new task class for it (no success yet with these "
+                f"{learner.context_names()}); the eq. 4 score {score:.3f} is not below "
+                f"θ = {theta:g}"
+            )
+            proposal = decision.proposal
+        else:
+            cause = "score"
+            why = (
+                f"the eq. 4 score {score:.3f} is not below θ = {theta:g}: no success it knows "
+                f"is near enough and good enough here"
+            )
+            proposal = decision.proposal
+        assert proposal is not None
+        t0 = time.perf_counter()
+        for part in learner.parts:
+            proposal = part.proposal(state, proposal)
+        notes = [note for part in learner.parts if (note := part.explain(state, proposal))]
+        learner.timings["model"] += time.perf_counter() - t0
+        if notes:
+            why = f"{why}. " + "; ".join(notes)
+        return Plan(PROPOSE, proposal, score, why, cause, theta)
 
 
 class InteractiveLearner:
@@ -393,8 +325,9 @@ class InteractiveLearner:
         self._empty = empty
         self.model = self.new_model()
         self.parts: list[LearnerPart] = list(parts) if parts is not None else s.parts()
+        view = PartView(self.space, self.layout, self.state_dim, s.q_max)
         for part in self.parts:
-            part.attach(self)
+            part.attach(view)
 
     def _feature_map(self, space: Any) -> tuple[Tensor | None, tuple[float, ...]]:
         """The offset and per-feature factors from an observation to model features."""
@@ -426,7 +359,6 @@ class InteractiveLearner:
             success_lengthscale=s.success_lengthscale,
             failure_lengthscale=s.failure_lengthscale,
             weighting=s.weighting,
-            **s.model_kwargs,
         )
 
     # ------------------------------------------------------------ experience
@@ -497,7 +429,7 @@ class InteractiveLearner:
         t0 = time.perf_counter()
         weights = None
         for part in self.parts:
-            w = part.decision_weights()
+            w = part.decision_weights(self.positives)
             if w is not None:
                 weights = w if weights is None else weights * w
         decision = decide(
@@ -521,62 +453,22 @@ class InteractiveLearner:
         executed. ``None`` is returned when they admit none.
         """
         t0 = time.perf_counter()
-        X = neighborhood_inputs(self.space, state, start)
-        extra = [seq for part in self.parts for seq in part.candidates(state)]
-        if extra:
-            codes = self.space.encode(extra, dtype=X.dtype, device=X.device)
-            known = (codes.unsqueeze(1) == X[:, 0, self.state_dim :]).all(-1).any(-1)
-            codes = codes[~known]
-            if codes.shape[0]:
-                rows = torch.cat([state.expand(codes.shape[0], -1), codes], -1)
-                X = torch.cat([X, rows.unsqueeze(-2)])
         with torch.no_grad():
-            best_f = float(self.model.posterior(X[:1]).mean)
-        values, mean, variance = expected_deviation_and_posterior(
-            self.model, X, best_f, q_max=self.settings.q_max
-        )
-        if self.parts:
-            admitted = torch.ones_like(values, dtype=torch.bool)
+            best_f = float(self.model.posterior(self._input(state, start).unsqueeze(0)).mean)
+        acq = ExpectedDeviation(self.model, best_f=best_f, q_max=self.settings.q_max)
+        extra = [seq for part in self.parts for seq in part.candidates(state)]
+
+        def admit(X: Tensor, mean: Tensor, variance: Tensor) -> Tensor:
+            admitted = torch.ones(X.shape[0], dtype=torch.bool, device=X.device)
             for part in self.parts:
                 admitted = part.admit(state, X, mean, variance, admitted)
-            values = values.masked_fill(~admitted, float("-inf"))
-        self.timings["model"] += time.perf_counter() - t0
-        if not torch.isfinite(values).any():
-            return None
-        best = int(values.argmax())
-        return self.space.decode(X[best, 0, state.shape[0] :])[0]
+            return admitted
 
-    def rows_of(self, X: Tensor, sequences: list[ActionSequence]) -> Tensor:
-        """Which candidate rows of ``X`` hold one of ``sequences``, a ``b`` bool tensor."""
-        codes = self.space.encode(sequences, dtype=X.dtype, device=X.device)
-        return (X[:, 0, self.state_dim :].unsqueeze(1) == codes).all(-1).any(-1)
-
-    def rows_with_step(self, X: Tensor, steps: list[str]) -> Tensor:
-        """Which candidate rows of ``X`` hold one of ``steps`` anywhere, a ``b`` bool tensor."""
-        L = self.space.max_length
-        codes = self.space.encode(
-            [ActionSequence.parse(step) for step in steps], dtype=X.dtype, device=X.device
+        found = optimize_neighborhood(
+            acq, self.space, state, start, extra=extra, admit=admit if self.parts else None
         )
-        A = X[:, 0, self.state_dim :]
-        hit = (A[:, :L, None] == codes[:, 0]) & (A[:, L:, None] == codes[:, L])
-        return hit.any(-1).any(-1)
-
-    def rows_with_primitive(self, X: Tensor, primitives: list[str]) -> Tensor:
-        """Which candidate rows of ``X`` hold a step of one of ``primitives``, a ``b`` bool tensor.
-
-        Raises:
-            ValueError: If a name is not a primitive of the action space.
-        """
-        known = self.space.primitives
-        unknown = [p for p in primitives if p not in known]
-        if unknown:
-            raise ValueError(
-                f"primitives {unknown} are not of the action space (its primitives: "
-                f"{', '.join(known)})"
-            )
-        L = self.space.max_length
-        ids = torch.tensor([known.index(p) for p in primitives], dtype=X.dtype, device=X.device)
-        return (X[:, 0, self.state_dim : self.state_dim + L, None] == ids).any(-1).any(-1)
+        self.timings["model"] += time.perf_counter() - t0
+        return None if found is None else found[0]
 
     def in_new_task_class(self, state: Tensor) -> bool:
         """Whether no success shares the context features of ``state`` (model features).

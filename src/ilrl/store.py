@@ -28,7 +28,10 @@ Episode numbers
     Episodes are numbered from 1, as in the paper ("demonstrations asked in
     episodes 1, 3 and 7"), and must be appended consecutively: 1, 2, 3, ...
 
-Schema (version 2)
+Schema (version 3)
+    A store of schema 2 holds learner settings of another method (``meta.config``),
+    and is refused.
+
     ``PRAGMA application_id`` is ``0x494C524C`` ("ILRL") and
     ``PRAGMA user_version`` the schema version; the ``meta`` table (``key``,
     ``value`` text) repeats both (``application`` = ``ilrl.experience``,
@@ -109,7 +112,7 @@ __all__ = [
 ]
 
 #: The schema version this ilrl writes and the newest it reads.
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3
 #: SQLite's application id for ilrl stores: the bytes "ILRL".
 APPLICATION_ID = 0x494C524C
 #: The ``application`` value of the ``meta`` table.

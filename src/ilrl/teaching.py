@@ -98,7 +98,7 @@ class Question:
         reason: Why the learner asks, in words for the teacher.
         cause: The reason as a key: ``"score"`` (the eq. 4 score is not below
             ``theta``), ``"no_safe_candidate"`` (eq. 4 would act, but no
-            candidate is safe enough), ``"new_task_class"`` (no success yet
+            candidate is sure enough to run alone), ``"new_task_class"`` (no success yet
             in the current task class), ``"no_success"`` (no success at all
             yet), ``"rejected"`` (the teacher rejected the proposal) or
             ``"policy"`` (the learner always asks; a baseline).

@@ -17,7 +17,8 @@ from ilrl.acquisition import (
     optimize_neighborhood,
 )
 from ilrl.actions import ActionSequence, ActionSpace
-from ilrl.extensions import SafeSet
+from ilrl.extensions import Evidence, EvidenceSettings, PartView
+from ilrl.tasks.layout import StateLayout
 
 DTYPES = [torch.float32, torch.float64]
 
@@ -35,15 +36,27 @@ def mock(mean: torch.Tensor, variance: torch.Tensor) -> MockModel:
     return MockModel(MockPosterior(mean=mean, variance=variance))
 
 
-def safe_expected_deviation(model, X, best, *, kappa=None, q_max=1.0, max_batch_size=4096):
-    """What the learner's search computes: ED, ``-inf`` where the safe set refuses."""
+def untried_evidence(kappa, space, state_dim):
+    """The evidence part with no outcomes yet: it admits on the value's bound alone."""
+    part = Evidence(EvidenceSettings(confidence=kappa))
+    layout = StateLayout(continuous=tuple(range(state_dim)))
+    part.attach(PartView(space, layout, state_dim, 1.0))
+    return part
+
+
+def safe_expected_deviation(
+    model, X, best, *, kappa=None, space=None, state_dim=2, q_max=1.0, max_batch_size=4096
+):
+    """What the learner's search computes: ED, ``-inf`` where the evidence part refuses
+    a sequence it has not tried (the value's bound ``mu - kappa sigma > 0``)."""
     ed, mean, variance = expected_deviation_and_posterior(
         model, X, best, q_max=q_max, max_batch_size=max_batch_size
     )
     if kappa is None:
         return ed
     everything = torch.ones_like(ed, dtype=torch.bool)
-    admitted = SafeSet(kappa).admit(torch.zeros(1), X, mean, variance, everything)
+    part = untried_evidence(kappa, space, state_dim)
+    admitted = part.admit(torch.zeros(state_dim), X, mean, variance, everything)
     return ed.masked_fill(~admitted, float("-inf"))
 
 
@@ -203,11 +216,14 @@ def counting(model) -> list[int]:
     return calls
 
 
+MIXTURE_SPACE = ActionSpace(["grasp", "push", "lift"], ["a", "b", "c"], max_length=4)
+
+
 def mixture_model():
     """The learner's value model (MixtureQModel) on successes and failures of two sequences."""
     from ilrl.models import MixtureQModel
 
-    space = ActionSpace(["grasp", "push", "lift"], ["a", "b", "c"], max_length=4)
+    space = MIXTURE_SPACE
     good, bad = space.parse("grasp:a push:b"), space.parse("grasp:a lift:c push:b")
     g = torch.Generator().manual_seed(7)
     states = torch.rand(12, 2, generator=g, dtype=torch.float64)
@@ -249,7 +265,11 @@ def test_expected_deviation_of_the_mixture_posterior_against_quadrature(kappa, m
     assert torch.allclose(ed, expected, atol=1e-7)
     acq = ExpectedDeviation(model, best_f=best, q_max=q_max)(X).detach()
     assert torch.allclose(acq, expected, atol=1e-6)
-    safe = safe_expected_deviation(model, X, best, kappa=kappa, **batch)
+    # The moments the search's filters read are the same posterior's.
+    values, m2, v2 = ExpectedDeviation(model, best_f=best, q_max=q_max).moments(X)
+    assert torch.allclose(values, expected, atol=1e-7)
+    assert torch.allclose(m2, mean) and torch.allclose(v2, variance)
+    safe = safe_expected_deviation(model, X, best, kappa=kappa, space=MIXTURE_SPACE, **batch)
     if kappa is None:
         assert torch.allclose(safe, expected, atol=1e-7)
     else:
@@ -259,7 +279,7 @@ def test_expected_deviation_of_the_mixture_posterior_against_quadrature(kappa, m
         assert torch.isneginf(safe[~inside]).all()
 
 
-def test_the_defaults_are_q_max_1_and_no_safe_set():
+def test_the_defaults_are_q_max_1_and_no_filter():
     model, X = mixture_model()
     with torch.no_grad():
         post = model.posterior(X)
@@ -271,14 +291,79 @@ def test_the_defaults_are_q_max_1_and_no_safe_set():
     assert got.tolist() == pytest.approx(expected, abs=1e-7)
 
 
-def test_the_safe_set_excludes_a_lower_bound_of_exactly_zero():
+def test_the_value_bound_excludes_a_lower_bound_of_exactly_zero():
     # mu - kappa sigma = 0.5 - 1 * 0.5 = 0 exactly: not above zero, so excluded.
     mean = torch.tensor([0.5, 0.5], dtype=torch.float64).reshape(2, 1, 1)
     variance = torch.tensor([0.25, 0.0625], dtype=torch.float64).reshape(2, 1, 1)
+    space = ActionSpace(["a"], ["x"], max_length=1)
     safe = safe_expected_deviation(
-        mock(mean, variance), torch.zeros(2, 1, 1).double(), 0.4, kappa=1.0
+        mock(mean, variance),
+        torch.zeros(2, 1, 3).double(),
+        0.4,
+        kappa=1.0,
+        space=space,
+        state_dim=1,
     )
     assert torch.isneginf(safe[0]) and torch.isfinite(safe[1])
+
+
+# ------------------------------------------- the search with filters and extras
+def test_optimize_neighborhood_admits_from_the_posterior_the_values_came_from():
+    model, X = mixture_model()
+    space = MIXTURE_SPACE
+    state = X[0, 0, :2]
+    start = space.parse("grasp:a push:b")
+    acq = ExpectedDeviation(model, best_f=0.6)
+    cands = [start, *space.neighbors(start)]
+    rows = torch.cat([state.expand(len(cands), -1), space.encode(cands)], -1).unsqueeze(-2)
+    values, mean, variance = acq.moments(rows)
+    seen = []
+
+    def admit(Xa, m, v):
+        seen.append((Xa, m, v))
+        return m - 1.0 * v.sqrt() > 0
+
+    best, value = optimize_neighborhood(acq, space, state, start, admit=admit)
+    ((Xa, m, v),) = seen
+    assert torch.equal(Xa, rows) and torch.allclose(m, mean) and torch.allclose(v, variance)
+    inside = mean - variance.sqrt() > 0
+    assert inside.any() and not inside.all()
+    masked = values.masked_fill(~inside, float("-inf"))
+    assert best == cands[int(masked.argmax())]
+    assert value == pytest.approx(float(masked.max()))
+    # Admitting everything is the plain search; admitting nothing finds nothing.
+    everything = optimize_neighborhood(
+        acq, space, state, start, admit=lambda Xa, m, v: torch.ones(Xa.shape[0], dtype=torch.bool)
+    )
+    assert everything == optimize_neighborhood(acq, space, state, start)
+    nothing = lambda Xa, m, v: torch.zeros(Xa.shape[0], dtype=torch.bool)  # noqa: E731
+    assert optimize_neighborhood(acq, space, state, start, admit=nothing) is None
+
+
+def test_optimize_neighborhood_adds_the_extra_candidates_once():
+    space = ActionSpace(["a", "b"], ["x", "y", "z"], max_length=4)
+    start = space.parse("a:x")
+    far = space.parse("b:z b:z b:z")  # three edits away
+    far_code = space.encode(far)[0]
+    sizes = []
+
+    def mean_fn(X):
+        sizes.append(X.shape[0])
+        return 0.2 + 0.6 * (X[..., 1:] == far_code).all(-1).to(X.dtype)
+
+    model = _FunctionModel(mean_fn, lambda X: torch.full(X.shape[:-1], 1e-4, dtype=X.dtype))
+    acq = ExpectedDeviation(model, best_f=0.2)
+    state = torch.zeros(1, dtype=torch.float64)
+    n = 1 + len(space.neighbors(start))
+    assert far not in space.neighbors(start)
+    assert optimize_neighborhood(acq, space, state, start)[0] != far
+    sizes.clear()
+    # An extra already in the neighbourhood (the start) is not repeated.
+    best, _ = optimize_neighborhood(acq, space, state, start, extra=[far, start])
+    assert best == far and sizes == [n + 1]
+    sizes.clear()
+    best, _ = optimize_neighborhood(acq, space, state, start, extra=[start], admit=None)
+    assert sizes == [n]
 
 
 def test_nan_and_non_finite_values_are_reported():

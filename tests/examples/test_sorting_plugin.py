@@ -367,8 +367,9 @@ def test_the_recommended_settings_ask_far_less_than_the_papers(seed):
     ours = _run(seed, None)
     paper = _run(seed, LearnerSettings.paper())
     assert paper["teacher_requests"] >= 90
-    # At most 30% of the paper's: a blamed slide is not run alone, which
-    # costs a few proposals (docs: results, "Random workspaces").
+    # At most 30% of the paper's: a slide (a local primitive) runs alone only
+    # on its own outcomes near the state, which costs a few proposals (docs:
+    # results, "Random workspaces").
     assert ours["teacher_requests"] <= 0.3 * paper["teacher_requests"]
     assert ours["demonstrations"] <= 12
     assert paper["collisions"] == 0

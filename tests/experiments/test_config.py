@@ -57,8 +57,9 @@ class TestDefaults:
             assert (env.store_a, env.store_b) == ((0.1, 0.9), (0.9, 0.9))
             assert (learner.theta, learner.alpha, learner.q_max) == (0.25, 0.25, 1.0)
             assert (learner.success_lengthscale, learner.failure_lengthscale) == (0.25, 0.25)
-            assert (learner.state_scale, learner.safe_set.confidence) == (0.5, 2.0)
-            assert learner.safe_set.enabled and learner.weighting == "precision"
+            assert (learner.state_scale, learner.evidence.confidence) == (0.5, 2.0)
+            assert learner.evidence.lengthscale == 0.25
+            assert learner.evidence.enabled and learner.weighting == "precision"
         assert {"single-box", "stack"} <= set(EXPERIMENTS)
 
     def test_unknown_experiment(self):
@@ -129,17 +130,32 @@ class TestErrors:
             ("[learner]\nalpha = -0.5", "[learner] alpha: must be in [0, 1e+06], got -0.5"),
             ("[learner]\ntheta = inf", "theta: expected a finite number, got inf"),
             ("[learner]\nq_max = nan", "q_max: expected a finite number, got nan"),
-            ("[learner]\nfailure_lengthscale = -1", "failure_lengthscale: must be in (0, "),
+            (
+                "[learner]\nfailure_lengthscale = -1",
+                "failure_lengthscale: must be in [1e-06, 1e+06], got -1",
+            ),
             ("[learner]\nmax_length = 0", "max_length: must be an integer in 1..32"),
             (
-                "[learner.safe_set]\nenabled = 1",
-                "[learner.safe_set] enabled: expected true or false, got 1",
+                "[learner.evidence]\nenabled = 1",
+                "[learner.evidence] enabled: expected true or false, got 1",
             ),
             (
-                "[learner.safe_set]\nconfidence = 3\nkappa = 1",
-                "[learner.safe_set] unknown key 'kappa'; valid keys: enabled, confidence",
+                "[learner.evidence]\nconfidence = 3\nkappa = 1",
+                "[learner.evidence] unknown key 'kappa'; valid keys: confidence, lengthscale, "
+                "enabled",
             ),
-            ("[learner]\nsafe_set = 1", "[learner] safe_set: expected a table of settings"),
+            ("[learner]\nevidence = 1", "[learner] evidence: expected a table of settings"),
+            (
+                "[learner.evidence]\nconfidence = 0",
+                "[learner.evidence] confidence: must be in (0, 100], got 0",
+            ),
+            (
+                "[learner.evidence]\nlengthscale = -1",
+                "[learner.evidence] lengthscale: must be in (0, 1e+06], got -1",
+            ),
+            # The tables of the parts it replaced are unknown now.
+            ("[learner.safe_set]\nenabled = true", "[learner] unknown key 'safe_set'"),
+            ("[learner.broad_reach]\nscale = 0.1", "[learner] unknown key 'broad_reach'"),
             (
                 '[learner]\nweighting = "mean"',
                 "weighting: expected one of 'precision' or 'reduction'",
@@ -213,7 +229,7 @@ class TestDictRoundTrip:
         assert (
             "[env]\nobstacle_center = [0.5, 0.5]\n" in text
             and "failure_lengthscale = 0.25" in text
-            and "[learner.safe_set]\nenabled = true\nconfidence = 2.0\n" in text
+            and "[learner.evidence]\nconfidence = 2.0\nlengthscale = 0.25\nenabled = true\n" in text
         )
         assert load_config(write(text), "single-box") == cfg
 
@@ -274,7 +290,11 @@ def configs(draw) -> ExperimentConfig:
         success_lengthscale=draw(positive),
         failure_lengthscale=draw(positive),
         max_length=draw(st.integers(1, 32)),
-        safe_set={"confidence": draw(st.floats(0, 5))},
+        evidence={
+            "confidence": draw(st.floats(1e-3, 5)),
+            "lengthscale": draw(positive),
+            "enabled": draw(st.booleans()),
+        },
     )
     try:
         return default_config(draw(st.sampled_from(TABLETOP))).replace(env=env, learner=learner)
@@ -292,28 +312,37 @@ def test_any_valid_config_roundtrips_through_toml_and_json(tmp_path_factory, cfg
     assert ExperimentConfig.from_dict(json.loads(json.dumps(cfg.to_dict()))) == cfg
 
 
-def test_broad_reach_settings_are_validated_and_round_trip(write):
-    problems = problems_of(write("[learner.broad_reach]\nvetting = 0\nscale = 0\n"))
-    assert any("[learner.broad_reach] vetting" in p for p in problems)
-    assert any("[learner.broad_reach] scale" in p for p in problems)
-    (problem,) = problems_of(write("[learner.broad_reach]\nstrict_confidence = 1.0\n"))
-    assert "can only tighten" in problem
-    (problem,) = problems_of(write("[learner.safe_set]\nenabled = false\n"))
-    assert "broad reach widens the safe set" in problem
-    (problem,) = problems_of(
-        write("[learner]\nstate_scale = 0.6\n[learner.broad_reach]\nlocal_scale = 0.5\n")
-    )
-    assert problem.endswith(
-        "broad_reach.local_scale: 0.5 is below [learner] state_scale (0.6); it can only "
-        "narrow the local primitives' state kernel, so give a value >= it"
-    )
-    wide = load_config(write("[learner.broad_reach]\nlocal_scale = 3.0\n"), "stack")
-    assert wide.learner.settings().broad_reach.local_scale == 3.0
+def test_evidence_settings_are_validated_and_round_trip(write):
+    from ilrl.extensions import EvidenceSettings
+
+    problems = problems_of(write("[learner.evidence]\nconfidence = 0\nlengthscale = 0\n"))
+    assert problems == [
+        "[learner.evidence] confidence: must be in (0, 100], got 0",
+        "[learner.evidence] lengthscale: must be in (0, 1e+06], got 0",
+    ]
+    wide = load_config(write("[learner.evidence]\nconfidence = 3.0\nlengthscale = 0.5\n"), "stack")
+    assert wide.learner.settings().evidence == EvidenceSettings(confidence=3.0, lengthscale=0.5)
     assert load_config(write(wide.to_toml()), "stack") == wide
     config = load_config(
-        write("[learner.broad_reach]\nenabled = false\nscale = 0.2\nstrict_confidence = 4.0\n"),
+        write("[learner.evidence]\nenabled = false\nconfidence = 4.0\n"),
         "stack",
     )
-    assert (config.learner.broad_reach.enabled, config.learner.broad_reach.scale) == (False, 0.2)
-    assert config.learner.settings().broad_reach is None
+    assert (config.learner.evidence.enabled, config.learner.evidence.confidence) == (False, 4.0)
+    assert config.learner.settings().evidence is None
     assert load_config(write(config.to_toml()), "stack") == config
+
+
+def test_the_learner_table_is_the_learner_settings():
+    from ilrl.learner import LearnerSettings
+
+    # One declaration: the table is the settings' schema, with max_length and a switch.
+    assert issubclass(LearnerConfig, LearnerSettings)
+    assert set(LearnerConfig.model_fields) == set(LearnerSettings.model_fields) | {"max_length"}
+    table = LearnerConfig(theta=0.4, alpha=2, evidence={"confidence": 3.0})
+    assert table.settings() == LearnerSettings(
+        theta=0.4, alpha=2, evidence={"confidence": 3.0, "lengthscale": 0.25}
+    )
+    assert type(table.settings()) is LearnerSettings
+    # A file cannot say None: the state is always scaled there.
+    with pytest.raises(ValidationError, match="state_scale"):
+        LearnerConfig(state_scale=None)

@@ -18,16 +18,14 @@ from ilrl.experiments import run_experiment
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "experiment, episodes, seed, max_demonstrations, max_requests",
-    # Measured with the tuned defaults (demonstrations/requests): 1/10, 4/10, 6/15 and
-    # 5/12. In seed 0 the teacher never rejects a sequence that had worked, so
-    # only proven primitives let its lifts reach (broad reach's first rule asked
-    # 28 times in its first 30 episodes); seed 4's first push is rejected in
-    # episode 9.
+    # Measured with the recommended defaults (the evidence part; demonstrations/requests):
+    # 1/2, 4/8, 5/11 and 5/8; the bounds allow one request more. (With the safe set
+    # and broad reach they were 1/10, 4/10, 6/15 and 5/12.)
     [
-        ("single-box", 20, 0, 1, 11),
-        ("stack", 30, 0, 4, 11),
-        ("stack", 60, 1, 6, 16),
-        ("stack", 60, 4, 5, 13),
+        ("single-box", 20, 0, 1, 3),
+        ("stack", 30, 0, 4, 9),
+        ("stack", 60, 1, 5, 12),
+        ("stack", 60, 4, 5, 9),
     ],
 )
 def test_short_runs_stay_safe_and_cheap(

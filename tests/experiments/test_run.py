@@ -471,5 +471,5 @@ def test_a_store_of_an_older_version_is_refused_naming_both_versions(tmp_path: P
     with sqlite3.connect(out / STORE_FILENAME) as db:
         db.execute("PRAGMA user_version=1")
         db.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")
-    with pytest.raises(RunError, match=r"older ilrl \(store schema 1; this ilrl reads schema 2\)"):
+    with pytest.raises(RunError, match=r"older ilrl \(store schema 1; this ilrl reads schema 3\)"):
         run_experiment("single-box", out, seed=4, episodes=4, figures=False, resume=True)

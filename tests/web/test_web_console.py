@@ -150,8 +150,10 @@ def test_five_episodes_taught_through_the_page(web_run, browser, tmp_path, shoot
     assert last.startswith("success"), last
     page.get_by_role("img", name=re.compile("^Animation of episode 1")).wait_for(timeout=WAIT)
 
-    # The next questions: approve the first proposal (after a preview), reject the
-    # second and demonstrate by typing; a reload and a stale second tab in between.
+    # The next questions: reject the first proposal and demonstrate by typing,
+    # approve the second (after a preview); a reload and a stale second tab in
+    # between. (After one approval the learner acts alone, so the rejection comes
+    # first.)
     approved = rejected = None
     reloaded = second_tab = False
     previous = q["id"]
@@ -162,7 +164,22 @@ def test_five_episodes_taught_through_the_page(web_run, browser, tmp_path, shoot
             break
         previous = q["id"]
         episode = q["episode"]
-        if q["kind"] == "propose" and approved is None:
+        if q["kind"] == "propose" and rejected is None:
+            proposal = q["proposal"]["sequence"]
+            page.get_by_role("button", name="Reject").click()
+            q = next_question(page, previous)
+            previous = q["id"]
+            assert q["kind"] == "demonstrate" and q["cause"] == "rejected"
+            assert q["rejected"] == proposal and q["episode"] == episode
+            assert "you rejected" in page.locator("#why").inner_text()
+            field.fill(TYPED)
+            submit.click()
+            says(page, "do nothing")
+            assert page.locator("#dry-steps li.idle").count() == 1
+            page.get_by_role("button", name="Submit anyway").click()
+            rejected = (episode, proposal, TYPED)
+            committed(page, episode)
+        elif q["kind"] == "propose" and approved is None:
             assert page.locator("#proposal-steps li").count() == len(q["proposal"]["steps"])
             page.get_by_role("button", name="Preview").click()
             page.get_by_role("img", name=re.compile("^Preview of ")).wait_for(timeout=WAIT)
@@ -180,21 +197,6 @@ def test_five_episodes_taught_through_the_page(web_run, browser, tmp_path, shoot
             assert "approved" in says(stale, "already answered")
             second_tab = True
             stale.close()
-        elif q["kind"] == "propose" and rejected is None:
-            proposal = q["proposal"]["sequence"]
-            page.get_by_role("button", name="Reject").click()
-            q = next_question(page, previous)
-            previous = q["id"]
-            assert q["kind"] == "demonstrate" and q["cause"] == "rejected"
-            assert q["rejected"] == proposal and q["episode"] == episode
-            assert "you rejected" in page.locator("#why").inner_text()
-            field.fill(TYPED)
-            submit.click()
-            says(page, "do nothing")
-            assert page.locator("#dry-steps li.idle").count() == 1
-            page.get_by_role("button", name="Submit anyway").click()
-            rejected = (episode, proposal, TYPED)
-            committed(page, episode)
         elif q["kind"] == "propose":
             page.get_by_role("button", name="Approve").click()
             committed(page, episode)

@@ -143,6 +143,13 @@ class ExpectedDeviation(_ReferenceValueAcquisition):
         mean, sigma = self._mean_and_sigma(X)
         return expected_deviation(mean.squeeze(-1), sigma.squeeze(-1), self.best_f, self.q_max)
 
+    def moments(self, X: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """The values at ``X`` (``b x 1 x d``) and the posterior mean and variance they
+        came from, each ``b``: for a search whose filters read the same posterior."""
+        return expected_deviation_and_posterior(
+            self.model, X, float(self.best_f), q_max=float(self.q_max)
+        )
+
 
 def expected_deviation_and_posterior(
     model: Model,

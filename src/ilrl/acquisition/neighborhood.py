@@ -9,6 +9,8 @@ for a fixed choice set; building the set needs the action space.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+
 import torch
 from botorch.acquisition import AcquisitionFunction
 from torch import Tensor
@@ -48,27 +50,51 @@ def optimize_neighborhood(
     start_sequence: ActionSequence,
     *,
     include_start: bool = True,
+    extra: Sequence[ActionSequence] = (),
+    admit: Callable[[Tensor, Tensor, Tensor], Tensor] | None = None,
     max_batch_size: int = 4096,
-) -> tuple[ActionSequence, float]:
+) -> tuple[ActionSequence, float] | None:
     """The candidate of highest acquisition value among ``start_sequence`` and its neighbours.
 
     Ties go to the earliest candidate, so ``start_sequence`` wins a tie.
 
     Args:
-        acq_function: An acquisition function taking ``b x 1 x d`` inputs.
+        acq_function: An acquisition function taking ``b x 1 x d`` inputs; with
+            ``admit``, one with ``moments(X) -> (values, mean, variance)``, such as
+            :class:`~ilrl.acquisition.ExpectedDeviation`.
         space: The action space.
         state: The current state, a ``d_s`` tensor (the model's dtype).
         start_sequence: The known good sequence to search around.
         include_start: Whether ``start_sequence`` itself is a candidate.
+        extra: Further candidate sequences, after the neighbourhood (those already in it
+            are not repeated).
+        admit: ``admit(X, mean, variance)``: which of the candidates ``X``
+            (``b x 1 x d``) may be chosen, a ``b`` bool tensor, from the
+            posterior the values came from.
         max_batch_size: Candidates evaluated per call, to bound memory.
 
     Returns:
-        The best sequence and its acquisition value.
+        The best sequence and its acquisition value; ``None`` when ``admit``
+        admits no candidate.
     """
     X = neighborhood_inputs(space, state, start_sequence, include_start)
+    if extra:
+        d = state.shape[0]
+        codes = space.encode(extra, dtype=X.dtype, device=X.device)
+        codes = codes[~(codes.unsqueeze(1) == X[:, 0, d:]).all(-1).any(-1)]
+        if codes.shape[0]:
+            rows = torch.cat([state.expand(codes.shape[0], -1), codes], -1)
+            X = torch.cat([X, rows.unsqueeze(-2)])
     with torch.no_grad():
-        values = torch.cat([acq_function(chunk) for chunk in X.split(max_batch_size)])
+        if admit is None:
+            values = torch.cat([acq_function(chunk) for chunk in X.split(max_batch_size)])
+        else:
+            values, mean, variance = acq_function.moments(X)
     if not torch.isfinite(values).all():
         raise RuntimeError("the acquisition function returned non-finite values")
+    if admit is not None:
+        values = values.masked_fill(~admit(X, mean, variance), float("-inf"))
+        if not torch.isfinite(values).any():
+            return None
     best = int(values.argmax())
     return space.decode(X[best, 0, state.shape[0] :])[0], float(values[best])

@@ -26,17 +26,10 @@ TOML file; every key is optional. For the tabletop's ``stack``::
     state_scale = 0.5              # continuous features' factor in the kernels and eq. (4)
     weighting = "precision"        # the mixture's per-query weights
 
-    [learner.safe_set]             # act only on candidates with mu - kappa sigma > 0
+    [learner.evidence]             # who may run alone where: the outcome model
     enabled = true
-    confidence = 2.0               # ... kappa
-
-    [learner.broad_reach]          # vetted sequences reach across their task class
-    enabled = true
-    scale = 0.1
-    vetting = 1
-    strict_confidence = 5.0
-    proven = 10
-    local_scale = 2.0
+    confidence = 2.0               # kappa of the lower bounds mu - kappa sigma > 0
+    lengthscale = 0.25             # the outcome model's prior median lengthscale
 
 :func:`load_config` validates strictly and names the file, table and key of
 every problem: unknown tables and keys (with the closest valid name), wrong
@@ -61,10 +54,12 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
-from pydantic import Field, ValidationError, model_validator
+from pydantic import Field, ValidationError
 
+from ilrl.extensions import EvidenceSettings
+from ilrl.learner import LearnerSettings
 from ilrl.tables import Table, closest, describe, problems
 
 try:
@@ -77,11 +72,10 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
 
 __all__ = [
     "MAX_EPISODES",
-    "BroadReachTable",
     "ConfigError",
+    "EvidenceTable",
     "ExperimentConfig",
     "LearnerConfig",
-    "SafeSetTable",
     "default_config",
     "load_config",
 ]
@@ -112,104 +106,32 @@ class ConfigError(ValueError):
         super().__init__(message)
 
 
-class SafeSetTable(Table):
-    """``[learner.safe_set]``: :class:`~ilrl.extensions.SafeSetSettings` (ours)."""
+class EvidenceTable(EvidenceSettings):
+    """``[learner.evidence]``: :class:`~ilrl.extensions.EvidenceSettings`, and whether it is on."""
 
     enabled: bool = True
-    confidence: float = Field(2.0, ge=0.0, le=100.0, description="kappa")
 
 
-class BroadReachTable(Table):
-    """``[learner.broad_reach]``: :class:`~ilrl.extensions.BroadReachSettings` (ours)."""
-
-    enabled: bool = True
-    scale: float = Field(0.1, gt=0.0, le=10.0)
-    vetting: int = Field(1, ge=1, le=1000)
-    strict_confidence: float = Field(5.0, ge=0.0, le=1e6)
-    proven: int = Field(10, ge=1, le=1000)
-    local_scale: float = Field(2.0, gt=0.0, le=1e6)
-
-
-class LearnerConfig(Table):
+class LearnerConfig(LearnerSettings):
     """The ``[learner]`` table: :class:`~ilrl.learner.LearnerSettings` as a file holds them.
 
-    The defaults are ilrl's recommended method, the same as
-    ``LearnerSettings()``; :meth:`settings` builds those. Every setting is per
-    feature group of the env's state layout; none names a feature index.
-
-    Attributes:
-        theta: Threshold of the decision score (eq. 4): above it the learner
-            asks its teacher. The paper's 0.25.
-        alpha: Weight of the value term in the decision score (eq. 4); 0.25 (ours).
-        q_max: The best possible reward ``Q_max`` (eqs. 4 and 5).
-        success_lengthscale: RBF width over the state for the success GP.
-        failure_lengthscale: RBF width over the state for the failure GP
-            (the paper: 0.055; ours: 0.25, see the results page).
-        max_length: The longest action sequence the learner considers.
-        state_scale: Factor of the continuous features (mapped to ``[0, 1]``
-            by the observation space's bounds) in the kernels and eq. (4).
-        weighting: The mixture's per-query weighting rule.
-        safe_set: The safe set's table.
-        broad_reach: Broad reach's table (needs the safe set).
+    The same schema, with what a TOML file cannot say made explicit: the
+    evidence part is switched off with ``[learner.evidence] enabled = false``,
+    not with a missing value, and ``state_scale`` is a number. It adds
+    ``max_length``, the longest action sequence the task's env encodes.
+    :meth:`settings` gives the learner's settings.
     """
 
-    theta: float = Field(0.25, gt=0.0, le=1e6)
-    alpha: float = Field(0.25, ge=0.0, le=1e6)
-    q_max: float = Field(1.0, gt=0.0, le=1e6)
-    success_lengthscale: float = Field(0.25, gt=0.0, le=1e6)
-    failure_lengthscale: float = Field(0.25, gt=0.0, le=1e6)
     max_length: int = Field(12, ge=1, le=32)
     state_scale: float = Field(0.5, gt=0.0, le=1e6)
-    weighting: Literal["precision", "reduction"] = "precision"
-    safe_set: SafeSetTable = SafeSetTable()
-    broad_reach: BroadReachTable = BroadReachTable()
+    evidence: EvidenceTable = EvidenceTable()
 
-    @model_validator(mode="after")
-    def _parts(self) -> LearnerConfig:
-        if self.broad_reach.enabled and not self.safe_set.enabled:
-            raise ValueError(
-                "broad_reach.enabled: broad reach widens the safe set, so it needs "
-                "[learner.safe_set] enabled = true; or set [learner.broad_reach] enabled = false"
-            )
-        if self.broad_reach.enabled and (
-            self.broad_reach.strict_confidence < self.safe_set.confidence
-        ):
-            raise ValueError(
-                f"broad_reach.strict_confidence: {self.broad_reach.strict_confidence} is below "
-                f"the safe set's confidence ({self.safe_set.confidence}); it can only tighten "
-                f"the safe set, so give a value >= it"
-            )
-        if self.broad_reach.enabled and self.broad_reach.local_scale < self.state_scale:
-            raise ValueError(
-                f"broad_reach.local_scale: {self.broad_reach.local_scale} is below "
-                f"[learner] state_scale ({self.state_scale}); it can only narrow the local "
-                f"primitives' state kernel, so give a value >= it"
-            )
-        return self
-
-    def settings(self) -> Any:
+    def settings(self) -> LearnerSettings:
         """The :class:`~ilrl.learner.LearnerSettings` of this table."""
-        from ilrl.extensions import BroadReachSettings, SafeSetSettings
-        from ilrl.learner import LearnerSettings
-
-        safe = SafeSetSettings(self.safe_set.confidence) if self.safe_set.enabled else None
-        reach = None
-        if self.broad_reach.enabled and safe is not None:
-            b = self.broad_reach
-            reach = BroadReachSettings(
-                scale=b.scale, vetting=b.vetting, strict_confidence=b.strict_confidence,
-                proven=b.proven, local_scale=b.local_scale,
-            )  # fmt: skip
+        data = self.model_dump(exclude={"max_length", "evidence"})
+        evidence = self.evidence.model_dump(exclude={"enabled"})
         return LearnerSettings(
-            theta=self.theta,
-            alpha=self.alpha,
-            q_max=self.q_max,
-            success_lengthscale=self.success_lengthscale,
-            failure_lengthscale=self.failure_lengthscale,
-            state_scale=self.state_scale,
-            weighting=self.weighting,
-            safe_set=safe,
-            broad_reach=reach,
+            **data, evidence=EvidenceSettings(**evidence) if self.evidence.enabled else None
         )
 
 
@@ -280,7 +202,7 @@ class ExperimentConfig:
     def replace(self, **tables: Mapping[str, Any]) -> ExperimentConfig:
         """A copy with keys of the ``env`` and ``learner`` tables changed, validated again.
 
-        Example: ``cfg.replace(learner={"theta": 0.5, "safe_set": {"confidence": 3.0}})``.
+        Example: ``cfg.replace(learner={"theta": 0.5, "evidence": {"confidence": 3.0}})``.
 
         Raises:
             ConfigError: Listing every problem.

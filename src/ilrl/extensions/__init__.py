@@ -1,25 +1,15 @@
 """ilrl's own additions to the paper's loop, as parts (:class:`LearnerPart`).
 
-- :class:`SafeSet`: act alone only on candidates with a positive lower bound;
-- :class:`BroadReach`: let the teacher's vetting carry a success across its
-  task class (needs the safe set and a state layout with context features).
+- :class:`Evidence`: the learner's evidence in models: which sequences may run
+  alone where, and how far a success carries (needs a state layout).
 
-:class:`~ilrl.learner.LearnerSettings` builds them from its ``safe_set`` and
-``broad_reach`` settings; with both ``None`` the loop is the paper's method.
+:class:`~ilrl.learner.LearnerSettings` builds it from its ``evidence``
+settings; with ``evidence=None`` the loop is the paper's method.
 """
 
 from __future__ import annotations
 
-from ilrl.extensions.base import LearnerPart
-from ilrl.extensions.broad_reach import BroadReach, BroadReachSettings
-from ilrl.extensions.safe_set import SafeSet, SafeSetSettings
-from ilrl.extensions.vetting import Vetting
+from ilrl.extensions.base import LearnerPart, PartView
+from ilrl.extensions.evidence import Evidence, EvidenceSettings
 
-__all__ = [
-    "BroadReach",
-    "BroadReachSettings",
-    "LearnerPart",
-    "SafeSet",
-    "SafeSetSettings",
-    "Vetting",
-]
+__all__ = ["Evidence", "EvidenceSettings", "LearnerPart", "PartView"]

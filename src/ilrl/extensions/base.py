@@ -4,14 +4,17 @@ The learner's loop is the paper's method (docs: the method, eqs. 4 and 5). A
 :class:`LearnerPart` adds to it without a flag inside it; every hook does
 nothing by default:
 
-- :meth:`~LearnerPart.attach` is called once, with the learner;
+- :meth:`~LearnerPart.attach` is called once, with a :class:`PartView` of the
+  learner: what a part may know of it (the action space, the state layout);
 - :meth:`~LearnerPart.decision_weights` may reweigh eq. (4)'s state distance;
 - :meth:`~LearnerPart.candidates` may add sequences to the autonomous search
   (a *candidate source*);
 - :meth:`~LearnerPart.admit` may narrow, or widen, which candidates the
   search may execute (a *candidate filter*);
 - :meth:`~LearnerPart.proposal` may replace the sequence the learner asks
-  about when the filters admit no candidate;
+  about;
+- :meth:`~LearnerPart.explain` says, in a teacher's words, what the part's
+  model makes of a proposal;
 - :meth:`~LearnerPart.observe` sees every experience added to the value model;
 - :meth:`~LearnerPart.record` sees every finished (or replayed) episode.
 
@@ -20,31 +23,56 @@ Parts run in the order given, each seeing what the ones before it decided.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import torch
 from torch import Tensor
 
-from ilrl.actions import ActionSequence
+from ilrl.actions import ActionSequence, ActionSpace
+from ilrl.tasks.layout import StateLayout
 
 if TYPE_CHECKING:
-    from ilrl.learner import InteractiveLearner
     from ilrl.records import Episode
 
-__all__ = ["LearnerPart"]
+__all__ = ["LearnerPart", "PartView"]
+
+
+@dataclass(frozen=True)
+class PartView:
+    """What a part knows of the learner it joins.
+
+    Attributes:
+        space: The env's action space (it encodes the candidates' sequences).
+        layout: The env's state layout (``None``: the env declares none).
+        state_dim: ``d_s``, the number of leading state columns of an input.
+        q_max: The best possible reward.
+    """
+
+    space: ActionSpace
+    layout: StateLayout | None
+    state_dim: int
+    q_max: float
+
+    def inputs(self, state: Tensor, sequences: list[ActionSequence]) -> Tensor:
+        """The model inputs of ``sequences`` at ``state`` (``d_s``), ``k x d``."""
+        A = self.space.encode(sequences, dtype=state.dtype, device=state.device)
+        return torch.cat([state.expand(A.shape[0], -1), A], -1)
 
 
 class LearnerPart:
     """A part of the learner's loop (see the module docs); subclass and override hooks."""
 
-    #: The name of the part's settings table, e.g. ``"safe_set"`` for ``[learner.safe_set]``.
+    #: The name of the part's settings table, e.g. ``"evidence"`` for ``[learner.evidence]``.
     name: str = ""
 
-    def attach(self, learner: InteractiveLearner) -> None:
+    def attach(self, learner: PartView) -> None:
         """Called once when the learner is built, before any experience."""
         self.learner = learner
 
-    def decision_weights(self) -> Tensor | None:
-        """Weights, a ``d_s`` tensor, of eq. (4)'s distance between model features."""
+    def decision_weights(self, positives: Tensor) -> Tensor | None:
+        """Weights of eq. (4)'s distance between model features: a ``d_s`` tensor, or one
+        row per positive experience (``positives``: ``n+ x d``), ``n+ x d_s``."""
         return None
 
     def candidates(self, state: Tensor) -> list[ActionSequence]:
@@ -68,8 +96,12 @@ class LearnerPart:
         """
         return admitted
 
+    def explain(self, state: Tensor, sequence: ActionSequence) -> str | None:
+        """What the part's model says of ``sequence`` at ``state``, for the teacher."""
+        return None
+
     def proposal(self, state: Tensor, proposal: ActionSequence) -> ActionSequence:
-        """What to ask the teacher about at ``state`` when no candidate may run alone.
+        """What to ask the teacher about at ``state``.
 
         Args:
             state: The current state's model features, ``d_s``.

@@ -11,14 +11,14 @@ A state is a flat vector of features in two groups:
 A layout may also name the **local** primitives: those whose outcome depends
 on the continuous features in ways a success elsewhere does not show (a push
 that slides a box along the table works where its straight path is clear of
-the obstacle, and collides a few centimetres away). Their successes never
-reach across a task class, and a candidate with a local step runs alone only
-on close evidence, the strict bound (docs: concepts, "Broad reach").
+the obstacle, and collides a few centimetres away). The outcome model holds a
+sequence with a local step at its shortest lengthscale, so its successes
+speak only for states close to them (docs: the method page, "The evidence").
 
 An env declares its layout as the attribute ``state_layout``; the learner
 reads it from ``env.unwrapped.state_layout``. Every setting of the learner is
-expressed per group (a scale for the continuous group, another for the reach
-model), so no setting names a feature index.
+expressed per group (a scale for the continuous group; the outcome model's
+lengthscale over it), so no setting names a feature index.
 
 Example:
     >>> layout = StateLayout(continuous=(0, 1, 2, 3), context=(4, 5))

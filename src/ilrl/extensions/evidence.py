@@ -1,0 +1,201 @@
+"""The learner's evidence in models: which sequences may run alone where (ours).
+
+This part replaces a record of the teacher's answers with a model of them,
+the :class:`~ilrl.models.OutcomeModel`: one GP per task class and sequence of
+whether the sequence works, whose lengthscale is fitted to the outcomes.
+
+- **Outcomes.** Every executed sequence is an outcome in its episode's state:
+  ``+1`` if it succeeded, ``-1`` if not; a proposal the teacher rejected is
+  ``-1`` for that proposal in that state, and nothing more.
+- **Act alone** (a candidate filter): a sequence tried in the current task
+  class may run alone where its outcome's lower bound ``mu - kappa * sigma``
+  is above zero. A sequence never tried in the class may run alone only on
+  the value model's bound ``mu - kappa * sigma > 0`` and only if it has no
+  step of a local primitive.
+- **How far a success carries** is the fitted lengthscale: a candidate source
+  adds the sequences tried in the class whose bound is positive at the
+  current state, and eq. (4) measures each positive example's distance in
+  units of its own sequence's fitted lengthscale.
+- **What to ask**, whenever the learner asks: of the sequences tried in
+  this class whose outcome mean here is above zero, the one whose approval
+  carries furthest (the longest fitted lengthscale, then the highest mean);
+  else the learner's own proposal.
+
+A task's local primitives (:attr:`~ilrl.tasks.layout.StateLayout.local`)
+are the task author's word that a primitive's outcome changes within a few
+centimetres (a push beside an obstacle's corner): a sequence with one of
+their steps keeps the outcome model's shortest lengthscale, a quarter of
+``lengthscale``, however its outcomes fit (measured: with the prior's median
+instead, the held-out workshop task collided in 5 of 6 runs). Before its first failure nothing
+in a push's successes tells it from a lift's, and a fitted width would let
+ten clear pushes carry the eleventh into the obstacle (docs: the method page).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import torch
+from pydantic import Field
+from torch import Tensor
+
+from ilrl.actions import ActionSequence
+from ilrl.extensions.base import LearnerPart, PartView
+from ilrl.models.outcome import OutcomeModel
+from ilrl.tables import Table
+
+if TYPE_CHECKING:
+    from ilrl.records import Episode
+
+__all__ = ["Evidence", "EvidenceSettings"]
+
+
+def _normal_cdf(z: float) -> float:
+    return 0.5 * (1.0 + math.erf(z / math.sqrt(2.0)))
+
+
+class EvidenceSettings(Table):
+    """Settings of the evidence part (``[learner.evidence]``).
+
+    Attributes:
+        confidence: ``kappa`` of the lower bounds ``mu - kappa * sigma`` a
+            candidate needs to run alone: the outcome's, or the value's for a
+            sequence never tried in the class. 2: a one-sided 97.7 % bound,
+            the value bound's width that the tabletop was tuned with.
+        lengthscale: The outcome model's prior median lengthscale, in the
+            model's state units (the continuous features' range is
+            ``state_scale``): 0.25, the value model's success width.
+    """
+
+    confidence: float = Field(2.0, gt=0.0, le=100.0)
+    lengthscale: float = Field(0.25, gt=0.0, le=1e6)
+
+    def build(self) -> Evidence:
+        """The learner part these settings describe."""
+        return Evidence(self)
+
+
+class Evidence(LearnerPart):
+    """The evidence part (see the module docs)."""
+
+    name = "evidence"
+
+    def __init__(self, settings: EvidenceSettings | None = None) -> None:
+        self.settings = settings if settings is not None else EvidenceSettings()
+
+    def attach(self, learner: PartView) -> None:
+        """Build the empty outcome model from the learner's layout."""
+        super().attach(learner)
+        layout = learner.layout
+        if layout is None:
+            raise ValueError(
+                "the evidence part models outcomes per task class over the continuous "
+                "features, so it needs the env's state layout"
+            )
+        space = learner.space
+        unknown = sorted(set(layout.local) - set(space.primitives))
+        if unknown:
+            raise ValueError(
+                f"the state layout declares local primitives {unknown} that the action space "
+                f"does not have (its primitives: {', '.join(space.primitives)}); "
+                f"fix StateLayout.local"
+            )
+        self._local_ids = [space.primitives.index(p) for p in layout.local]
+        self.model = OutcomeModel(
+            learner.state_dim,
+            space.max_length,
+            continuous=layout.continuous,
+            context=layout.context,
+            lengthscale=self.settings.lengthscale,
+            capped=self._local_ids,
+        )
+        self._continuous = torch.zeros(learner.state_dim, dtype=torch.bool)
+        self._continuous[list(layout.continuous)] = True
+
+    # -------------------------------------------------------------- evidence
+    def record(self, episode: Episode, state: Tensor) -> None:
+        """The executed sequence's outcome in the episode's state.
+
+        A rejected proposal was not executed, so it says nothing of whether it
+        works: the teacher may prefer another sequence that works as well. Its
+        ``-1`` is the value model's (the paper's rule), where the search's values
+        and the proposals see it.
+        """
+        self.model.add(
+            self.learner.inputs(state, [episode.executed]),
+            torch.tensor([1.0 if episode.success else -1.0], dtype=torch.float64),
+        )
+
+    def _tried_here(self, state: Tensor) -> list[ActionSequence]:
+        """The sequences with outcomes in ``state``'s task class, in first-tried order."""
+        learner = self.learner
+        ctx = tuple(float(v) for v in state[self.model.context])
+        codes = [seq for (c, seq) in self.model.groups() if c == ctx]
+        if not codes:
+            return []
+        A = torch.tensor(codes, dtype=torch.float64)
+        return learner.space.decode(A)
+
+    # ----------------------------------------------------------------- hooks
+    def decision_weights(self, positives: Tensor) -> Tensor:
+        """Each positive's continuous distance in units of its sequence's fitted lengthscale."""
+        weights = torch.ones_like(positives[:, : self.learner.state_dim])
+        ratio = (self.settings.lengthscale / self.model.lengthscales_of(positives)).nan_to_num(1.0)
+        weights[:, self._continuous] = ratio.unsqueeze(-1).to(weights.dtype)
+        return weights
+
+    def candidates(self, state: Tensor) -> list[ActionSequence]:
+        """The sequences tried in this class whose outcome's bound is positive here."""
+        tried = self._tried_here(state)
+        if not tried:
+            return []
+        lower = self.model.lower_bound(self.learner.inputs(state, tried), self.settings.confidence)
+        return [seq for seq, v in zip(tried, lower.tolist(), strict=True) if v > 0]
+
+    def admit(
+        self, state: Tensor, X: Tensor, mean: Tensor, variance: Tensor, admitted: Tensor
+    ) -> Tensor:
+        """Tried sequences on their outcome's bound; the others on the value's, never local."""
+        learner, kappa = self.learner, self.settings.confidence
+        rows = X[:, 0, :]
+        tried = self.model.group_index(rows) >= 0
+        outcome_ok = self.model.lower_bound(rows, kappa) > 0
+        value_ok = mean - kappa * variance.clamp_min(0).sqrt() > 0
+        if self._local_ids:
+            local = learner.space.holds_primitive(
+                rows[:, learner.state_dim :], learner.layout.local
+            )
+            value_ok = value_ok & ~local
+        return admitted & torch.where(tried, outcome_ok, value_ok)
+
+    def explain(self, state: Tensor, sequence: ActionSequence) -> str | None:
+        """How often ``sequence`` worked in this class, and how sure the model is of it here."""
+        x = self.learner.inputs(state, [sequence])
+        group = self.model.group_of(x[0])
+        kappa = self.settings.confidence
+        need = f"it acts alone above {100 * _normal_cdf(kappa):.1f} %"
+        if group is None:
+            return f"it has not tried {sequence} in this task class yet ({need})"
+        worked = int((group.y > 0).sum())
+        mean, var = self.model.predict(x)
+        sure = _normal_cdf(float(mean[0]) / max(float(var[0]) ** 0.5, 1e-12))
+        return (
+            f"{sequence} worked {worked} of {group.y.shape[0]} times in this task class; "
+            f"how sure it is that it works here: {100 * sure:.0f} % ({need})"
+        )
+
+    def proposal(self, state: Tensor, proposal: ActionSequence) -> ActionSequence:
+        """Of the sequences tried here with a positive outcome mean, the one whose
+        approval carries furthest (the longest fitted lengthscale; then the mean)."""
+        tried = self._tried_here(state)
+        if not tried:
+            return proposal
+        X = self.learner.inputs(state, tried)
+        mean, _ = self.model.predict(X)
+        reach = self.model.lengthscales_of(X)
+        good = [i for i in range(len(tried)) if float(mean[i]) > 0]
+        if not good:
+            return proposal
+        best = max(good, key=lambda i: (float(reach[i]), float(mean[i]), -i))
+        return tried[best]

@@ -1,0 +1,173 @@
+"""The evidence part: each answer is evidence about its state and sequence, and nothing more."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from ilrl.actions import ActionSequence, ActionSpace
+from ilrl.decision import Decision
+from ilrl.extensions import Evidence, EvidenceSettings, PartView
+from ilrl.records import Episode
+from ilrl.tasks.layout import StateLayout
+
+SPACE = ActionSpace(["grasp", "lift", "push", "retract"], ["item", "goal", "rest"], max_length=4)
+LAYOUT = StateLayout(continuous=(0, 1), context=(2,), local=("push",))
+LIFT = ActionSequence.parse("grasp:item lift:goal retract:rest")
+PUSH = ActionSequence.parse("grasp:item push:goal retract:rest")
+OTHER = ActionSequence.parse("grasp:item lift:rest retract:rest")
+
+
+def part(layout=LAYOUT, **settings):
+    evidence = Evidence(EvidenceSettings(**settings))
+    evidence.attach(PartView(SPACE, layout, 3, 1.0))
+    return evidence
+
+
+def state(x, y, cls=0.0):
+    return torch.tensor([x, y, cls], dtype=torch.float64)
+
+
+def episode(n, s, executed, *, success=True, collision=False, proposal=None, approved=None):
+    decision = Decision.PROPOSE if proposal is not None else Decision.DEMONSTRATE
+    return Episode(
+        episode=n,
+        state=tuple(s.tolist()),
+        decision=decision,
+        approved=approved,
+        proposal=proposal,
+        executed=executed,
+        reward=(0.8 if success else (-1.0 if collision else 0.0)),
+        success=success,
+        decision_score=None,
+        time_s=0.0,
+        metrics={"collision": collision},
+    )
+
+
+def lower(evidence, s, seq):
+    return float(evidence.model.lower_bound(evidence.learner.inputs(s, [seq]), 2.0)[0])
+
+
+GRID = [(x / 10, y / 10) for x in range(0, 6, 2) for y in range(0, 6, 2)]
+
+
+def test_only_what_was_executed_is_an_outcome_a_rejection_is_not():
+    e = part()
+    s = state(0.1, 0.2)
+    e.record(episode(1, s, PUSH, proposal=LIFT, approved=False), s)
+    fits = {
+        SPACE.decode(torch.tensor([code], dtype=torch.float64))[0]: g
+        for (_, code), g in e.model.groups().items()
+    }
+    assert set(fits) == {PUSH}
+    lift_group = e.model.group_of(e.learner.inputs(s, [LIFT])[0])
+    push_group = e.model.group_of(e.learner.inputs(s, [PUSH])[0])
+    assert lift_group is None and push_group.y.tolist() == [1.0]
+    # nothing is said of a sequence that shares their steps
+    assert e.model.group_of(e.learner.inputs(s, [OTHER])[0]) is None
+
+
+def test_one_collision_does_not_stop_other_sequences_that_share_its_steps():
+    e = part()
+    for n, (x, y) in enumerate(GRID, start=1):
+        e.record(episode(n, state(x, y), LIFT), state(x, y))
+    crash = state(0.2, 0.2)
+    e.record(episode(99, crash, PUSH, success=False, collision=True), crash)
+    assert lower(e, crash, PUSH) < 0
+    # the lift shares grasp:item and retract:rest with the push and still runs alone there
+    assert lower(e, crash, LIFT) > 0
+    assert lower(e, state(0.45, 0.05), LIFT) > 0
+
+
+def test_one_contradicting_outcome_among_many_does_not_switch_autonomy_off():
+    e = part()
+    for n, (x, y) in enumerate(GRID, start=1):
+        e.record(episode(n, state(x, y), LIFT, proposal=LIFT, approved=True), state(x, y))
+    odd = state(0.2, 0.2)
+    e.record(episode(50, odd, LIFT, success=False), odd)
+    admitted = sum(lower(e, state(x, y), LIFT) > 0 for x, y in GRID)
+    assert admitted >= len(GRID) - 2
+    assert lower(e, state(0.45, 0.45), LIFT) > 0
+
+
+def test_a_task_class_is_its_own_evidence():
+    e = part()
+    for n, (x, y) in enumerate(GRID, start=1):
+        e.record(episode(n, state(x, y), LIFT), state(x, y))
+    assert lower(e, state(0.2, 0.2, cls=1.0), LIFT) < 0
+    assert e.candidates(state(0.2, 0.2, cls=1.0)) == []
+    assert e.candidates(state(0.2, 0.2)) == [LIFT]
+
+
+def test_admit_judges_tried_sequences_by_outcome_and_untried_by_value_never_local():
+    e = part()
+    s = state(0.2, 0.2)
+    for n, (x, y) in enumerate(GRID, start=1):
+        e.record(episode(n, state(x, y), LIFT), state(x, y))
+    X = e.learner.inputs(s, [LIFT, OTHER, PUSH]).unsqueeze(-2)
+    everything = torch.ones(3, dtype=torch.bool)
+    # the value model: the lift looks bad, the others confidently good
+    mean = torch.tensor([-0.5, 0.9, 0.9], dtype=torch.float64)
+    variance = torch.full((3,), 0.01, dtype=torch.float64)
+    admitted = e.admit(s, X, mean, variance, everything)
+    # lift: tried, its outcome decides; other: untried, the value decides; push: untried and local
+    assert admitted.tolist() == [True, True, False]
+    # the value bound at exactly zero does not admit
+    zero = torch.tensor([0.0, 0.2, 0.2], dtype=torch.float64)
+    assert e.admit(s, X, zero, variance, everything).tolist() == [True, False, False]
+    # what the parts before it refused stays refused
+    assert not e.admit(s, X, mean, variance, torch.tensor([False, True, True]))[0]
+
+
+def test_decision_weights_measure_each_positive_in_its_sequences_fitted_width():
+    e = part()
+    for n, (x, y) in enumerate(GRID, start=1):
+        e.record(episode(n, state(x, y), LIFT), state(x, y))
+    positives = torch.cat(
+        [e.learner.inputs(state(0.1, 0.1), [LIFT]), e.learner.inputs(state(0.1, 0.1), [OTHER])]
+    )
+    w = e.decision_weights(positives)
+    fit = e.model.fit_of(positives[0])
+    assert w.shape == (2, 3)
+    assert w[0, :2].tolist() == pytest.approx([0.25 / fit.lengthscale] * 2)
+    assert w[0, 2] == 1.0 and w[1].tolist() == [1.0, 1.0, 1.0]
+
+
+def test_the_proposal_is_the_tried_sequence_whose_approval_carries_furthest():
+    e = part()
+    for n, (x, y) in enumerate(GRID, start=1):
+        e.record(episode(n, state(x, y), PUSH), state(x, y))
+        e.record(episode(n, state(x, y), LIFT), state(x, y))
+    s = state(0.2, 0.2)
+    assert e.proposal(s, PUSH) == LIFT
+    # a class where nothing was tried keeps the learner's proposal
+    assert e.proposal(state(0.2, 0.2, cls=1.0), PUSH) == PUSH
+
+
+def test_the_explanation_gives_the_counts_and_how_sure_it_is():
+    e = part()
+    s = state(0.2, 0.2)
+    assert e.explain(s, LIFT) == (
+        f"it has not tried {LIFT} in this task class yet (it acts alone above 97.7 %)"
+    )
+    e.record(episode(1, s, LIFT), s)
+    e.record(episode(2, state(0.3, 0.2), LIFT, success=False), state(0.3, 0.2))
+    text = e.explain(s, LIFT)
+    assert text.startswith(f"{LIFT} worked 1 of 2 times in this task class; how sure it is")
+    assert text.endswith("(it acts alone above 97.7 %)")
+
+
+def test_it_needs_a_layout_and_known_local_primitives():
+    with pytest.raises(ValueError, match="needs the env's state layout"):
+        part(layout=None)
+    bad = StateLayout(continuous=(0, 1), context=(2,), local=("slide",))
+    with pytest.raises(ValueError, match=r"local primitives \['slide'\].*fix StateLayout.local"):
+        part(layout=bad)
+
+
+@pytest.mark.parametrize("field", ["confidence", "lengthscale"])
+@pytest.mark.parametrize("value", [0.0, -1.0, True, "2"])
+def test_settings_refuse_what_is_not_a_positive_number(field, value):
+    with pytest.raises(ValueError, match=field):
+        EvidenceSettings(**{field: value})
