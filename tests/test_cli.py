@@ -254,7 +254,7 @@ def test_terminal_teacher_through_stdin(tmp_path: Path, capsys, monkeypatch):
         assert episodes[0].outcome == "demonstration"
         assert str(store.demonstration(1).intended) == SEQUENCE
         assert str(episodes[0].executed) == SEQUENCE
-        assert store.meta.config["teacher"] == "terminal"
+        assert store.meta.config["teacher_kind"] == "terminal"
     summary = json.loads((out / "summary.json").read_text())
     assert summary["interrupted"] == "teacher quit" and not summary["complete"]
     assert summary["teacher"] == "terminal"

@@ -20,8 +20,12 @@ r"""The ``ilrl`` command line.
     and ``--port``, see docs "Teaching from the browser"), ``--gui`` (the
     simulator's own window), ``--learner
     ilrl|always-demo|pure-rl|confidence`` (default ``ilrl``; the others are
-    the baselines of :mod:`ilrl.baselines`), ``--quiet`` (no progress bar and
-    no report), ``--no-figures``.
+    the baselines of :mod:`ilrl.baselines`), ``--teacher-mistakes EPS`` (the
+    scripted teacher errs in a fraction EPS of its answers) and
+    ``--teacher-approves any|own-plan`` (``own-plan``: it approves only the
+    sequence it would show; both set the ``[teacher]`` table of
+    :mod:`ilrl.experiments.config`), ``--quiet`` (no progress bar and no
+    report), ``--no-figures``.
 
 ``ilrl sweep EXPERIMENT --seeds 0-19 --out DIR``
     Run every learner on every seed in parallel, each run into
@@ -33,13 +37,18 @@ r"""The ``ilrl`` command line.
         ilrl sweep stack --seeds 0-19 --workers 2 --out sweeps/stack
         ilrl sweep stack --seeds 0,3,5-7 --learners ilrl,pure-rl --out sweeps/stack
         ilrl sweep stack --seeds 0-99 --backend ray --ray-address auto --out /shared/stack
+        ilrl sweep single-box --seeds 0-3 --learners ilrl --teacher-mistakes 0,0.1 --out sw/eps
 
     Rerunning the same command skips the finished runs and resumes the
     others. Options: ``--learners A,B`` (default: all four), ``--episodes N``,
     ``--config FILE.toml``, ``--workers K`` (default: the number of CPUs),
-    ``--backend local|ray``, ``--ray-address ADDR``, ``--force`` (use a
-    ``DIR`` that holds another sweep), ``--figures`` (draw each run's
-    figures), ``--quiet``. Exit status 1 if a run failed or crashed (the
+    ``--backend local|ray``, ``--ray-address ADDR``, ``--workspaces K`` and
+    ``--first-workspace W`` (random workspaces), ``--teacher-mistakes
+    0,0.05,0.1`` (an axis: every learner and seed with the scripted teacher
+    erring with each probability, into ``DIR/mistakes-<ε>/``, and a section
+    of ``sweep.md`` against ε), ``--teacher-approves any|own-plan``,
+    ``--force`` (use a ``DIR`` that holds another sweep), ``--figures`` (draw
+    each run's figures), ``--quiet``. Exit status 1 if a run failed or crashed (the
     report names them; rerun to retry).
 
 ``ilrl policy-map DIR``
@@ -166,6 +175,34 @@ def _unit(text: str) -> float:
     return value
 
 
+def _mistakes(text: str) -> list[float]:
+    from ilrl.experiments.sweep import parse_mistakes
+
+    try:
+        return parse_mistakes(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _with_teacher(config: Any, args: argparse.Namespace, mistakes: bool = True) -> Any:
+    """``config`` (a configuration or an experiment's name) with the ``--teacher-*`` options.
+
+    Raises:
+        ConfigError: For an unknown experiment.
+    """
+    from ilrl.experiments.config import default_config
+
+    changes: dict[str, Any] = {}
+    if mistakes and args.teacher_mistakes is not None:
+        changes["mistakes"] = args.teacher_mistakes
+    if args.teacher_approves is not None:
+        changes["approves"] = args.teacher_approves
+    if not changes:
+        return config
+    base = default_config(config) if isinstance(config, str) else config
+    return base.replace(teacher=changes)
+
+
 def _fail(prog: str, message: str) -> int:
     print(f"{prog}: error: {message}", file=sys.stderr)
     return 2
@@ -229,6 +266,10 @@ def _run(args: argparse.Namespace) -> int:
             return _fail(prog, f"bad --config: {exc}")
     else:
         config = args.experiment
+    try:
+        config = _with_teacher(config, args)
+    except ConfigError as exc:
+        return _fail(prog, str(exc))
     options: dict[str, Any] = {}
     if args.host is not None:
         options["host"] = args.host
@@ -322,6 +363,10 @@ def _sweep(args: argparse.Namespace) -> int:
     else:
         config = args.experiment
     try:
+        config = _with_teacher(config, args, mistakes=False)
+    except ConfigError as exc:
+        return _fail(prog, str(exc))
+    try:
         result = run_sweep(
             config,
             args.out,
@@ -337,6 +382,7 @@ def _sweep(args: argparse.Namespace) -> int:
             workspaces=None
             if args.workspaces is None
             else range(args.first_workspace, args.first_workspace + args.workspaces),
+            teacher_mistakes=args.teacher_mistakes,
         )
     except (SweepError, ImportError) as exc:
         return _fail(prog, str(exc))
@@ -502,7 +548,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         default=None,
         metavar="FILE.toml",
-        help="[env] and [learner] settings",
+        help="[env], [learner] and [teacher] settings",
     )
     run.add_argument(
         "--resume",
@@ -538,6 +584,21 @@ def build_parser() -> argparse.ArgumentParser:
         choices=_LEARNERS,
         default="ilrl",
         help="ilrl (default) or a baseline (ilrl.baselines)",
+    )
+    run.add_argument(
+        "--teacher-mistakes",
+        type=_unit,
+        default=None,
+        metavar="EPS",
+        help="the scripted teacher errs in a fraction EPS of its answers: a flipped judgement, "
+        "another working sequence or a careless one ([teacher] mistakes; default 0)",
+    )
+    run.add_argument(
+        "--teacher-approves",
+        choices=("any", "own-plan"),
+        default=None,
+        help="the scripted teacher approves any sequence that works (default) or only its own "
+        "plan ([teacher] approves)",
     )
     run.add_argument("--quiet", action="store_true", help="no progress bar, no report")
     run.add_argument("--no-figures", action="store_true", help="do not draw the figures")
@@ -578,7 +639,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=Path,
         default=None,
         metavar="FILE.toml",
-        help="[env] and [learner] settings",
+        help="[env], [learner] and [teacher] settings",
     )
     sw.add_argument(
         "--workers",
@@ -608,6 +669,20 @@ def build_parser() -> argparse.ArgumentParser:
         default=1000,
         metavar="W",
         help="the first random workspace's seed (default 1000: seeds 0-99 are for tuning)",
+    )
+    sw.add_argument(
+        "--teacher-mistakes",
+        type=_mistakes,
+        default=None,
+        metavar="E1,E2",
+        help="run every learner and seed with the scripted teacher erring with each of these "
+        "probabilities, e.g. 0,0.05,0.1, each into DIR/mistakes-<E>/ (default: the config's)",
+    )
+    sw.add_argument(
+        "--teacher-approves",
+        choices=("any", "own-plan"),
+        default=None,
+        help="the scripted teacher approves any sequence that works (default) or only its own plan",
     )
     sw.add_argument("--force", action="store_true", help="use a DIR that holds another sweep")
     sw.add_argument("--figures", action="store_true", help="draw each run's figures (slower)")

@@ -33,11 +33,32 @@ itself stays generic: it never names the task's words.
 Envs that show their episodes give :class:`Frame` s: one image of the world
 at a simulated time, during a step; :class:`EpisodeFrames` are the frames of
 one simulated sequence with its ``info``.
+
+Teachers that are not perfect
+    A scripted teacher may offer three more hooks (all optional; the
+    tabletop's, the Panda's and the sorting example's scripted teachers have
+    them), which let generic wrappers change how it answers:
+
+    - ``plan(env) -> ActionSequence``: the sequence it would demonstrate;
+    - ``alternatives(env) -> list[ActionSequence]``: other sequences a person
+      might show for this task, which may or may not work in this state (the
+      tabletop: the push that ignores the obstacle, and the lift);
+    - ``perform(env, sequence) -> Demonstration``: a demonstration of a
+      given sequence, performed as the teacher performs its own plans (and
+      counted in ``n_demonstrations`` as they are).
+
+    :class:`OwnPlan` approves only the teacher's own plan (always right,
+    never unsafe, but with a preference); :class:`Fallible` errs with a
+    given probability per answer: it flips a judgement, shows another
+    sequence that works (a preference) or a careless one that fails or
+    collides. Both are :class:`TeacherWrapper` s, which pass every call and
+    hook through to the teacher they wrap.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import dataclasses
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol, runtime_checkable
 
@@ -45,17 +66,23 @@ import numpy as np
 
 from ilrl.actions import ActionSequence
 from ilrl.decision import Decision
+from ilrl.seeding import episode_rng
 
 __all__ = [
+    "MISTAKES",
     "DryRun",
     "EpisodeFrames",
+    "Fallible",
     "Frame",
+    "Mistake",
+    "OwnPlan",
     "Question",
     "ScenePicture",
     "Segmenter",
     "StepReport",
     "Teacher",
     "TeacherQuit",
+    "TeacherWrapper",
     "TeachingView",
     "Vocabulary",
 ]
@@ -67,7 +94,18 @@ class TeacherQuit(EOFError):
 
 @runtime_checkable
 class Teacher(Protocol):
-    """Demonstrations and approvals for the env's current task."""
+    """Demonstrations and approvals for the env's current task.
+
+    Optional, used when present: ``on_question(question)`` and
+    ``on_outcome(outcome)`` (what the learner asks and what happened), and
+    the hooks that :class:`OwnPlan` and :class:`Fallible` need (see the
+    module docs): ``plan(env)``, the sequence it would show;
+    ``alternatives(env)``, other sequences a person might show for the task
+    (which may or may not work); ``perform(env, sequence)``, a demonstration
+    of a given sequence; and ``n_demonstrations``, the count of
+    demonstrations given, which the learner advances on resume so that a
+    teacher drawing noise per demonstration stays deterministic.
+    """
 
     def demonstrate(self, env: Any) -> Any:
         """A demonstration of the env's current task (with ``trajectory`` and ``intended``)."""
@@ -281,3 +319,296 @@ class TeachingView(Protocol):
     def render_episode(self, env: Any, sequence: ActionSequence) -> EpisodeFrames:
         """The frames of ``sequence`` run on a copy of the current task."""
         ...
+
+
+# ------------------------------------------------------ imperfect teachers
+#: The kinds of mistake :class:`Fallible` makes: a flipped judgement, a
+#: preferred other sequence that works, a careless sequence that does not.
+MISTAKES = ("flip", "prefer", "careless")
+
+#: The hooks each kind of mistake needs of the wrapped teacher.
+_HOOKS = {
+    "flip": (),
+    "prefer": ("plan", "alternatives", "perform"),
+    "careless": ("plan", "alternatives", "perform"),
+}
+
+
+def _hook(teacher: Any, name: str, needed_by: str) -> Any:
+    """``teacher``'s hook ``name``, or a one-line ``TypeError`` saying who needs it."""
+    hook = getattr(teacher, name, None)
+    if not callable(hook):
+        raise TypeError(
+            f"{type(teacher).__name__} has no {name}() hook, which {needed_by} needs "
+            f"(see ilrl.teaching: plan, alternatives and perform)"
+        )
+    return hook
+
+
+class TeacherWrapper:
+    """A teacher around another one: every call and hook passes through unchanged.
+
+    Subclasses override what they change (as Gymnasium's ``Wrapper`` does for
+    envs). What passes through: ``demonstrate``, ``judge``, ``on_question``,
+    ``on_outcome``, ``close``, the hooks ``plan``, ``alternatives`` and
+    ``perform``, and ``n_demonstrations`` (read and written on the wrapped
+    teacher, so that the learner's resume advances the teacher that draws
+    the noise). A hook the wrapped teacher lacks raises a one-line
+    ``TypeError``; ``n_demonstrations`` is then missing here too.
+
+    Args:
+        teacher: The teacher to wrap.
+    """
+
+    def __init__(self, teacher: Any) -> None:
+        if not callable(getattr(teacher, "judge", None)) or not callable(
+            getattr(teacher, "demonstrate", None)
+        ):
+            raise TypeError(
+                f"{type(self).__name__} wraps a teacher (with judge and demonstrate), "
+                f"got {type(teacher).__name__}"
+            )
+        self.teacher = teacher
+
+    @property
+    def unwrapped(self) -> Any:
+        """The innermost teacher: the task's own, whose ``judge`` simulates."""
+        inner = self.teacher
+        return inner.unwrapped if isinstance(inner, TeacherWrapper) else inner
+
+    @property
+    def n_demonstrations(self) -> int:
+        """The wrapped teacher's count of demonstrations (``AttributeError`` if it keeps none)."""
+        return self.teacher.n_demonstrations
+
+    @n_demonstrations.setter
+    def n_demonstrations(self, value: int) -> None:
+        self.teacher.n_demonstrations = value
+
+    def demonstrate(self, env: Any) -> Any:
+        """The wrapped teacher's demonstration."""
+        return self.teacher.demonstrate(env)
+
+    def judge(self, env: Any, sequence: ActionSequence) -> bool:
+        """The wrapped teacher's judgement."""
+        return bool(self.teacher.judge(env, sequence))
+
+    def plan(self, env: Any) -> ActionSequence:
+        """The wrapped teacher's plan."""
+        return _hook(self.teacher, "plan", type(self).__name__)(env)
+
+    def alternatives(self, env: Any) -> list[ActionSequence]:
+        """The wrapped teacher's alternatives."""
+        return list(_hook(self.teacher, "alternatives", type(self).__name__)(env))
+
+    def perform(self, env: Any, sequence: ActionSequence) -> Any:
+        """The wrapped teacher's performance of ``sequence``."""
+        return _hook(self.teacher, "perform", type(self).__name__)(env, sequence)
+
+    def on_question(self, question: Question) -> None:
+        """Passed on, if the wrapped teacher listens."""
+        listener = getattr(self.teacher, "on_question", None)
+        if callable(listener):
+            listener(question)
+
+    def on_outcome(self, outcome: Any) -> None:
+        """Passed on, if the wrapped teacher listens."""
+        listener = getattr(self.teacher, "on_outcome", None)
+        if callable(listener):
+            listener(outcome)
+
+    def close(self, *args: Any) -> None:
+        """Passed on, if the wrapped teacher has it (e.g. a web console)."""
+        close = getattr(self.teacher, "close", None)
+        if callable(close):
+            close(*args)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.teacher!r})"
+
+
+class OwnPlan(TeacherWrapper):
+    """A teacher that approves only the sequence it would have shown itself.
+
+    It is always right and never unsafe, but it has a preference: a proposal
+    that works but is not its plan is rejected, and answered (by the learner
+    asking) with a demonstration of the plan. ``judge(env, seq)`` is
+    ``seq == teacher.plan(env)``; demonstrations are the wrapped teacher's.
+
+    Args:
+        teacher: A teacher with the ``plan`` hook.
+
+    Raises:
+        TypeError: If ``teacher`` has no ``plan`` hook.
+    """
+
+    def __init__(self, teacher: Any) -> None:
+        super().__init__(teacher)
+        _hook(teacher, "plan", "OwnPlan")
+
+    def judge(self, env: Any, sequence: ActionSequence) -> bool:
+        """Whether ``sequence`` is the teacher's own plan for the env's current task."""
+        return sequence == self.teacher.plan(env)
+
+
+@dataclass(frozen=True)
+class Mistake:
+    """One answer of a :class:`Fallible` teacher that was drawn to be a mistake.
+
+    Attributes:
+        episode: The learner's episode (from its :class:`Question`), or
+            ``None`` for an answer asked without one.
+        call: The answer's index among its kind's unprompted answers
+            (``None`` when ``episode`` is known).
+        answer: ``"judge"`` or ``"demonstrate"``.
+        kind: The mistake made, one of :data:`MISTAKES`; ``None`` when this
+            state offered no sequence for any kind allowed (the answer was
+            then the teacher's own).
+        sequence: The proposal judged (``judge``) or the sequence shown
+            instead of the plan (``demonstrate``; ``None`` if none was).
+    """
+
+    episode: int | None
+    call: int | None
+    answer: str
+    kind: str | None
+    sequence: ActionSequence | None = None
+
+
+class Fallible(TeacherWrapper):
+    """A teacher that errs: with probability ``mistakes``, an answer is wrong.
+
+    Every answer is drawn to be a mistake with probability ``mistakes`` (ε).
+    A mistaken judgement is flipped (``"flip"``). A mistaken demonstration
+    shows, instead of the teacher's plan, with equal probability:
+
+    - ``"prefer"``: another sequence that works (a preference): one of the
+      teacher's ``alternatives`` other than its plan that the innermost
+      teacher's ``judge`` approves;
+    - ``"careless"``: a careless sequence: one of the alternatives that it
+      rejects (it fails, collides, or is longer than the plan).
+
+    The sequence is drawn uniformly among those of its kind; when the state
+    offers none (every alternative works, or none does), the other
+    demonstration kind is made if it can be, and otherwise the plan is shown.
+    ``kinds`` restricts the mistakes: without ``"flip"`` judgements are always
+    right, without both others demonstrations are. Every drawn mistake is
+    appended to :attr:`log`.
+
+    Determinism: the draw of an answer comes from a generator derived from
+    ``(seed, episode, answer)`` with :func:`ilrl.seeding.episode_rng`, the
+    episode being the one the learner names in :meth:`on_question`, never
+    from a stream advanced by earlier answers. A resumed run (the learner's
+    ``replay``, which advances ``n_demonstrations`` on the wrapped teacher)
+    therefore makes the same mistakes in the same episodes as an
+    uninterrupted one. Answers asked without a question before them (a
+    caller other than the learner) are numbered per answer kind instead.
+
+    Args:
+        teacher: The teacher that errs. ``"prefer"`` and ``"careless"`` need
+            its ``plan``, ``alternatives`` and ``perform`` hooks.
+        mistakes: ε, the probability that an answer is a mistake, in [0, 1].
+        seed: The seed of the mistakes (the run's seed).
+        kinds: The mistakes it may make, a subset of :data:`MISTAKES`.
+
+    Raises:
+        ValueError: For ε outside [0, 1] or an unknown or repeated kind.
+        TypeError: If the teacher lacks a hook that an allowed kind needs
+            (only when ε > 0).
+
+    Example:
+        >>> from ilrl_sorting import SortingEnv, SortingTeacher  # doctest: +SKIP
+        >>> teacher = Fallible(SortingTeacher(), mistakes=0.1, seed=0)  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        teacher: Any,
+        mistakes: float = 0.1,
+        seed: int = 0,
+        kinds: Sequence[str] = MISTAKES,
+    ) -> None:
+        super().__init__(teacher)
+        if (
+            isinstance(mistakes, bool)
+            or not isinstance(mistakes, (int, float))
+            or not 0.0 <= float(mistakes) <= 1.0
+        ):
+            raise ValueError(f"mistakes must be a probability in [0, 1], got {mistakes!r}")
+        kinds = (kinds,) if isinstance(kinds, str) else tuple(kinds)
+        unknown = [k for k in kinds if k not in MISTAKES]
+        if unknown or not kinds or len(set(kinds)) != len(kinds):
+            raise ValueError(
+                f"kinds must be distinct names among {', '.join(MISTAKES)}, got {list(kinds)}"
+            )
+        if mistakes > 0:
+            for kind in kinds:
+                for name in _HOOKS[kind]:
+                    _hook(teacher, name, f"Fallible's {kind!r} mistakes")
+        episode_rng(seed, 0)  # a bad seed is refused now, not at the first answer
+        self.mistakes = float(mistakes)
+        self.seed = int(seed)
+        self.kinds = kinds
+        #: Every answer drawn to be a mistake, in order.
+        self.log: list[Mistake] = []
+        self._question: Question | None = None
+        self._unprompted = {"judge": 0, "demonstrate": 0}
+
+    def on_question(self, question: Question) -> None:
+        """Note the episode the next answer belongs to, and pass the question on."""
+        self._question = question
+        super().on_question(question)
+
+    def _draw(self, answer: str) -> tuple[np.random.Generator, int | None, int | None]:
+        """The answer's own generator, and its episode or unprompted call index."""
+        question, self._question = self._question, None
+        kind = Decision.PROPOSE if answer == "judge" else Decision.DEMONSTRATE
+        if question is not None and question.kind is kind:
+            return (
+                episode_rng(self.seed, question.episode, f"mistake:{answer}"),
+                question.episode,
+                None,
+            )
+        call = self._unprompted[answer]
+        self._unprompted[answer] += 1
+        return episode_rng(self.seed, call, f"mistake:unprompted:{answer}"), None, call
+
+    def judge(self, env: Any, sequence: ActionSequence) -> bool:
+        """The wrapped teacher's judgement, flipped with probability ε (with ``"flip"``)."""
+        rng, episode, call = self._draw("judge")
+        approved = bool(self.teacher.judge(env, sequence))
+        if "flip" in self.kinds and rng.random() < self.mistakes:
+            self.log.append(Mistake(episode, call, "judge", "flip", sequence))
+            return not approved
+        return approved
+
+    def demonstrate(self, env: Any) -> Any:
+        """The wrapped teacher's demonstration, or with probability ε a mistaken one."""
+        rng, episode, call = self._draw("demonstrate")
+        allowed = [k for k in ("prefer", "careless") if k in self.kinds]
+        if not allowed or not rng.random() < self.mistakes:
+            return self.teacher.demonstrate(env)
+        first = allowed[int(rng.integers(len(allowed)))]
+        options = self._options(env)
+        for kind in (first, *(k for k in allowed if k != first)):
+            if options[kind]:
+                sequence = options[kind][int(rng.integers(len(options[kind])))]
+                self.log.append(Mistake(episode, call, "demonstrate", kind, sequence))
+                demo = self.teacher.perform(env, sequence)
+                return dataclasses.replace(demo, metadata={**demo.metadata, "mistake": kind})
+        self.log.append(Mistake(episode, call, "demonstrate", None))
+        return self.teacher.demonstrate(env)
+
+    def _options(self, env: Any) -> dict[str, list[ActionSequence]]:
+        """The alternatives other than the plan, split by whether the task's judge approves them."""
+        plan = self.teacher.plan(env)
+        judge = self.unwrapped.judge
+        others = [a for a in dict.fromkeys(self.teacher.alternatives(env)) if a != plan]
+        works = [bool(judge(env, a)) for a in others]
+        return {
+            "prefer": [a for a, ok in zip(others, works, strict=True) if ok],
+            "careless": [a for a, ok in zip(others, works, strict=True) if not ok],
+        }
+
+    def __repr__(self) -> str:
+        return f"Fallible({self.teacher!r}, mistakes={self.mistakes}, seed={self.seed})"

@@ -114,9 +114,9 @@ class TestErrors:
             ("[learner]\nzzz = 0.3", "[learner] unknown key 'zzz'; valid keys: theta, alpha"),
             ("[enviroment]\nmax_boxes = 1", "unknown table [enviroment] (did you mean [env]?)"),
             ("[learn]\ntheta = 1", "unknown table [learn] (did you mean [learner]?)"),
-            ("[plots]\nx = 1", "unknown table [plots]; valid tables: [env], [learner]"),
+            ("[plots]\nx = 1", "unknown table [plots]; valid tables: [env], [learner], [teacher]"),
             ("theta = 0.3", "top-level key 'theta' is not a setting; it belongs in the [learner]"),
-            ("episodes = 3", "settings go in the [env] or [learner] table"),
+            ("episodes = 3", "settings go in a table: [env], [learner], [teacher]"),
             ("env = 3", "env: expected a table [env] of settings, got 3 (int)"),
             ('[learner]\ntheta = "0.25"', "theta: expected a number, got the string '0.25'"),
             ("[learner]\nalpha = true", "alpha: expected a number, got true (a boolean)"),
@@ -223,7 +223,7 @@ class TestDictRoundTrip:
             assert ExperimentConfig.from_dict(data) == cfg
         data = default_config("stack").to_dict()
         assert data["env"]["obstacle_center"] == [0.5, 0.5]
-        assert set(data) == {"name", "task", "episodes", "env", "learner"}
+        assert set(data) == {"name", "task", "episodes", "env", "learner", "teacher"}
 
     def test_from_dict_is_strict(self):
         data = default_config("stack").to_dict()

@@ -323,6 +323,8 @@ def test_summarize_counts():
     eps = [_episode(1, "demonstration", 0.8)]
     eps += [_episode(n, "proposal_accepted", 0.9) for n in range(2, 30)]
     eps += [_episode(30, "demonstration", 0.7, proposal=seq)]
+    # An approved proposal that collided (a teacher's mistake) is not the learner's own collision.
+    eps[1] = _episode(2, "proposal_accepted", -1.0)
     eps += [_episode(n, "autonomous", 0.6) for n in range(31, 52)]
     eps += [_episode(52, "autonomous", -1.0), _episode(53, "autonomous", 0.0)]
     eps += [_episode(n, "autonomous", 0.5) for n in range(54, 101)]
@@ -331,7 +333,7 @@ def test_summarize_counts():
     assert s["teacher_requests"] == 30 == s["teacher_requests_first_50"]
     assert s["demonstrations"] == 2 and s["rejected_proposals"] == 1
     assert s["accepted_proposals"] == 28 and s["autonomous"] == 70
-    assert s["collisions"] == 1 and s["failures"] == 2
+    assert s["collisions"] == 2 and s["failures"] == 3 and s["autonomous_collisions"] == 1
     assert s["last_teacher_episode"] == 30 and s["last_demonstration_episode"] == 30
     assert s["demonstration_episodes"] == [1, 30]
     assert s["mean_reward_last_50"] == pytest.approx((0.6 - 1.0 + 0.0 + 47 * 0.5) / 50)

@@ -1,9 +1,11 @@
 r"""Experiment configurations: the installed experiments' defaults and ``--config`` files.
 
 An :class:`ExperimentConfig` is an experiment's name, its task, its episode
-count, its ``[env]`` table (the task plugin's schema) and its ``[learner]``
+count, its ``[env]`` table (the task plugin's schema), its ``[learner]``
 table (:class:`LearnerConfig`, the core's, with one sub-table per learner
-part). Every table is a strict pydantic schema (:mod:`ilrl.tables`).
+part) and its ``[teacher]`` table (:class:`TeacherConfig`: how far the
+scripted teacher is from perfect). Every table is a strict pydantic schema
+(:mod:`ilrl.tables`).
 
 ``ilrl run EXPERIMENT --config FILE.toml`` overrides any of the settings with a
 TOML file; every key is optional. For the tabletop's ``stack``::
@@ -38,6 +40,10 @@ TOML file; every key is optional. For the tabletop's ``stack``::
     proven = 10
     local_scale = 2.0
 
+    [teacher]                      # the scripted teacher (ilrl.teaching.OwnPlan, Fallible)
+    mistakes = 0.0                 # probability that an answer is a mistake, in [0, 1]
+    approves = "any"               # "any" sequence that works, or only its "own-plan"
+
 :func:`load_config` validates strictly and names the file, table and key of
 every problem: unknown tables and keys (with the closest valid name), wrong
 types (no coercion: ``"2"`` is not a number, ``true`` is not a number, ``2.0``
@@ -59,7 +65,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
@@ -82,6 +88,7 @@ __all__ = [
     "ExperimentConfig",
     "LearnerConfig",
     "SafeSetTable",
+    "TeacherConfig",
     "default_config",
     "load_config",
 ]
@@ -89,7 +96,8 @@ __all__ = [
 #: The most episodes a run may have (a run of this length takes weeks).
 MAX_EPISODES = 1_000_000
 
-_TABLES = ("env", "learner")
+_TABLES = ("env", "learner", "teacher")
+_VALID_TABLES = ", ".join(f"[{name}]" for name in _TABLES)
 
 
 class ConfigError(ValueError):
@@ -213,6 +221,48 @@ class LearnerConfig(Table):
         )
 
 
+class TeacherConfig(Table):
+    """The ``[teacher]`` table: how the scripted teacher departs from a perfect one.
+
+    It applies to the scripted teacher of any task (``ilrl run --teacher
+    scripted``, the default); :meth:`wrap` builds the teacher it describes.
+
+    Attributes:
+        mistakes: ε, the probability that an answer is a mistake
+            (:class:`~ilrl.teaching.Fallible`: a flipped judgement, a
+            preferred other sequence that works, or a careless one); 0 never errs.
+        approves: ``"any"``: the teacher approves every proposal that works
+            (the task's own judge); ``"own-plan"``: only the sequence it would
+            have shown itself (:class:`~ilrl.teaching.OwnPlan`).
+    """
+
+    mistakes: float = Field(0.0, ge=0.0, le=1.0)
+    approves: Literal["any", "own-plan"] = "any"
+
+    @property
+    def perfect(self) -> bool:
+        """Whether the table leaves the scripted teacher as it is."""
+        return self.mistakes == 0.0 and self.approves == "any"
+
+    def wrap(self, teacher: Any, seed: int) -> Any:
+        """``teacher`` as this table describes it: :class:`~ilrl.teaching.OwnPlan` inside,
+        :class:`~ilrl.teaching.Fallible` (seeded with the run's ``seed``) outside.
+
+        Fallible goes outside so that its flips apply to what the teacher
+        would answer, own-plan preference included.
+
+        Raises:
+            TypeError: If the teacher lacks a hook a wrapper needs (one line).
+        """
+        from ilrl.teaching import Fallible, OwnPlan
+
+        if self.approves == "own-plan":
+            teacher = OwnPlan(teacher)
+        if self.mistakes > 0:
+            teacher = Fallible(teacher, self.mistakes, seed=seed)
+        return teacher
+
+
 def _plan_problem(task_name: str, env: Table, learner: LearnerConfig) -> str | None:
     """Why ``[learner] max_length`` cannot hold the task's longest plan (``None`` if it can).
 
@@ -257,6 +307,7 @@ class ExperimentConfig:
         episodes: The number of episodes a run has by default.
         env: The ``[env]`` table, of the task's schema.
         learner: The ``[learner]`` table.
+        teacher: The ``[teacher]`` table.
     """
 
     name: str
@@ -264,6 +315,7 @@ class ExperimentConfig:
     episodes: int
     env: Table
     learner: LearnerConfig
+    teacher: TeacherConfig = field(default_factory=TeacherConfig)
 
     def __post_init__(self) -> None:
         e = self.episodes
@@ -273,12 +325,14 @@ class ExperimentConfig:
             raise ConfigError([f"learner: expected a LearnerConfig, got {describe(self.learner)}"])
         if not isinstance(self.env, Table):
             raise ConfigError([f"env: expected the task's [env] table, got {describe(self.env)}"])
+        if not isinstance(self.teacher, TeacherConfig):
+            raise ConfigError([f"teacher: expected a TeacherConfig, got {describe(self.teacher)}"])
         problem = _plan_problem(self.task, self.env, self.learner)
         if problem:
             raise ConfigError([problem])
 
     def replace(self, **tables: Mapping[str, Any]) -> ExperimentConfig:
-        """A copy with keys of the ``env`` and ``learner`` tables changed, validated again.
+        """A copy with keys of the tables (``env``, ``learner``, ``teacher``) changed, rechecked.
 
         Example: ``cfg.replace(learner={"theta": 0.5, "safe_set": {"confidence": 3.0}})``.
 
@@ -288,18 +342,17 @@ class ExperimentConfig:
         data = self.to_dict()
         for table, changes in tables.items():
             if table not in _TABLES:
-                raise ConfigError([f"unknown table [{table}]; valid tables: [env], [learner]"])
+                raise ConfigError([f"unknown table [{table}]; valid tables: {_VALID_TABLES}"])
             data[table] = _merge(data[table], changes)
         return ExperimentConfig.from_dict(data)
 
     def to_dict(self) -> dict[str, Any]:
-        """A JSON-compatible dict: ``name``, ``task``, ``episodes``, ``env``, ``learner``."""
+        """A JSON-compatible dict: ``name``, ``task``, ``episodes`` and the tables by name."""
         return {
             "name": self.name,
             "task": self.task,
             "episodes": self.episodes,
-            "env": self.env.model_dump(mode="json"),
-            "learner": self.learner.model_dump(mode="json"),
+            **{name: getattr(self, name).model_dump(mode="json") for name in _TABLES},
         }
 
     def to_toml(self) -> str:
@@ -365,7 +418,7 @@ class ExperimentConfig:
         if found:
             raise ConfigError(found, source)
         try:
-            return cls(base.name, base.task, episodes, tables["env"], tables["learner"])
+            return cls(base.name, base.task, episodes, *(tables[name] for name in _TABLES))
         except ConfigError as exc:
             raise ConfigError(exc.problems, source) from None
 
@@ -409,7 +462,7 @@ def default_config(experiment: str) -> ExperimentConfig:
 
 
 def load_config(path: str | os.PathLike[str], experiment: str) -> ExperimentConfig:
-    """The named experiment's defaults, overridden by a TOML file's ``[env]`` and ``[learner]``.
+    """The named experiment's defaults, overridden by a TOML file's tables.
 
     Args:
         path: The TOML file.
@@ -447,13 +500,13 @@ def load_config(path: str | os.PathLike[str], experiment: str) -> ExperimentConf
         if isinstance(value, dict):
             close = closest(key, list(_TABLES))
             hint = f" (did you mean [{close}]?)" if close else ""
-            found.append(f"unknown table [{key}]{hint}; valid tables: [env], [learner]")
+            found.append(f"unknown table [{key}]{hint}; valid tables: {_VALID_TABLES}")
         else:
             owner = [t for t in _TABLES if key in type(getattr(base, t)).model_fields]
             hint = (
                 f"; it belongs in the [{owner[0]}] table"
                 if owner
-                else "; settings go in the [env] or [learner] table"
+                else f"; settings go in a table: {_VALID_TABLES}"
             )
             found.append(f"top-level key {key!r} is not a setting{hint}")
     tables = {}
@@ -470,8 +523,6 @@ def load_config(path: str | os.PathLike[str], experiment: str) -> ExperimentConf
     if found:
         raise ConfigError(found, str(path))
     try:
-        return ExperimentConfig(
-            base.name, base.task, base.episodes, tables["env"], tables["learner"]
-        )
+        return ExperimentConfig(base.name, base.task, base.episodes, *(tables[n] for n in _TABLES))
     except ConfigError as exc:
         raise ConfigError(exc.problems, str(path)) from None

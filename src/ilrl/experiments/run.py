@@ -12,8 +12,9 @@ terminal teacher quitting), it writes into ``DIR``:
 - ``config.toml``: the settings, as a ``--config`` file that repeats them;
 - ``episodes.csv``: one row per episode (:meth:`ExperienceStore.export_csv`);
 - ``summary.json``: :func:`~ilrl.experiments.summary.summarize` of the stored
-  episodes, plus the run's identity (``experiment``, ``seed``, ``teacher``,
-  ``learner``, ``config``), ``requested_episodes``, ``complete``, ``resumed_at_episode``
+  episodes, plus the run's identity (``experiment``, ``seed``, ``teacher``
+  (its kind), ``teacher_mistakes`` and ``teacher_approves`` (its ``[teacher]``
+  table), ``learner``, ``config``), ``requested_episodes``, ``complete``, ``resumed_at_episode``
   (``null`` for a fresh run), and this session's ``wall_time_s`` with
   ``time_breakdown_s``: ``simulation``, ``model``, ``teacher`` (the
   learner's own accounting), ``store`` (commits), ``setup``, ``replay``,
@@ -87,6 +88,7 @@ __all__ = [
     "run_experiment",
     "stored_config",
     "stored_learner",
+    "wrap_teacher",
     "write_outputs",
 ]
 
@@ -99,6 +101,9 @@ CONFIG_FILENAME = "config.toml"
 LEARNER_KEY = "learner_name"
 #: The key of a baseline's own settings (e.g. ``max_std``) in a run's stored configuration.
 OPTIONS_KEY = "learner_options"
+#: The key of the teacher's kind in a run's stored configuration (``teacher`` is the
+#: ``[teacher]`` table there; a store from before that table holds the kind under ``teacher``).
+TEACHER_KEY = "teacher_kind"
 
 
 #: Everything a run writes into its directory; ``--force`` removes these, and only these.
@@ -242,6 +247,24 @@ def _check_teacher(config: ExperimentConfig, teacher: str) -> None:
     kinds = task_of(config).teachers
     if teacher not in kinds:
         raise RunError(f"unknown teacher {teacher!r}; choose one of {', '.join(kinds)}")
+    if teacher != "scripted" and not config.teacher.perfect:
+        raise RunError(
+            f"the [teacher] table (mistakes {config.teacher.mistakes}, approves "
+            f"{config.teacher.approves!r}) changes the scripted teacher only, not the "
+            f"{teacher} one; leave it at its defaults or use --teacher scripted"
+        )
+
+
+def wrap_teacher(teacher: Any, config: ExperimentConfig, seed: int) -> Any:
+    """The scripted ``teacher`` as the configuration's ``[teacher]`` table describes it.
+
+    Raises:
+        RunError: If the teacher lacks a hook the table needs (the message names it).
+    """
+    try:
+        return config.teacher.wrap(teacher, seed)
+    except (TypeError, ValueError) as exc:
+        raise RunError(f"[teacher]: {exc}") from None
 
 
 def make_learner(
@@ -291,7 +314,9 @@ def stored_config(store: ExperienceStore) -> tuple[ExperimentConfig, str]:
         RunError: If the stored configuration cannot be read.
     """
     data = dict(store.meta.config)
-    teacher = data.pop("teacher", "scripted")
+    teacher = data.pop(TEACHER_KEY, None)
+    if teacher is None:  # a store from before the [teacher] table
+        teacher = data.pop("teacher", "scripted")
     data.pop(LEARNER_KEY, None)
     data.pop(OPTIONS_KEY, None)
     try:
@@ -308,7 +333,7 @@ def stored_learner(store: ExperienceStore) -> str:
 def _run_config(config: ExperimentConfig, teacher: str, learner: str = "ilrl") -> dict[str, Any]:
     from ilrl.baselines import learner_options
 
-    data = {**config.to_dict(), "teacher": teacher, LEARNER_KEY: learner}
+    data = {**config.to_dict(), TEACHER_KEY: teacher, LEARNER_KEY: learner}
     options = learner_options(learner)
     if options:  # so that a change of a baseline's own default is not resumed over
         data[OPTIONS_KEY] = options
@@ -418,6 +443,10 @@ def _open_for_resume(
         del requested[LEARNER_KEY]
         if LEARNER_KEY in store.meta.config:
             requested[LEARNER_KEY] = store.meta.config[LEARNER_KEY]
+        if TEACHER_KEY not in store.meta.config and config.teacher.perfect:
+            # A store from before the [teacher] table holds a perfect teacher's run,
+            # with the kind where the table is now.
+            requested["teacher"] = requested.pop(TEACHER_KEY)
         diffs = store.meta.differences(experiment=config.name, seed=seed, config=requested)
         if learner != stored_learner(store):
             diffs.append(f"learner: stored {stored_learner(store)!r}, requested {learner!r}")
@@ -543,6 +572,8 @@ def write_outputs(
         "experiment": store.meta.experiment,
         "seed": store.meta.seed,
         "teacher": teacher,
+        "teacher_mistakes": config.teacher.mistakes,
+        "teacher_approves": config.teacher.approves,
         "learner": stored_learner(store),
         "learner_options": dict(store.meta.config.get(OPTIONS_KEY, {})),
         **summarize(episodes),
@@ -816,6 +847,8 @@ def _run_locked(
                 options=teacher_options,
                 history=done,
             )
+            if teacher == "scripted":
+                teacher_obj = wrap_teacher(teacher_obj, config, seed)
 
             def commit(outcome: Any) -> None:
                 t = time.perf_counter()

@@ -19,6 +19,10 @@ run went through in one go or was killed and resumed. Keys:
     Episodes the learner chose alone.
 ``collisions``
     Episodes in which anything hit the obstacle (reward -1).
+``autonomous_collisions``
+    Of those, the episodes the learner chose alone (decision ``act``): its
+    own collisions, as against a demonstration or an approved proposal
+    that collided (a teacher's mistake).
 ``failures``
     Episodes that did not achieve the task, collisions included
     (``failures - collisions`` failed without touching the obstacle).
@@ -82,6 +86,7 @@ def summarize(episodes: Iterable[Episode], *, after: int = AFTER, window: int = 
         "rejected_proposals": sum(1 for e in eps if e.rejected_proposal is not None),
         "autonomous": sum(1 for e in eps if e.outcome == "autonomous"),
         "collisions": sum(1 for e in eps if e.collision),
+        "autonomous_collisions": sum(1 for e in eps if e.collision and not e.asked_teacher),
         "failures": sum(1 for e in eps if not e.success),
         "last_teacher_episode": max(teacher, default=None),
         "last_demonstration_episode": max(demos, default=None),

@@ -29,6 +29,21 @@ Random workspaces
     section give each workspace's teacher requests and collisions per
     learner, as ``workspaces.png`` draws them.
 
+The teacher's mistakes
+    With ``teacher_mistakes`` (``--teacher-mistakes 0,0.05,0.1``), every
+    (learner, seed) runs with the scripted teacher erring with each
+    probability ε (the ``[teacher]`` table's ``mistakes``,
+    :class:`~ilrl.teaching.Fallible`), into ``DIR/mistakes-<ε>/<learner>/seed-<S>/``
+    (``DIR/workspace-<W>/mistakes-<ε>/...`` with random workspaces), and each
+    such directory gets its own ``runs.csv``, ``sweep.csv`` and ``sweep.md``.
+    ``DIR``'s tables give one row per learner and ε (``runs.csv`` and
+    ``sweep.csv`` have a ``teacher_mistakes`` column), and ``mistakes.csv``
+    and ``sweep.md``'s section "Against the teacher's mistakes" give, per ε
+    and learner, the teacher requests, demonstrations, autonomous episodes,
+    and the learner's own collisions (in its autonomous episodes) beside all
+    collisions (a careless demonstration collides too). Every run's
+    ``summary.json`` records its ``teacher_mistakes``.
+
 Backends
     ``local`` (the default) runs the pairs on a pool of ``workers`` processes
     (forked from a clean fork server that has imported ilrl once, or started
@@ -99,7 +114,9 @@ __all__ = [
     "SweepError",
     "SweepResult",
     "SweepRun",
+    "mistake_rows",
     "parse_learners",
+    "parse_mistakes",
     "parse_seeds",
     "plot_sweep",
     "plot_workspaces",
@@ -121,6 +138,7 @@ WORKER_LOG = "workers.log"
 WORKSPACES_CSV = "workspaces.csv"
 WORKSPACES_FIGURE = "workspaces.png"
 WORKSPACE_FILENAME = "workspace.json"
+MISTAKES_CSV = "mistakes.csv"
 #: Environment of the worker processes: one thread per numerical library.
 THREAD_ENV = {
     "OMP_NUM_THREADS": "1",
@@ -200,6 +218,34 @@ def parse_learners(text: str) -> list[str]:
     if duplicated:
         raise ValueError(f"learner {duplicated[0]!r} is given twice in {text!r}")
     return names
+
+
+def parse_mistakes(text: str) -> list[float]:
+    """The probabilities of a ``--teacher-mistakes`` value, such as ``0,0.05,0.1``.
+
+    Raises:
+        ValueError: For an empty value, an item that is not a number in
+            [0, 1], or a value given twice.
+    """
+    items = [item.strip() for item in text.split(",")] if isinstance(text, str) else []
+    if not items or not all(items):
+        raise ValueError(
+            f"bad --teacher-mistakes {text!r}: give comma-separated probabilities such as 0,0.1"
+        )
+    values = []
+    for item in items:
+        try:
+            value = float(item)
+        except ValueError:
+            raise ValueError(
+                f"bad --teacher-mistakes item {item!r}: expected a number in [0, 1]"
+            ) from None
+        if not 0.0 <= value <= 1.0:
+            raise ValueError(f"bad --teacher-mistakes item {item!r}: not in [0, 1]")
+        if value in values:
+            raise ValueError(f"teacher mistakes {value:g} is given twice in {text!r}")
+        values.append(value)
+    return values
 
 
 # ----------------------------------------------------------------- one run
@@ -311,6 +357,8 @@ class SweepRun:
         error: What went wrong (``None`` if nothing did).
         summary: The run's ``summary.json`` (``None`` if there is none).
         workspace: The random workspace's seed (``None``: the experiment's own).
+        mistakes: The teacher's ε on the sweep's ``teacher_mistakes`` axis
+            (``None``: the sweep has no such axis).
     """
 
     learner: str
@@ -320,6 +368,12 @@ class SweepRun:
     error: str | None = None
     summary: dict[str, Any] | None = None
     workspace: int | None = None
+    mistakes: float | None = None
+
+    @property
+    def group(self) -> tuple[str, float | None]:
+        """What the tables put in one row: the learner, and the teacher's ε on that axis."""
+        return self.learner, self.mistakes
 
     @property
     def ok(self) -> bool:
@@ -365,13 +419,21 @@ class SweepResult:
         return [r for r in self.runs if not r.ok]
 
 
-def _identity(config: ExperimentConfig, random_workspaces: bool) -> dict[str, Any]:
-    return {
+def _identity(
+    config: ExperimentConfig, random_workspaces: bool, mistakes_axis: bool = False
+) -> dict[str, Any]:
+    identity = {
         "experiment": config.name,
         "teacher": "scripted",
         "config": config.to_dict(),
         "random_workspaces": random_workspaces,
     }
+    if mistakes_axis:  # absent otherwise, so that sweeps from before the axis still match
+        identity[_MISTAKES_AXIS] = True
+    return identity
+
+
+_MISTAKES_AXIS = "teacher_mistakes_axis"
 
 
 def _flat(obj: Any, prefix: str = "") -> dict[str, Any]:
@@ -390,7 +452,8 @@ def _check_dir(out: Path, identity: dict[str, Any], force: bool) -> None:
     if path.exists():
         try:
             stored = json.loads(path.read_text())
-            stored_identity = {k: stored.get(k) for k in identity}
+            keys = [*identity, *([_MISTAKES_AXIS] if _MISTAKES_AXIS in stored else [])]
+            stored_identity = {k: stored.get(k) for k in keys}
         except (OSError, ValueError, KeyError, TypeError) as exc:
             if force:
                 return
@@ -400,6 +463,7 @@ def _check_dir(out: Path, identity: dict[str, Any], force: bool) -> None:
             ) from None
         if stored_identity == identity or force:
             return
+        identity = {**identity, _MISTAKES_AXIS: identity.get(_MISTAKES_AXIS, False)}
         a, b = _flat(stored_identity), _flat(identity)
         diffs = [
             f"  - {key}: stored {a.get(key)!r}, requested {b.get(key)!r}"
@@ -711,6 +775,7 @@ def run_sweep(
     progress_stream: IO[str] | None = None,
     runner: Callable[[RunTask], dict[str, Any]] = run_one,
     workspaces: Iterable[int] | None = None,
+    teacher_mistakes: Iterable[float] | None = None,
 ) -> SweepResult:
     """Run every learner on every seed, in parallel, and tabulate the metrics across seeds.
 
@@ -736,6 +801,9 @@ def run_sweep(
         workspaces: Seeds of the task's random workspaces to run every
             learner and seed on (see the module docs); ``None``: the
             configuration's own workspace.
+        teacher_mistakes: The teacher's probabilities of a mistake (ε) to
+            run every learner and seed with (see the module docs); ``None``:
+            the configuration's ``[teacher]`` table as it is.
 
     Returns:
         The :class:`SweepResult`; runs that failed or crashed are in its
@@ -778,26 +846,31 @@ def run_sweep(
         )
     if episodes is not None:
         config = dataclasses.replace(config, episodes=episodes)
-    cells = _cells(config, workspaces)
+    mistakes = None if teacher_mistakes is None else _mistakes(teacher_mistakes)
+    cells = _cells(config, workspaces, mistakes)
     if backend == "ray":
         _import_ray()
 
     out = Path(out)
-    identity = _identity(config, workspaces is not None)
+    identity = _identity(config, workspaces is not None, mistakes is not None)
     _check_dir(out, identity, force)
     with hold_directory(out, "sweep", SweepError):
         out.mkdir(parents=True, exist_ok=True)
         description = {**identity, "learners": learners, "seeds": seeds, "figures": figures}
         if workspaces is not None:
-            description["workspaces"] = [w for w, _, _ in cells]
+            description["workspaces"] = list(dict.fromkeys(c.workspace for c in cells))
+        if mistakes is not None:
+            description["teacher_mistakes"] = mistakes
         _write_text(out / SWEEP_FILENAME, json.dumps(description, indent=2) + "\n")
 
         runs: dict[str, SweepRun] = {}
         tasks: list[RunTask] = []
-        for workspace, cell_config, cell_dir in cells:
+        for cell in cells:
+            workspace, cell_config, cell_dir = cell.workspace, cell.config, cell.dir
             base = out if cell_dir is None else out / cell_dir
             if cell_dir is not None:
-                base.mkdir(exist_ok=True)
+                base.mkdir(parents=True, exist_ok=True)
+            if workspace is not None:
                 env = json.dumps(cell_config.to_dict()["env"], indent=2) + "\n"
                 _write_text(base / WORKSPACE_FILENAME, env)
             for learner in learners:
@@ -813,7 +886,9 @@ def run_sweep(
                         force,
                     )
                     summary = _finished(run_dir, task)
-                    run = SweepRun(learner, seed, run_dir, "pending", "not run", None, workspace)
+                    run = SweepRun(
+                        learner, seed, run_dir, "pending", "not run", None, workspace, cell.mistakes
+                    )
                     if summary is not None:
                         run.status, run.error, run.summary = "skipped", None, summary
                     else:
@@ -852,18 +927,19 @@ def run_sweep(
         result = SweepResult(out=out, runs=ordered, table=[], interrupted=interrupted)
         result.table = sweep_table(_rows(ordered), learners=learners)
         title = f"{config.name}, {config.episodes} episodes"
+        for cell in cells:
+            if cell.dir is None:
+                continue
+            mine = [r for r in ordered if (r.workspace, r.mistakes) == cell.key]
+            table = sweep_table(_rows(mine), learners=learners)
+            where = [] if cell.workspace is None else [f"workspace {cell.workspace}"]
+            where += [] if cell.mistakes is None else [f"teacher mistakes {cell.mistakes:g}"]
+            write_table(out / cell.dir, mine, table, title=", ".join([title, *where]), figure=False)
         if workspaces is not None:
-            for workspace, _, cell_dir in cells:
-                mine = [r for r in ordered if r.workspace == workspace]
-                table = sweep_table(_rows(mine), learners=learners)
-                write_table(
-                    out / cell_dir,
-                    mine,
-                    table,
-                    title=f"{title}, workspace {workspace}",
-                    figure=False,
-                )
-            title += f", {_plural(len(cells), 'random workspace')}"
+            n = len({cell.workspace for cell in cells})
+            title += f", {_plural(n, 'random workspace')}"
+        if mistakes is not None:
+            title += ", teacher mistakes " + ", ".join(f"{m:g}" for m in mistakes)
         result.files, result.figure_skipped = write_table(out, ordered, result.table, title=title)
         result.wall_time_s = time.perf_counter() - t_start
         return result
@@ -886,7 +962,62 @@ def _distinct_seeds(values: Iterable[int], what: str, empty: str, hint: str = ""
     return seeds
 
 
+def _mistakes(values: Iterable[float]) -> list[float]:
+    """``values`` as a list of distinct probabilities, or a :class:`SweepError`."""
+    if isinstance(values, str):
+        raise SweepError(
+            f"teacher_mistakes must be numbers, got the string {values!r}; see parse_mistakes"
+        )
+    out = list(values)
+    if not out:
+        raise SweepError("no teacher mistakes given; give probabilities such as 0, 0.1")
+    for value in out:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
+            raise SweepError(f"teacher mistakes must be probabilities in [0, 1], got {value!r}")
+    out = [float(v) for v in out]
+    if len(set(out)) != len(out):
+        raise SweepError(f"a teacher mistake probability is given twice in {out}")
+    return out
+
+
+@dataclass(frozen=True)
+class _Cell:
+    """One workspace and teacher of a sweep: its configuration and directory under ``out``."""
+
+    workspace: int | None
+    mistakes: float | None
+    config: ExperimentConfig
+    dir: str | None
+
+    @property
+    def key(self) -> tuple[int | None, float | None]:
+        return self.workspace, self.mistakes
+
+
 def _cells(
+    config: ExperimentConfig,
+    workspaces: Iterable[int] | None,
+    mistakes: Sequence[float] | None = None,
+) -> list[_Cell]:
+    """The sweep's cells: each workspace, with each of the teacher's ε."""
+    cells = [_Cell(w, None, c, d) for w, c, d in _workspaces(config, workspaces)]
+    if mistakes is None:
+        return cells
+    out = []
+    for cell in cells:
+        for m in mistakes:
+            try:
+                mine = cell.config.replace(teacher={"mistakes": m})
+            except ConfigError as exc:
+                raise SweepError(f"teacher mistakes {m:g}: {exc}") from None
+            name = f"mistakes-{m:g}"
+            out.append(
+                _Cell(cell.workspace, m, mine, name if cell.dir is None else f"{cell.dir}/{name}")
+            )
+    return out
+
+
+def _workspaces(
     config: ExperimentConfig, workspaces: Iterable[int] | None
 ) -> list[tuple[int | None, ExperimentConfig, str | None]]:
     """The sweep's workspaces: (seed, configuration, directory under ``out``)."""
@@ -927,7 +1058,12 @@ _write_text = atomic_write_text
 def _rows(runs: Sequence[SweepRun]) -> list[dict[str, Any]]:
     rows = []
     for run in runs:
-        row: dict[str, Any] = {"learner": run.learner, "seed": run.seed, "workspace": run.workspace}
+        row: dict[str, Any] = {
+            "learner": run.learner,
+            "seed": run.seed,
+            "workspace": run.workspace,
+            "teacher_mistakes": run.mistakes,
+        }
         summary = run.summary if run.ok and run.summary is not None else {}
         for key, _, _ in METRICS:
             row[key] = summary.get(key)
@@ -943,23 +1079,38 @@ def sweep_table(
     Args:
         runs: One mapping per complete run, with ``learner`` and the keys of
             :data:`METRICS` (a value of ``None``, e.g. no episode after 50,
-            leaves that run out of that metric).
+            leaves that run out of that metric), and optionally
+            ``teacher_mistakes`` (the teacher's ε on a sweep's axis), which
+            gives each learner one group of rows per ε.
         learners: The learners, in order (default: as they first appear).
 
     Returns:
-        The rows, one per learner and metric, with the keys ``learner``,
+        The rows, one per learner (and ε) and metric, with the keys
+        ``learner``, ``teacher_mistakes`` (``None`` without that axis),
         ``metric``, ``label``, ``n`` (the runs counted), ``median``, ``p10``,
         ``p90``, ``min``, ``max`` and ``mean`` (``None`` where ``n`` is 0).
         The percentiles are :func:`numpy.percentile`'s, linearly interpolated.
     """
     if learners is None:
         learners = list(dict.fromkeys(r["learner"] for r in runs))
+    groups = [
+        (learner, m)
+        for learner in learners
+        for m in dict.fromkeys(
+            [r.get("teacher_mistakes") for r in runs if r["learner"] == learner] or [None]
+        )
+    ]
     table = []
-    for learner in learners:
-        mine = [r for r in runs if r["learner"] == learner]
+    for learner, m in groups:
+        mine = [r for r in runs if r["learner"] == learner and r.get("teacher_mistakes") == m]
         for key, label, _ in METRICS:
             values = np.array([float(r[key]) for r in mine if r.get(key) is not None])
-            row: dict[str, Any] = {"learner": learner, "metric": key, "label": label}
+            row: dict[str, Any] = {
+                "learner": learner,
+                "teacher_mistakes": m,
+                "metric": key,
+                "label": label,
+            }
             row["n"] = int(values.size)
             stats = ("median", "p10", "p90", "min", "max", "mean")
             if values.size:
@@ -988,11 +1139,17 @@ def _plural(n: int, what: str) -> str:
     return f"{n} {what}{'' if n == 1 else 's'}"
 
 
+def _label(group: tuple[str, float | None]) -> str:
+    learner, mistakes = group
+    return learner if mistakes is None else f"{learner} (ε = {mistakes:g})"
+
+
 def _markdown(
     runs: Sequence[SweepRun], table: Sequence[Mapping[str, Any]], title: str | None
 ) -> str:
     kinds = {key: kind for key, _, kind in METRICS}
     learners = list(dict.fromkeys(r.learner for r in runs))
+    groups = list(dict.fromkeys(r.group for r in runs))
     seeds = sorted({r.seed for r in runs})
     header = ["learner", "runs", *(label for _, label, _ in METRICS)]
     lines = [
@@ -1005,11 +1162,11 @@ def _markdown(
         "| " + " | ".join(header) + " |",
         "| " + " | ".join(["---"] + ["---:"] * (len(header) - 1)) + " |",
     ]
-    for learner in learners:
-        mine = [r for r in runs if r.learner == learner]
-        cells = [learner, f"{sum(r.ok for r in mine)}/{len(mine)}"]
+    for group in groups:
+        mine = [r for r in runs if r.group == group]
+        cells = [_label(group), f"{sum(r.ok for r in mine)}/{len(mine)}"]
         for row in table:
-            if row["learner"] != learner:
+            if (row["learner"], row.get("teacher_mistakes")) != group:
                 continue
             kind = kinds[row["metric"]]
             if row["n"] == 0:
@@ -1038,15 +1195,109 @@ def _markdown(
                 f"{_fmt(row['teacher_requests'], 'count')} | {_fmt(row['collisions'], 'count')} | "
                 f"{_fmt(row['runs_collided'], 'count')} |"
             )
+    by_mistakes = mistake_rows(runs)
+    if by_mistakes:
+        lines += [
+            "",
+            "## Against the teacher's mistakes",
+            "",
+            "The scripted teacher errs with probability ε per answer (a flipped judgement, a "
+            "preferred other sequence, a careless one). Teacher requests, demonstrations and "
+            "autonomous episodes: the median over the complete runs [10th, 90th percentiles]; "
+            "own collisions: collisions in the learner's autonomous episodes, their sum and how "
+            "many runs had one; all collisions: the sum, the teacher's included.",
+            "",
+            "| ε | learner | runs | teacher requests | demonstrations | autonomous episodes | "
+            "own collisions | runs with own collisions | all collisions | last teacher episode |",
+            "| ---: | --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        ]
+        for row in by_mistakes:
+            spread = [
+                "-"
+                if row[key] is None
+                else f"{_fmt(row[key], 'count')} [{_fmt(row[key + '_p10'], 'count')}, "
+                f"{_fmt(row[key + '_p90'], 'count')}]"
+                for key in ("teacher_requests", "demonstrations", "autonomous")
+            ]
+            lines.append(
+                f"| {row['teacher_mistakes']:g} | {row['learner']} | {row['runs']} | "
+                + " | ".join(spread)
+                + f" | {_fmt(row['autonomous_collisions'], 'count')} | "
+                f"{_fmt(row['runs_with_own_collisions'], 'count')} | "
+                f"{_fmt(row['collisions'], 'count')} | "
+                f"{_fmt(row['last_teacher_episode'], 'count')} |"
+            )
     failed = [r for r in runs if not r.ok]
     if failed:
         lines += ["", f"{len(failed)} runs are not complete (rerun the sweep to retry them):", ""]
         lines += [
             f"- {r.learner} seed {r.seed}"
-            f"{'' if r.workspace is None else f' workspace {r.workspace}'}: {r.status}: {r.error}"
+            f"{'' if r.workspace is None else f' workspace {r.workspace}'}"
+            f"{'' if r.mistakes is None else f' teacher mistakes {r.mistakes:g}'}: "
+            f"{r.status}: {r.error}"
             for r in failed
         ]
     return "\n".join(lines) + "\n"
+
+
+#: The columns of ``mistakes.csv``, the rows of :func:`mistake_rows`.
+MISTAKE_FIELDS = (
+    "teacher_mistakes",
+    "learner",
+    "runs",
+    "teacher_requests",
+    "teacher_requests_p10",
+    "teacher_requests_p90",
+    "demonstrations",
+    "demonstrations_p10",
+    "demonstrations_p90",
+    "autonomous",
+    "autonomous_p10",
+    "autonomous_p90",
+    "autonomous_collisions",
+    "runs_with_own_collisions",
+    "collisions",
+    "last_teacher_episode",
+)
+
+
+def mistake_rows(runs: Sequence[SweepRun]) -> list[dict[str, Any]]:
+    """Each (teacher's ε, learner): the teacher's burden and the learner's own collisions.
+
+    Returns:
+        One row per ε and learner, over every workspace and seed (none for a
+        sweep without the ``teacher_mistakes`` axis), with the keys of
+        :data:`MISTAKE_FIELDS`: ``runs`` (the complete ones); the median and
+        10th and 90th percentiles of ``teacher_requests``,
+        ``demonstrations`` and ``autonomous`` (episodes); the sum of
+        ``autonomous_collisions`` (the learner's own), the number of runs
+        with one (``runs_with_own_collisions``), the sum of all
+        ``collisions``, and the median ``last_teacher_episode``. A value is
+        ``None`` where no run has it (a summary from before it was counted).
+    """
+    rows = []
+    mistakes = list(dict.fromkeys(r.mistakes for r in runs if r.mistakes is not None))
+    learners = list(dict.fromkeys(r.learner for r in runs))
+    for m in mistakes:
+        for learner in learners:
+            mine = [
+                r.summary
+                for r in runs
+                if r.mistakes == m and r.learner == learner and r.ok and r.summary
+            ]
+            row: dict[str, Any] = {"teacher_mistakes": m, "learner": learner, "runs": len(mine)}
+            for key in ("teacher_requests", "demonstrations", "autonomous"):
+                values = [float(s[key]) for s in mine if s.get(key) is not None]
+                p10, median, p90 = np.percentile(values, [10, 50, 90]) if values else [None] * 3
+                row.update({key: median, f"{key}_p10": p10, f"{key}_p90": p90})
+            own = [int(s["autonomous_collisions"]) for s in mine if "autonomous_collisions" in s]
+            row["autonomous_collisions"] = sum(own) if own else None
+            row["runs_with_own_collisions"] = sum(c > 0 for c in own) if own else None
+            row["collisions"] = sum(int(s["collisions"]) for s in mine)
+            last = [float(s["last_teacher_episode"] or 0) for s in mine]
+            row["last_teacher_episode"] = float(np.median(last)) if last else None
+            rows.append({k: float(v) if isinstance(v, np.floating) else v for k, v in row.items()})
+    return rows
 
 
 def workspace_rows(runs: Sequence[SweepRun]) -> list[dict[str, Any]]:
@@ -1054,26 +1305,27 @@ def workspace_rows(runs: Sequence[SweepRun]) -> list[dict[str, Any]]:
 
     Returns:
         One row per workspace and learner (none for a sweep without random
-        workspaces), with ``workspace``, ``learner``, ``runs`` (complete ones),
+        workspaces), with ``workspace``, ``learner`` (with the teacher's ε on
+        that axis, e.g. ``ilrl (ε = 0.1)``), ``runs`` (complete ones),
         ``teacher_requests`` (the median, ``None`` without runs),
         ``collisions`` (the sum) and ``runs_collided``.
     """
     rows = []
     workspaces = list(dict.fromkeys(r.workspace for r in runs if r.workspace is not None))
-    learners = list(dict.fromkeys(r.learner for r in runs))
+    groups = list(dict.fromkeys(r.group for r in runs))
     for workspace in workspaces:
-        for learner in learners:
+        for group in groups:
             mine = [
                 r.summary
                 for r in runs
-                if r.workspace == workspace and r.learner == learner and r.ok and r.summary
+                if r.workspace == workspace and r.group == group and r.ok and r.summary
             ]
             requests = [float(s["teacher_requests"]) for s in mine]
             collisions = [int(s["collisions"]) for s in mine]
             rows.append(
                 {
                     "workspace": workspace,
-                    "learner": learner,
+                    "learner": _label(group),
                     "runs": len(mine),
                     "teacher_requests": float(np.median(requests)) if requests else None,
                     "collisions": sum(collisions),
@@ -1102,7 +1354,8 @@ def write_table(
 ) -> tuple[list[Path], str | None]:
     """Write ``runs.csv``, ``sweep.csv``, ``sweep.md`` and (with matplotlib) ``sweep.png``.
 
-    With random workspaces, also ``workspaces.csv`` (:func:`workspace_rows`).
+    With random workspaces, also ``workspaces.csv`` (:func:`workspace_rows`);
+    with the teacher's mistakes as an axis, ``mistakes.csv`` (:func:`mistake_rows`).
 
     Args:
         out: The sweep's directory.
@@ -1121,6 +1374,9 @@ def write_table(
         run_rows.append(
             {
                 "workspace": run.workspace,
+                "teacher_mistakes": run.mistakes,
+                "autonomous": summary.get("autonomous"),
+                "autonomous_collisions": summary.get("autonomous_collisions"),
                 "learner": run.learner,
                 "seed": run.seed,
                 "status": run.status,
@@ -1132,15 +1388,22 @@ def write_table(
             }
         )
     run_fields = ["learner", "seed", "status", "error", "episodes", *keys, "failures", "dir"]
+    stat_fields = ["learner", "metric", "n", "median", "p10", "p90", "min", "max", "mean"]
     per_workspace = workspace_rows(runs)
+    by_mistakes = mistake_rows(runs)
+    if by_mistakes:
+        run_fields[1:1] = ["teacher_mistakes"]
+        run_fields[-2:-2] = ["autonomous", "autonomous_collisions"]
+        stat_fields.insert(1, "teacher_mistakes")
     if any(run.workspace is not None for run in runs):
         run_fields.insert(0, "workspace")
-    stat_fields = ["learner", "metric", "n", "median", "p10", "p90", "min", "max", "mean"]
     files = [
         _write_text(out / RUNS_CSV, _csv_text(run_rows, run_fields)),
         _write_text(out / TABLE_CSV, _csv_text(table, stat_fields)),
         _write_text(out / TABLE_MD, _markdown(runs, table, title)),
     ]
+    if by_mistakes:
+        files.append(_write_text(out / MISTAKES_CSV, _csv_text(by_mistakes, MISTAKE_FIELDS)))
     several = len({row["workspace"] for row in per_workspace}) > 1
     if several:
         fields = ["workspace", "learner", "runs", "teacher_requests", "collisions", "runs_collided"]
@@ -1227,18 +1490,18 @@ def plot_sweep(runs: Sequence[SweepRun]) -> Figure:
             "the sweep's figure needs matplotlib, the optional 'plot' extra: "
             "pip install 'ilrl[plot]'"
         ) from exc
-    learners = list(dict.fromkeys(r.learner for r in runs))
-    fig = Figure(figsize=(4 + 1.2 * len(learners), 3.6), layout="constrained")
+    groups = list(dict.fromkeys(r.group for r in runs))
+    fig = Figure(figsize=(4 + 1.2 * len(groups), 3.6), layout="constrained")
     axes = fig.subplots(1, 2)
     for ax, key, label in zip(
         axes, ("teacher_requests", "collisions"), ("teacher requests", "collisions"), strict=True
     ):
-        for i, learner in enumerate(learners):
+        for i, group in enumerate(groups):
             values = np.array(
                 [
                     float(r.summary[key])
                     for r in runs
-                    if r.learner == learner and r.ok and r.summary is not None
+                    if r.group == group and r.ok and r.summary is not None
                 ]
             )
             if not values.size:
@@ -1247,7 +1510,7 @@ def plot_sweep(runs: Sequence[SweepRun]) -> Figure:
             offsets = np.linspace(-0.25, 0.25, values.size) if values.size > 1 else np.zeros(1)
             ax.scatter(i + offsets, values, s=14, alpha=0.7, color=f"C{i}", linewidths=0)
             ax.hlines(np.median(values), i - 0.35, i + 0.35, color="black", linewidth=1.5)
-        ax.set_xticks(range(len(learners)), learners, rotation=20)
+        ax.set_xticks(range(len(groups)), [_label(g) for g in groups], rotation=20)
         ax.set_ylabel(f"{label} per run")
         ax.set_title(label)
         ax.set_ylim(bottom=-0.5)

@@ -70,18 +70,26 @@ class SortingTeacher:
         clear = not g.blocked(item_x, g.bins[k], g.item_width, tote_x, g.tote_width)
         return slide_plan(k) if clear and not fragile else lift_plan(k)
 
+    def alternatives(self, env: Any) -> list[ActionSequence]:
+        """The sequences a person might show for the item, working or not: the slide, the lift."""
+        k = int(_station(env).state[0])
+        return [slide_plan(k), lift_plan(k)]
+
     def demonstrate(self, env: Any) -> Demonstration:
         """Perform the plan: its trajectory, with the plan as the intended sequence."""
+        return self.perform(env, self.plan(env))
+
+    def perform(self, env: Any, sequence: ActionSequence) -> Demonstration:
+        """Run ``sequence``: its trajectory (up to a collision), with it as the intended one."""
         station = _station(env)
-        plan = self.plan(station)
-        trajectory = station.simulate(plan)["trajectory"]
+        trajectory = station.simulate(sequence)["trajectory"]
         self.n_demonstrations += 1
         metadata = {
             "task": dict(zip(FEATURES, station.state.tolist(), strict=True)),
             "teacher": type(self).__name__,
             "seed": self.seed,
         }
-        return Demonstration(trajectory, plan, metadata)
+        return Demonstration(trajectory, sequence, metadata)
 
     def judge(self, env: Any, sequence: ActionSequence) -> bool:
         """Approve exactly the sequences that sort the item without a collision."""

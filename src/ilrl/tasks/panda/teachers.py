@@ -202,11 +202,23 @@ class ScriptedTeacher:
         self._planned = (u.task, u, best)
         return best
 
+    def alternatives(self, env: Any) -> list[ActionSequence]:
+        """What a person considers for the item (:func:`candidate_plans`), working or not."""
+        return candidate_plans(bool(_unwrapped(env).task.fragile))
+
     def demonstrate(self, env: Any) -> Demonstration:
         """Plan the task and perform the plan on the arm as a person would."""
+        return self.perform(env, self.plan(env))
+
+    def perform(self, env: Any, sequence: ActionSequence) -> Demonstration:
+        """Run ``sequence`` on the arm and record it as a person would move it.
+
+        The ``i``-th demonstration of a seed (this or :meth:`demonstrate`)
+        draws from ``(seed, i)``. A sequence that collides is recorded up to
+        the collision, where the arm stops.
+        """
         u = _unwrapped(env)
-        plan = self.plan(u)
-        info = u.simulate(plan)
+        info = u.simulate(sequence)
         index = self.n_demonstrations
         self.n_demonstrations += 1
         rng = np.random.default_rng([self.seed, index])
@@ -220,7 +232,7 @@ class ScriptedTeacher:
             "style": asdict(style),
             "source": "performed",
         }
-        return Demonstration(trajectory, plan, metadata)
+        return Demonstration(trajectory, sequence, metadata)
 
     def judge(self, env: Any, sequence: ActionSequence) -> bool:
         """Approve iff ``sequence`` succeeds without a collision and is not longer than the plan."""

@@ -6,6 +6,10 @@ the environment was last reset to:
 - ``demonstrate(env) -> Demonstration``: show how to do it;
 - ``judge(env, sequence) -> bool``: approve or reject a proposed sequence.
 
+:class:`ScriptedTeacher` also has the optional hooks of :mod:`ilrl.teaching`
+(``plan``, ``alternatives``, ``perform``), so that
+:class:`~ilrl.teaching.OwnPlan` and :class:`~ilrl.teaching.Fallible` can wrap it.
+
 The environment interface a teacher relies on (:class:`TeachingEnv`) is
 small: on ``env.unwrapped`` (or the env itself) a ``task`` with ``start``
 and ``target`` positions (x, y first), ``n_boxes`` and ``box_index``;
@@ -80,6 +84,10 @@ class TeachingEnv(Protocol):
 
 
 # --------------------------------------------------------- scripted teacher
+#: A footprint nowhere near the table: plans made with it push as if there were no obstacle.
+_NOWHERE = Footprint((1e9, 1e9), (0.0, 0.0))
+
+
 class ScriptedTeacher:
     """The simulated human teacher: plans symbolically, performs like a person.
 
@@ -156,12 +164,28 @@ class ScriptedTeacher:
         # No footprint known: try the pushing plan in simulation, as a person
         # would look at the table before pushing.
         lift = plan_sequence(u.task, refs, None, size, store=self.store)
-        push = plan_sequence(
-            u.task, refs, Footprint((1e9, 1e9), (0.0, 0.0)), size, store=self.store
-        )
+        push = plan_sequence(u.task, refs, _NOWHERE, size, store=self.store)
         if push != lift and self._succeeds(u, push):
             return push
         return lift
+
+    def alternatives(self, env: Any) -> list[ActionSequence]:
+        """The sequences a person might show for the env's current task, working or not.
+
+        The push that ignores the obstacle (straight through it where it is
+        in the way) and the lift, each by way of either storage place where
+        boxes must be stored; the plan is among them.
+        """
+        u = _unwrapped(env)
+        refs = u.reference_positions()
+        size = _box_size(u, refs)
+        stores = [place for place in ("store_a", "store_b") if f"{place}_0" in refs] or [None]
+        plans = [
+            plan_sequence(u.task, refs, _NOWHERE, size, prefer_lift=lift, store=place)
+            for place in stores
+            for lift in (False, True)
+        ]
+        return list(dict.fromkeys(plans))
 
     def demonstrate(self, env: Any) -> Demonstration:
         """Plan the env's current task and perform the plan as a noisy human trajectory.
@@ -169,8 +193,15 @@ class ScriptedTeacher:
         The trajectory starts with the hand at ``rest`` and carries the
         scene's reference points; ``intended`` is the plan.
         """
+        return self.perform(env, self.plan(env))
+
+    def perform(self, env: Any, sequence: ActionSequence) -> Demonstration:
+        """Perform ``sequence`` in the env's current task as a noisy human trajectory.
+
+        The ``i``-th demonstration of a seed (this or :meth:`demonstrate`)
+        draws from ``(seed, i)``; ``intended`` is ``sequence``.
+        """
         u = _unwrapped(env)
-        plan = self.plan(env)
         refs = {k: np.asarray(v, dtype=float) for k, v in u.reference_positions().items()}
         scene = _scene(u, refs)
         index = self.n_demonstrations
@@ -178,8 +209,8 @@ class ScriptedTeacher:
         for attempt in range(self.max_attempts if self.verify else 1):
             rng = np.random.default_rng([self.seed, index, attempt])
             style = self.style if self.style is not None else HumanStyle.sample(rng)
-            trajectory, _ = perform(plan, scene, HumanMotion(style), rng)
-            if not self.verify or self.library.segment(trajectory) == plan:  # type: ignore[union-attr]
+            trajectory, _ = perform(sequence, scene, HumanMotion(style), rng)
+            if not self.verify or self.library.segment(trajectory) == sequence:  # type: ignore[union-attr]
                 break
         metadata = {
             "task": _task_dict(u.task),
@@ -190,7 +221,7 @@ class ScriptedTeacher:
             "style": asdict(style),
             "source": "performed",
         }
-        return Demonstration(trajectory, plan, metadata)
+        return Demonstration(trajectory, sequence, metadata)
 
     def judge(self, env: Any, sequence: ActionSequence) -> bool:
         """Approve iff ``sequence`` is valid, succeeds in simulation without collision,
