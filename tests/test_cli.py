@@ -91,6 +91,12 @@ def test_the_demo_command_runs_as_make_demo_runs_it():
         (["run", "stack", "--seed", "-3"], "expected a non-negative integer"),
         (["run", "stacks"], "unknown experiment 'stacks' (did you mean 'stack'?)"),
         (["policy-map", "x", "--start", "0.2", "1.5"], "expected a number in [0, 1]"),
+        (["run", "stack", "--teacher-mistakes", "2"], "expected a number in [0, 1], got 2"),
+        (["run", "stack", "--teacher-approves", "mine"], "invalid choice: 'mine'"),
+        (
+            ["sweep", "stack", "--seeds", "0", "--out", "s", "--teacher-mistakes", "0,0"],
+            "teacher mistakes 0 is given twice in '0,0'",
+        ),
     ],
 )
 def test_bad_arguments(argv, message, capsys):
@@ -406,6 +412,27 @@ def test_sweep_refusals(tmp_path: Path, capsys, monkeypatch):
     (tmp_path / "s" / "notes.txt").write_text("mine")
     rc, _, err = run_cli(argv, capsys)
     assert rc == 2 and "holds no sweep.json" in err
+
+
+def test_the_teacher_options(tmp_path: Path, capsys):
+    pytest.importorskip("ilrl_sorting", exc_type=ModuleNotFoundError)
+    out = tmp_path / "own"
+    argv = ["run", "sorting-sturdy", "--episodes", "4", "--out", str(out), "--no-figures"]
+    rc, _, err = run_cli(
+        [*argv, "--teacher-approves", "own-plan", "--teacher-mistakes", "0.2"], capsys
+    )
+    assert rc == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert (summary["teacher_mistakes"], summary["teacher_approves"]) == (0.2, "own-plan")
+    # The stored settings are kept on resume; other ones are refused.
+    rc, _, err = run_cli(
+        ["run", "sorting-sturdy", "--episodes", "5", "--out", str(out), "--resume"], capsys
+    )
+    assert rc == 0, err
+    rc, _, err = run_cli(
+        [*argv[:3], "6", *argv[4:], "--resume", "--teacher-mistakes", "0.1"], capsys
+    )
+    assert rc == 2 and "teacher.mistakes: stored 0.2, requested 0.1" in err
 
 
 def test_run_a_baseline(tmp_path: Path, capsys):

@@ -45,7 +45,8 @@ Teachers that are not perfect
       tabletop: the push that ignores the obstacle, and the lift);
     - ``perform(env, sequence) -> Demonstration``: a demonstration of a
       given sequence, performed as the teacher performs its own plans (and
-      counted in ``n_demonstrations`` as they are).
+      counted in ``n_demonstrations`` as they are); ``ValueError`` if it
+      cannot be performed at all (the Panda: its first point is out of reach).
 
     :class:`OwnPlan` approves only the teacher's own plan (always right,
     never unsafe, but with a preference); :class:`Fallible` errs with a
@@ -488,9 +489,13 @@ class Fallible(TeacherWrapper):
     - ``"careless"``: a careless sequence: one of the alternatives that it
       rejects (it fails, collides, or is longer than the plan).
 
-    The sequence is drawn uniformly among those of its kind; when the state
-    offers none (every alternative works, or none does), the other
-    demonstration kind is made if it can be, and otherwise the plan is shown.
+    The sequence is drawn uniformly among those of its kind that the
+    teacher's ``perform`` hook can show; when the state offers none (every
+    alternative works, or none does), the other demonstration kind is made
+    if it can be, and otherwise the plan is shown. It is performed as a
+    person would show it: where the task stops the motion at a collision
+    (the Panda, the sorting example), the trajectory ends there, and the
+    learner executes what it reads from it.
     ``kinds`` restricts the mistakes: without ``"flip"`` judgements are always
     right, without both others demonstrations are. Every drawn mistake is
     appended to :attr:`log`.
@@ -591,10 +596,13 @@ class Fallible(TeacherWrapper):
         first = allowed[int(rng.integers(len(allowed)))]
         options = self._options(env)
         for kind in (first, *(k for k in allowed if k != first)):
-            if options[kind]:
-                sequence = options[kind][int(rng.integers(len(options[kind])))]
+            for i in rng.permutation(len(options[kind])):
+                sequence = options[kind][int(i)]
+                try:
+                    demo = self.teacher.perform(env, sequence)
+                except ValueError:  # it cannot be shown at all: a person shows another
+                    continue
                 self.log.append(Mistake(episode, call, "demonstrate", kind, sequence))
-                demo = self.teacher.perform(env, sequence)
                 return dataclasses.replace(demo, metadata={**demo.metadata, "mistake": kind})
         self.log.append(Mistake(episode, call, "demonstrate", None))
         return self.teacher.demonstrate(env)

@@ -162,6 +162,13 @@ class TestErrors:
             ("[env]\nstore_a = [0.0, 0.5]", "store_a: a box at [0.0, 0.5] would stand over"),
             ("[env]\nstore_b = [0.12, 0.9]", "[env] store_b: [0.12, 0.9] is too close to store_a"),
             ("[env\nmax_boxes = 1", "not valid TOML"),
+            ("[teacher]\nmistakes = 1.5", "[teacher] mistakes: must be in [0, 1], got 1.5"),
+            ("[teacher]\nmistakes = -0.1", "[teacher] mistakes: must be in [0, 1], got -0.1"),
+            ("[teacher]\nmistakes = true", "mistakes: expected a number, got true (a boolean)"),
+            ('[teacher]\napproves = "mine"', "approves: expected one of 'any' or 'own-plan'"),
+            ("[teacher]\nmistake = 0.1", "[teacher] unknown key 'mistake' (did you mean 'mist"),
+            ("teacher = 0.1", "teacher: expected a table [teacher] of settings, got 0.1"),
+            ("mistakes = 0.1", "top-level key 'mistakes' is not a setting; it belongs in the [te"),
         ],
     )
     def test_one_problem(self, write, text, expected):
@@ -206,6 +213,17 @@ class TestErrors:
 
 
 class TestDictRoundTrip:
+    def test_the_teacher_table(self, write):
+        cfg = load_config(write('[teacher]\nmistakes = 0.1\napproves = "own-plan"\n'), "stack")
+        assert (cfg.teacher.mistakes, cfg.teacher.approves) == (0.1, "own-plan")
+        assert not cfg.teacher.perfect and default_config("stack").teacher.perfect
+        assert '[teacher]\nmistakes = 0.1\napproves = "own-plan"\n' in cfg.to_toml()
+        assert load_config(write(cfg.to_toml()), "stack") == cfg
+        assert ExperimentConfig.from_dict(cfg.to_dict()) == cfg
+        assert cfg.replace(teacher={"mistakes": 0}).teacher.mistakes == 0
+        with pytest.raises(ConfigError, match=r"^config: \[teacher\] mistakes: must be in"):
+            cfg.replace(teacher={"mistakes": 2})
+
     def test_to_toml(self, write):
         cfg = default_config("single-box")
         text = cfg.to_toml()

@@ -475,3 +475,59 @@ def test_a_store_of_an_older_version_is_refused_naming_both_versions(tmp_path: P
         db.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")
     with pytest.raises(RunError, match=r"older ilrl \(store schema 1; this ilrl reads schema 2\)"):
         run_experiment("single-box", out, seed=4, episodes=4, figures=False, resume=True)
+
+
+# ------------------------------------------------------------- the teacher
+def test_the_teacher_table_wraps_the_scripted_teacher_and_a_resume_repeats_its_mistakes(
+    tmp_path: Path,
+):
+    pytest.importorskip("ilrl_sorting", exc_type=ModuleNotFoundError)
+    config = default_config("sorting-sturdy").replace(teacher={"mistakes": 0.3})
+    kw = dict(seed=2, figures=False)
+    whole = run_experiment(config, tmp_path / "whole", episodes=30, **kw)
+    assert whole.summary["teacher_mistakes"] == 0.3 and whole.summary["teacher_approves"] == "any"
+    assert whole.summary["config"]["teacher"] == {"mistakes": 0.3, "approves": "any"}
+    run_experiment(config, tmp_path / "part", episodes=12, **kw)
+    resumed = run_experiment(config, tmp_path / "part", episodes=30, resume=True, **kw)
+    assert resumed.resumed_at == 13
+    rows = [
+        {k: v for k, v in r.items() if k != "time_s"}
+        for r in csv.DictReader((tmp_path / "part" / "episodes.csv").open())
+    ]
+    assert rows == [
+        {k: v for k, v in r.items() if k != "time_s"}
+        for r in csv.DictReader((tmp_path / "whole" / "episodes.csv").open())
+    ]
+    perfect = run_experiment("sorting-sturdy", tmp_path / "perfect", episodes=30, **kw)
+    assert perfect.summary["teacher_mistakes"] == 0.0
+    assert perfect.summary["teacher_requests"] != whole.summary["teacher_requests"] or (
+        perfect.summary["demonstration_episodes"] != whole.summary["demonstration_episodes"]
+    )
+    with ExperienceStore.open(tmp_path / "whole" / STORE_FILENAME, read_only=True) as store:
+        assert store.meta.config["teacher_kind"] == "scripted"
+        assert store.meta.config["teacher"]["mistakes"] == 0.3
+    other = config.replace(teacher={"mistakes": 0.1})
+    with pytest.raises(RunError, match=r"teacher\.mistakes: stored 0\.3, requested 0\.1"):
+        run_experiment(other, tmp_path / "whole", episodes=31, resume=True, **kw)
+
+
+def test_the_teacher_table_is_for_the_scripted_teacher(tmp_path: Path):
+    config = default_config("single-box").replace(teacher={"approves": "own-plan"})
+    message = r"^the \[teacher\] table .* changes the scripted teacher only, not the terminal one"
+    with pytest.raises(RunError, match=message):
+        run_experiment(config, tmp_path, teacher="terminal")
+    assert not (tmp_path / STORE_FILENAME).exists()
+
+
+def test_a_teacher_without_the_hooks_is_refused_in_one_line():
+    from ilrl.experiments.run import wrap_teacher
+
+    class Bare:
+        def demonstrate(self, env): ...
+
+        def judge(self, env, sequence): ...
+
+    config = default_config("single-box").replace(teacher={"mistakes": 0.1})
+    with pytest.raises(RunError, match=r"^\[teacher\]: Bare has no plan\(\) hook, which Fallib"):
+        wrap_teacher(Bare(), config, 0)
+    assert wrap_teacher(bare := Bare(), default_config("single-box"), 0) is bare

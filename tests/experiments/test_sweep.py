@@ -346,6 +346,74 @@ def test_a_sweep_over_random_workspaces(tmp_path: Path):
         run_sweep("single-box", out, seeds=[0], **kw)
 
 
+def test_a_sweep_over_the_teachers_mistakes(tmp_path: Path):
+    from ilrl.experiments.sweep import mistake_rows, parse_mistakes
+
+    out = tmp_path / "sweep"
+    kw = dict(learners=["always-demo"], episodes=EPISODES, workers=1)
+    result = run_sweep("single-box", out, seeds=[0, 1], teacher_mistakes=[0, 0.5], **kw)
+    assert not result.failed
+    assert [(r.mistakes, r.seed) for r in result.runs] == [(0, 0), (0, 1), (0.5, 0), (0.5, 1)]
+    for m in ("0", "0.5"):
+        for seed in (0, 1):
+            summary = json.loads(
+                (
+                    out / f"mistakes-{m}" / "always-demo" / f"seed-{seed}" / "summary.json"
+                ).read_text()
+            )
+            assert (
+                summary["teacher_mistakes"] == float(m) == summary["config"]["teacher"]["mistakes"]
+            )
+        # Each ε's own tables cover its runs only.
+        assert len(read_csv(out / f"mistakes-{m}" / "runs.csv")) == 2
+        assert f"teacher mistakes {m}" in (out / f"mistakes-{m}" / "sweep.md").read_text()
+    # One row of the table per learner and ε.
+    stats = read_csv(out / "sweep.csv")
+    assert {(r["learner"], r["teacher_mistakes"]) for r in stats} == {
+        ("always-demo", "0.0"),
+        ("always-demo", "0.5"),
+    }
+    md = (out / "sweep.md").read_text()
+    assert "| always-demo (ε = 0) | 2/2 | 3 [3, 3] |" in md
+    assert "## Against the teacher's mistakes" in md
+    assert "| 0.5 | always-demo | 2 | 3 [3, 3] | 3 [3, 3] | 0 [0, 0] | 0 | 0 |" in md
+    rows = mistake_rows(result.runs)
+    assert [(r["teacher_mistakes"], r["runs"]) for r in rows] == [(0.0, 2), (0.5, 2)]
+    assert read_csv(out / "mistakes.csv") == [
+        {k: "" if v is None else str(v) for k, v in row.items()} for row in rows
+    ]
+    runs = read_csv(out / "runs.csv")
+    assert [r["teacher_mistakes"] for r in runs] == ["0.0", "0.0", "0.5", "0.5"]
+    assert {r["autonomous_collisions"] for r in runs} == {"0"}
+    # A rerun skips every run; a sweep without the axis into the same directory is refused.
+    again = run_sweep("single-box", out, seeds=[0, 1], teacher_mistakes=[0, 0.5], **kw)
+    assert len(again.skipped) == 4
+    with pytest.raises(SweepError, match="teacher_mistakes_axis: stored True, requested False"):
+        run_sweep("single-box", out, seeds=[0], **kw)
+    assert parse_mistakes("0, 0.05,0.1") == [0.0, 0.05, 0.1]
+    for text, message in [
+        ("", "give comma-separated probabilities"),
+        ("0,x", "item 'x': expected a number"),
+        ("1.5", "item '1.5': not in"),
+        ("0.1,0.10", "0.1 is given twice"),
+    ]:
+        with pytest.raises(ValueError, match=message):
+            parse_mistakes(text)
+    with pytest.raises(SweepError, match="probabilities in \\[0, 1\\], got 2"):
+        run_sweep("single-box", out, seeds=[0], teacher_mistakes=[2], **kw)
+
+
+def test_a_sweep_from_before_the_teacher_table_is_still_its_sweep(tmp_path: Path):
+    out = tmp_path / "sweep"
+    out.mkdir()
+    config = dataclasses.replace(default_config("single-box"), episodes=1).to_dict()
+    del config["teacher"]  # written before the [teacher] table
+    identity = {"experiment": "single-box", "teacher": "scripted", "config": config}
+    (out / "sweep.json").write_text(json.dumps({**identity, "random_workspaces": False}))
+    result = run_sweep("single-box", out, seeds=[0], episodes=1, learners=["always-demo"])
+    assert not result.failed
+
+
 def test_bad_workspaces_are_refused(tmp_path: Path):
     for workspaces, message in [
         ([], "no workspaces given"),

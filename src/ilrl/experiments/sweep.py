@@ -445,6 +445,15 @@ def _flat(obj: Any, prefix: str = "") -> dict[str, Any]:
     return out
 
 
+def _teacher_table(config: Any) -> Any:
+    """A stored configuration with the default ``[teacher]`` table if it is from before it."""
+    if isinstance(config, Mapping) and "teacher" not in config:
+        from ilrl.experiments.config import TeacherConfig
+
+        return {**config, "teacher": TeacherConfig().model_dump(mode="json")}
+    return config
+
+
 def _check_dir(out: Path, identity: dict[str, Any], force: bool) -> None:
     if out.exists() and not out.is_dir():
         raise SweepError(f"--out {out} is a file, not a directory")
@@ -452,8 +461,12 @@ def _check_dir(out: Path, identity: dict[str, Any], force: bool) -> None:
     if path.exists():
         try:
             stored = json.loads(path.read_text())
-            keys = [*identity, *([_MISTAKES_AXIS] if _MISTAKES_AXIS in stored else [])]
-            stored_identity = {k: stored.get(k) for k in keys}
+            stored_identity = {k: stored.get(k) for k in identity}
+            stored_identity["config"] = _teacher_table(stored_identity["config"])
+            if stored.get(_MISTAKES_AXIS) or _MISTAKES_AXIS in identity:
+                # A sweep without the axis holds no key for it: compared as False.
+                stored_identity[_MISTAKES_AXIS] = bool(stored.get(_MISTAKES_AXIS, False))
+                identity = {**identity, _MISTAKES_AXIS: bool(identity.get(_MISTAKES_AXIS))}
         except (OSError, ValueError, KeyError, TypeError) as exc:
             if force:
                 return
@@ -463,7 +476,6 @@ def _check_dir(out: Path, identity: dict[str, Any], force: bool) -> None:
             ) from None
         if stored_identity == identity or force:
             return
-        identity = {**identity, _MISTAKES_AXIS: identity.get(_MISTAKES_AXIS, False)}
         a, b = _flat(stored_identity), _flat(identity)
         diffs = [
             f"  - {key}: stored {a.get(key)!r}, requested {b.get(key)!r}"
@@ -498,7 +510,7 @@ def _finished(run_dir: Path, task: RunTask) -> dict[str, Any] | None:
         and summary.get("learner_options", {}) == learner_options(task.learner)
         and summary.get("seed") == task.seed
         and summary.get("teacher") == "scripted"
-        and summary.get("config") == task.config
+        and _teacher_table(summary.get("config")) == task.config
         and summary.get("episodes") == task.episodes
     )
     return summary if matches else None

@@ -100,6 +100,29 @@ def test_a_demonstration_is_the_plan_performed_and_saved_like_the_tabletops(shar
     assert teacher.n_demonstrations == 1
 
 
+def test_the_hooks_give_the_candidates_and_perform_any_of_them(shared_env):
+    at(shared_env, 0.5, 0.1, False)
+    teacher = ScriptedTeacher(seed=3)
+    assert teacher.alternatives(shared_env) == candidate_plans(False)
+    shown = ScriptedTeacher(seed=3).demonstrate(shared_env)
+    performed = teacher.perform(shared_env, teacher.plan(shared_env))
+    np.testing.assert_array_equal(shown.trajectory.hand, performed.trajectory.hand)
+    assert shown.metadata == performed.metadata and teacher.n_demonstrations == 1
+
+
+def test_a_careless_demonstration_on_the_arm(shared_env, library):
+    from ilrl.teaching import Fallible
+
+    at(shared_env, 0.82, 0.0, True)
+    teacher = Fallible(ScriptedTeacher(seed=1), 1.0, kinds=("careless",))
+    demo = teacher.demonstrate(shared_env)
+    assert demo.metadata["mistake"] == "careless"
+    assert demo.intended in candidate_plans(True)
+    assert not ScriptedTeacher().judge(shared_env, demo.intended)
+    # What the arm ran (up to a collision, if any) is what the library reads.
+    assert len(library.segment(demo.trajectory)) >= 1
+
+
 @pytest.fixture(scope="module")
 def library():
     return PandaLibrary.default()

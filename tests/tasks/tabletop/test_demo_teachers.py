@@ -220,6 +220,59 @@ def test_verify_repeats_misread_demonstrations(library):
         ScriptedTeacher(verify=True)
 
 
+@pytest.mark.parametrize(
+    ("positions", "n", "b", "expected"),
+    [
+        (CLEAR, 1, 0, {"push:target_0", "displace:target_0"}),
+        (BLOCKED, 1, 0, {"push:target_0", "displace:target_0"}),
+        (CLEAR, 2, 1, {"displace:target_0"}),  # the base stands on a box: no push
+    ],
+)
+def test_the_alternatives_are_the_push_ignoring_the_obstacle_and_the_lift(
+    positions, n, b, expected
+):
+    env = env_with(*positions, n, b)
+    teacher = ScriptedTeacher()
+    alternatives = teacher.alternatives(env)
+    assert teacher.plan(env) in alternatives and len(set(alternatives)) == len(alternatives)
+    assert {str(a[1]) for a in alternatives} == expected
+    works = {str(a[1]): teacher.judge(env, a) for a in alternatives}
+    # Across the obstacle the push collides: the careless demonstration a person makes.
+    assert works.get("push:target_0", True) is (positions is CLEAR)
+    assert works["displace:target_0"]
+
+
+def test_three_boxes_have_both_storage_places_as_alternatives():
+    alternatives = ScriptedTeacher().alternatives(env_with(*CLEAR, 3, 0))
+    assert len(alternatives) == 4
+    assert {a.references[1] for a in alternatives} == {"store_a_0", "store_b_0"}
+
+
+def test_perform_is_demonstrate_of_any_sequence(geometry):
+    env = SymbolicTabletop(seed=5)
+    a, b = ScriptedTeacher(seed=9), ScriptedTeacher(seed=9)
+    shown = a.demonstrate(env)
+    performed = b.perform(env, a.plan(env))
+    np.testing.assert_array_equal(shown.trajectory.hand, performed.trajectory.hand)
+    assert shown.metadata == performed.metadata and b.n_demonstrations == 1
+    other = S("grasp:start_0 push:target_0 retract:rest")
+    assert b.perform(env, other).intended == other and b.n_demonstrations == 2
+
+
+def test_a_careless_teacher_pushes_through_the_obstacle():
+    from ilrl.teaching import Fallible
+
+    env = env_with(*BLOCKED, 1, 0)
+    demo = Fallible(ScriptedTeacher(), 1.0, kinds=("careless",)).demonstrate(env)
+    assert demo.metadata["mistake"] == "careless"
+    assert demo.intended == S("grasp:start_0 push:target_0 retract:rest")
+    assert env.simulate(demo.intended)["collision"]
+    # In the clear, the preferred other sequence is the lift.
+    clear = env_with(*CLEAR, 1, 0)
+    demo = Fallible(ScriptedTeacher(), 1.0, kinds=("prefer",)).demonstrate(clear)
+    assert demo.intended == S("grasp:start_0 displace:target_0 retract:rest")
+
+
 def test_teachers_follow_the_protocol():
     assert isinstance(ScriptedTeacher(), Teacher)
     assert isinstance(TerminalTeacher(io.StringIO(), io.StringIO()), Teacher)

@@ -214,11 +214,17 @@ class ScriptedTeacher:
         """Run ``sequence`` on the arm and record it as a person would move it.
 
         The ``i``-th demonstration of a seed (this or :meth:`demonstrate`)
-        draws from ``(seed, i)``. A sequence that collides is recorded up to
-        the collision, where the arm stops.
+        draws from ``(seed, i)``. A sequence that collides or fails is
+        recorded up to its last completed step, where the arm stops.
+
+        Raises:
+            ValueError: If not even its first step can be done (out of
+                reach): there is nothing to record.
         """
         u = _unwrapped(env)
         info = u.simulate(sequence)
+        if not info["step_ends"]:
+            raise ValueError(f"{sequence} cannot be performed: {info['reason']}")
         index = self.n_demonstrations
         self.n_demonstrations += 1
         rng = np.random.default_rng([self.seed, index])
