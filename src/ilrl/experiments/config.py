@@ -245,11 +245,11 @@ class TeacherConfig(Table):
         return self.mistakes == 0.0 and self.approves == "any"
 
     def wrap(self, teacher: Any, seed: int) -> Any:
-        """``teacher`` as this table describes it: :class:`~ilrl.teaching.OwnPlan` inside,
-        :class:`~ilrl.teaching.Fallible` (seeded with the run's ``seed``) outside.
+        """``teacher`` as this table describes it, its mistakes seeded by the run's ``seed``.
 
-        Fallible goes outside so that its flips apply to what the teacher
-        would answer, own-plan preference included.
+        :class:`~ilrl.teaching.OwnPlan` goes inside and
+        :class:`~ilrl.teaching.Fallible` outside, so that a flip applies to
+        what the teacher would answer, own-plan preference included.
 
         Raises:
             TypeError: If the teacher lacks a hook a wrapper needs (one line).

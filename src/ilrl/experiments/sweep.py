@@ -110,6 +110,7 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = [
     "BACKENDS",
     "METRICS",
+    "MISTAKE_FIELDS",
     "RunTask",
     "SweepError",
     "SweepResult",
@@ -1252,6 +1253,15 @@ def _markdown(
     return "\n".join(lines) + "\n"
 
 
+def _complete(runs: Sequence[SweepRun], **attributes: Any) -> list[dict[str, Any]]:
+    """The summaries of the complete runs whose attributes have the values given."""
+    return [
+        r.summary
+        for r in runs
+        if r.ok and r.summary and all(getattr(r, k) == v for k, v in attributes.items())
+    ]
+
+
 #: The columns of ``mistakes.csv``, the rows of :func:`mistake_rows`.
 MISTAKE_FIELDS = (
     "teacher_mistakes",
@@ -1292,11 +1302,7 @@ def mistake_rows(runs: Sequence[SweepRun]) -> list[dict[str, Any]]:
     learners = list(dict.fromkeys(r.learner for r in runs))
     for m in mistakes:
         for learner in learners:
-            mine = [
-                r.summary
-                for r in runs
-                if r.mistakes == m and r.learner == learner and r.ok and r.summary
-            ]
+            mine = _complete(runs, mistakes=m, learner=learner)
             row: dict[str, Any] = {"teacher_mistakes": m, "learner": learner, "runs": len(mine)}
             for key in ("teacher_requests", "demonstrations", "autonomous"):
                 values = [float(s[key]) for s in mine if s.get(key) is not None]
@@ -1327,11 +1333,7 @@ def workspace_rows(runs: Sequence[SweepRun]) -> list[dict[str, Any]]:
     groups = list(dict.fromkeys(r.group for r in runs))
     for workspace in workspaces:
         for group in groups:
-            mine = [
-                r.summary
-                for r in runs
-                if r.workspace == workspace and r.group == group and r.ok and r.summary
-            ]
+            mine = _complete(runs, workspace=workspace, group=group)
             requests = [float(s["teacher_requests"]) for s in mine]
             collisions = [int(s["collisions"]) for s in mine]
             rows.append(
