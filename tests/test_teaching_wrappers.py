@@ -227,6 +227,7 @@ def test_own_plan_inside_fallible_flips_its_preference(env):
     [
         (lambda: Fallible(Bare(), 0.1), TypeError, r"^Bare has no plan\(\) hook, which Fallible"),
         (lambda: OwnPlan(Bare()), TypeError, r"^Bare has no plan\(\) hook, which OwnPlan needs"),
+        (lambda: Fallible(TeacherWrapper(Bare()), 0.1), TypeError, r"^Bare has no plan\(\) hook"),
         (lambda: Fallible(object()), TypeError, "wraps a teacher .with judge and demonstrate."),
         (lambda: Fallible(SortingTeacher(), 1.5), ValueError, r"in \[0, 1\], got 1\.5"),
         (lambda: Fallible(SortingTeacher(), True), ValueError, "got True"),

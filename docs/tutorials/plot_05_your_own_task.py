@@ -130,7 +130,12 @@ for tote in (0.1, 0.3, 0.5, 0.7, 1.1):
 #
 # It demonstrates by performing its plan, so a demonstration's trajectory is
 # the hand's waypoints and its ``intended`` sequence is the plan; it approves
-# exactly the proposals that sort the item without a collision. The
+# exactly the proposals that sort the item without a collision. Three
+# optional hooks let :class:`~ilrl.teaching.OwnPlan` and
+# :class:`~ilrl.teaching.Fallible` make it a less perfect teacher (the
+# ``[teacher]`` table, ``ilrl run --teacher-mistakes 0.1``): ``plan(env)``,
+# ``alternatives(env)`` (here the slide and the lift, whether they work or
+# not) and ``perform(env, sequence)`` (a demonstration of any sequence). The
 # segmenter reads a trajectory back into a sequence, from the hand's height
 # (on the belt or in the air), the gripper and the nearest reference point:
 teacher, segmenter = SortingTeacher(), SortingSegmenter()

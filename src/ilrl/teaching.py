@@ -337,10 +337,15 @@ _HOOKS = {
 
 def _hook(teacher: Any, name: str, needed_by: str) -> Any:
     """``teacher``'s hook ``name``, or a one-line ``TypeError`` saying who needs it."""
-    hook = getattr(teacher, name, None)
-    if not callable(hook):
+    hook, owner = getattr(teacher, name, None), teacher
+    # A wrapper only passes a hook on: the teacher it wraps must have it.
+    while isinstance(owner, TeacherWrapper) and getattr(type(owner), name, None) is getattr(
+        TeacherWrapper, name
+    ):
+        owner = owner.teacher
+    if not callable(hook) or not callable(getattr(owner, name, None)):
         raise TypeError(
-            f"{type(teacher).__name__} has no {name}() hook, which {needed_by} needs "
+            f"{type(owner).__name__} has no {name}() hook, which {needed_by} needs "
             f"(see ilrl.teaching: plan, alternatives and perform)"
         )
     return hook
