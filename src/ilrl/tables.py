@@ -211,7 +211,7 @@ def problems(error: ValidationError, table: str, model: type[BaseModel]) -> list
 
     Returns:
         Lines like ``"[learner] theta: must be > 0, got 0"``; a nested
-        table's key reads ``"[learner.safe_set] confidence: ..."``.
+        table's key reads ``"[learner.evidence] confidence: ..."``.
     """
     lines = []
     for e in error.errors(include_url=False):

@@ -323,6 +323,8 @@ def test_summarize_counts():
     eps = [_episode(1, "demonstration", 0.8)]
     eps += [_episode(n, "proposal_accepted", 0.9) for n in range(2, 30)]
     eps += [_episode(30, "demonstration", 0.7, proposal=seq)]
+    # An approved proposal that collided (a teacher's mistake) is not the learner's own collision.
+    eps[1] = _episode(2, "proposal_accepted", -1.0)
     eps += [_episode(n, "autonomous", 0.6) for n in range(31, 52)]
     eps += [_episode(52, "autonomous", -1.0), _episode(53, "autonomous", 0.0)]
     eps += [_episode(n, "autonomous", 0.5) for n in range(54, 101)]
@@ -331,7 +333,7 @@ def test_summarize_counts():
     assert s["teacher_requests"] == 30 == s["teacher_requests_first_50"]
     assert s["demonstrations"] == 2 and s["rejected_proposals"] == 1
     assert s["accepted_proposals"] == 28 and s["autonomous"] == 70
-    assert s["collisions"] == 1 and s["failures"] == 2
+    assert s["collisions"] == 2 and s["failures"] == 3 and s["autonomous_collisions"] == 1
     assert s["last_teacher_episode"] == 30 and s["last_demonstration_episode"] == 30
     assert s["demonstration_episodes"] == [1, 30]
     assert s["mean_reward_last_50"] == pytest.approx((0.6 - 1.0 + 0.0 + 47 * 0.5) / 50)
@@ -473,3 +475,59 @@ def test_a_store_of_an_older_version_is_refused_naming_both_versions(tmp_path: P
         db.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")
     with pytest.raises(RunError, match=r"older ilrl \(store schema 1; this ilrl reads schema 3\)"):
         run_experiment("single-box", out, seed=4, episodes=4, figures=False, resume=True)
+
+
+# ------------------------------------------------------------- the teacher
+def test_the_teacher_table_wraps_the_scripted_teacher_and_a_resume_repeats_its_mistakes(
+    tmp_path: Path,
+):
+    pytest.importorskip("ilrl_sorting", exc_type=ModuleNotFoundError)
+    config = default_config("sorting-sturdy").replace(teacher={"mistakes": 0.3})
+    kw = dict(seed=2, figures=False)
+    whole = run_experiment(config, tmp_path / "whole", episodes=30, **kw)
+    assert whole.summary["teacher_mistakes"] == 0.3 and whole.summary["teacher_approves"] == "any"
+    assert whole.summary["config"]["teacher"] == {"mistakes": 0.3, "approves": "any"}
+    run_experiment(config, tmp_path / "part", episodes=12, **kw)
+    resumed = run_experiment(config, tmp_path / "part", episodes=30, resume=True, **kw)
+    assert resumed.resumed_at == 13
+    rows = [
+        {k: v for k, v in r.items() if k != "time_s"}
+        for r in csv.DictReader((tmp_path / "part" / "episodes.csv").open())
+    ]
+    assert rows == [
+        {k: v for k, v in r.items() if k != "time_s"}
+        for r in csv.DictReader((tmp_path / "whole" / "episodes.csv").open())
+    ]
+    perfect = run_experiment("sorting-sturdy", tmp_path / "perfect", episodes=30, **kw)
+    assert perfect.summary["teacher_mistakes"] == 0.0
+    assert perfect.summary["teacher_requests"] != whole.summary["teacher_requests"] or (
+        perfect.summary["demonstration_episodes"] != whole.summary["demonstration_episodes"]
+    )
+    with ExperienceStore.open(tmp_path / "whole" / STORE_FILENAME, read_only=True) as store:
+        assert store.meta.config["teacher_kind"] == "scripted"
+        assert store.meta.config["teacher"]["mistakes"] == 0.3
+    other = config.replace(teacher={"mistakes": 0.1})
+    with pytest.raises(RunError, match=r"teacher\.mistakes: stored 0\.3, requested 0\.1"):
+        run_experiment(other, tmp_path / "whole", episodes=31, resume=True, **kw)
+
+
+def test_the_teacher_table_is_for_the_scripted_teacher(tmp_path: Path):
+    config = default_config("single-box").replace(teacher={"approves": "own-plan"})
+    message = r"^the \[teacher\] table .* changes the scripted teacher only, not the terminal one"
+    with pytest.raises(RunError, match=message):
+        run_experiment(config, tmp_path, teacher="terminal")
+    assert not (tmp_path / STORE_FILENAME).exists()
+
+
+def test_a_teacher_without_the_hooks_is_refused_in_one_line():
+    from ilrl.experiments.run import wrap_teacher
+
+    class Bare:
+        def demonstrate(self, env): ...
+
+        def judge(self, env, sequence): ...
+
+    config = default_config("single-box").replace(teacher={"mistakes": 0.1})
+    with pytest.raises(RunError, match=r"^\[teacher\]: Bare has no plan\(\) hook, which Fallib"):
+        wrap_teacher(Bare(), config, 0)
+    assert wrap_teacher(bare := Bare(), default_config("single-box"), 0) is bare
