@@ -220,7 +220,7 @@ def test_a_store_without_a_learner_holds_an_ilrl_run(tmp_path: Path):
         tmp_path / STORE_FILENAME,
         experiment="single-box",
         seed=0,
-        config={**config.to_dict(), "teacher": "scripted"},
+        config={**config.to_dict(), "teacher_kind": "scripted"},
     ).close()
     with pytest.raises(RunError, match="learner: stored 'ilrl', requested 'always-demo'"):
         run_experiment("single-box", tmp_path, episodes=1, resume=True, learner="always-demo")
@@ -246,7 +246,7 @@ def test_a_baselines_own_settings_are_stored_and_checked_on_resume(tmp_path: Pat
         seed=0,
         config={
             **config.to_dict(),
-            "teacher": "scripted",
+            "teacher_kind": "scripted",
             "learner_name": "confidence",
             "learner_options": {"max_std": 0.5},
         },

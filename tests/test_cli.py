@@ -37,7 +37,7 @@ def fake_run(out: Path, experiment: str = "single-box", seed: int = 0) -> None:
         out / STORE_FILENAME,
         experiment=experiment,
         seed=seed,
-        config={**default_config(experiment).to_dict(), "teacher": "scripted"},
+        config={**default_config(experiment).to_dict(), "teacher_kind": "scripted"},
     ).close()
 
 

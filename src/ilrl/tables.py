@@ -24,7 +24,7 @@ from __future__ import annotations
 import difflib
 import math
 from collections.abc import Mapping, Sequence
-from typing import Annotated, Any, get_args
+from typing import Annotated, Any, ClassVar, get_args
 
 from annotated_types import Ge, Gt, Le, Lt
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
@@ -33,7 +33,13 @@ __all__ = ["Point", "Table", "closest", "describe", "problems"]
 
 
 class Table(BaseModel):
-    """A table of settings: strict, frozen, every key known (see the module docs)."""
+    """A table of settings: strict, frozen, every key known (see the module docs).
+
+    A table may name keys that an older ilrl had, in ``removed_keys`` (key: what
+    to write instead), so that an old file gets a line that says so.
+    """
+
+    removed_keys: ClassVar[dict[str, str]] = {}
 
     model_config = ConfigDict(
         strict=True, extra="forbid", frozen=True, allow_inf_nan=False, validate_default=True
@@ -145,6 +151,9 @@ def _message(model: type[BaseModel], error: Mapping[str, Any]) -> tuple[list[Any
             inner = f"must be {_range(_item_metadata(info), False)}, got {shown}"
         return inner_loc, f"{_components(info)[item]}: {inner}"
     if kind == "extra_forbidden":
+        removed = getattr(owner, "removed_keys", {}).get(key)
+        if removed:
+            return loc[:-1], f"{key!r} is not a setting of this ilrl: {removed}"
         valid = list(owner.model_fields)
         nested = [k for k, f in owner.model_fields.items() if _is_table(f.annotation)]
         close = closest(key, valid)

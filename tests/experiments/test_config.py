@@ -153,9 +153,15 @@ class TestErrors:
                 "[learner.evidence]\nlengthscale = -1",
                 "[learner.evidence] lengthscale: must be in (0, 1e+06], got -1",
             ),
-            # The tables of the parts it replaced are unknown now.
-            ("[learner.safe_set]\nenabled = true", "[learner] unknown key 'safe_set'"),
-            ("[learner.broad_reach]\nscale = 0.1", "[learner] unknown key 'broad_reach'"),
+            # Tables of an older ilrl get a line that says what to write instead.
+            (
+                "[learner.safe_set]\nenabled = true",
+                "[learner] 'safe_set' is not a setting of this ilrl",
+            ),
+            (
+                "[learner.broad_reach]\nscale = 0.1",
+                "[learner] 'broad_reach' is not a setting of this",
+            ),
             (
                 '[learner]\nweighting = "mean"',
                 "weighting: expected one of 'precision' or 'reduction'",
@@ -364,3 +370,17 @@ def test_the_learner_table_is_the_learner_settings():
     # A file cannot say None: the state is always scaled there.
     with pytest.raises(ValidationError, match="state_scale"):
         LearnerConfig(state_scale=None)
+
+
+@pytest.mark.parametrize(
+    "table, hint",
+    [("safe_set", r"set \[learner.evidence\] confidence"), ("broad_reach", "remove the table")],
+)
+def test_a_table_of_an_older_ilrl_gets_one_line_saying_what_to_write(tmp_path: Path, table, hint):
+    path = tmp_path / "old.toml"
+    path.write_text(f"[learner.{table}]\nenabled = true\n")
+    with pytest.raises(ConfigError) as info:
+        load_config(path, "stack")
+    message = str(info.value)
+    assert "\n" not in message
+    assert re.search(rf"\[learner\] '{table}' is not a setting of this ilrl: .*{hint}", message)

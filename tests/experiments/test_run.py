@@ -230,7 +230,7 @@ def test_resume_checks_the_run(tmp_path: Path):
         store_dir / STORE_FILENAME,
         experiment="single-box",
         seed=0,
-        config={**config.to_dict(), "teacher": "scripted"},
+        config={**config.to_dict(), "teacher_kind": "scripted"},
     ).close()
     with pytest.raises(RunError, match="seed: stored 0, requested 1"):
         run_experiment("single-box", store_dir, seed=1, resume=True)
@@ -239,7 +239,7 @@ def test_resume_checks_the_run(tmp_path: Path):
     other = default_config("single-box").replace(env={"obstacle_height": 0.2})
     with pytest.raises(RunError, match=r"env\.obstacle_height: stored 0\.1, requested 0\.2"):
         run_experiment(other, store_dir, seed=0, resume=True)
-    with pytest.raises(RunError, match="teacher: stored 'scripted', requested 'terminal'"):
+    with pytest.raises(RunError, match="teacher_kind: stored 'scripted', requested 'terminal'"):
         run_experiment("single-box", store_dir, seed=0, resume=True, teacher="terminal")
     with pytest.raises(RunError, match="nothing to resume"):
         run_experiment("single-box", tmp_path / "empty", seed=0, resume=True)

@@ -245,6 +245,7 @@ def test_a_directory_of_another_sweep_is_refused(tmp_path: Path):
         "teacher": "scripted",
         "config": config.to_dict(),
         "random_workspaces": False,
+        "teacher_mistakes_axis": False,
     }
     (out / "sweep.json").write_text(json.dumps({**identity, "learners": [], "seeds": []}))
     message = r"holds a different sweep:\n  - config\.episodes: stored 1, requested 2\n.*--force"

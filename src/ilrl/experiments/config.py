@@ -60,7 +60,7 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 from pydantic import Field, ValidationError
 
@@ -129,6 +129,13 @@ class LearnerConfig(LearnerSettings):
     ``max_length``, the longest action sequence the task's env encodes.
     :meth:`settings` gives the learner's settings.
     """
+
+    removed_keys: ClassVar[dict[str, str]] = {
+        "safe_set": "the outcome model's bounds stand in its place; "
+        "set [learner.evidence] confidence instead",
+        "broad_reach": "how far a success carries is fitted by the outcome model; "
+        "remove the table ([learner.evidence] holds its settings)",
+    }
 
     max_length: int = Field(12, ge=1, le=32)
     state_scale: float = Field(0.5, gt=0.0, le=1e6)
