@@ -114,7 +114,10 @@ def test_pruned_argmin_equals_scoring_every_positive(seed):
         pruned = decide(model, SPACE, state, positives, theta=0.25, alpha=0.5)
         scores = decision_scores(model, positives, state, state_dim=2, alpha=0.5)
         assert pruned.example_index == int(scores.argmin())
-        assert pruned.score == pytest.approx(float(scores.min()), abs=1e-12)
+        # The chunks' posterior means sum ~300 products K_i alpha_i in another order
+        # than the whole batch's (and threads change it): with |alpha| up to
+        # 1 / noise = 1e4, rounding reaches n * eps * 1e4 ~ 7e-10.
+        assert pruned.score == pytest.approx(float(scores.min()), abs=1e-9)
         full = decide(model, SPACE, state, positives.clone(), theta=0.25, alpha=0.5)
         assert full.example_index == pruned.example_index
 
@@ -181,7 +184,10 @@ def test_pruning_scores_exactly_the_chunks_that_can_win(seed):
         pruned = decide(model, SPACE, state, positives, theta=1e9, **kw)
         assert pruned.kind == ACT
         assert pruned.example_index == int(scores.argmin())
-        assert pruned.score == pytest.approx(float(scores.min()), abs=1e-12)
+        # The chunks' posterior means sum ~300 products K_i alpha_i in another order
+        # than the whole batch's (and threads change it): with |alpha| up to
+        # 1 / noise = 1e4, rounding reaches n * eps * 1e4 ~ 7e-10.
+        assert pruned.score == pytest.approx(float(scores.min()), abs=1e-9)
         assert torch.equal(pruned.example_state, positives[pruned.example_index, :2])
         distance = torch.linalg.vector_norm((positives[:, :2] - state) * weights, dim=-1)
         lower = 0.5 * (1.5 - bound) + distance - 1e-9
