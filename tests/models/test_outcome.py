@@ -66,6 +66,7 @@ def brute_force_fit(m, groups):
             for ell in m.lengthscales
             if not capped or ell == min(m.lengthscales)
             for noise in m.noises
+            if not capped or noise == max(m.noises)
         ]
         fits.append(max(grid, key=lambda t: t[0])[1:])
     return best_median, fits
@@ -166,7 +167,28 @@ def test_capped_primitives_never_fit_beyond_the_prior_median():
     m.add(rows(rng.uniform(0, 0.5, (15, 2)), LIFT), torch.ones(15))
     push, lift = m.groups().values()
     assert push.lengthscale == m.capped_lengthscale == min(m.lengthscales)
+    assert push.noise == m.capped_noise == max(m.noises)
     assert lift.lengthscale > m.lengthscale
+
+
+def test_one_success_of_a_capped_sequence_is_not_sure_beside_it():
+    # Closed form with one outcome y = 1 at distance r: mu = k / (1 + noise),
+    # var = 1 - k**2 / (1 + noise), k = exp(-r**2 / (2 ell**2)).
+    m = model(capped=[2])
+    m.add(rows([[0.2, 0.2]], PUSH), torch.ones(1))
+    m.add(rows([[0.2, 0.2]], LIFT), torch.ones(1))
+    beside = [[0.2, 0.21]]
+    push, lift = m.groups().values()
+    for fit, code in ((push, PUSH), (lift, LIFT)):
+        k = math.exp(-0.5 * 0.01**2 / fit.lengthscale**2)
+        bound = k / (1 + fit.noise) - 2 * math.sqrt(1 - k**2 / (1 + fit.noise))
+        assert float(m.lower_bound(rows(beside, code), 2.0)) == pytest.approx(bound, abs=1e-9)
+    assert float(m.lower_bound(rows(beside, PUSH), 2.0)) < 0 < float(
+        m.lower_bound(rows(beside, LIFT), 2.0)
+    )
+    # Consistent successes close by make the capped sequence sure there too.
+    m.add(rows([[0.2, 0.2]] * 4, PUSH), torch.ones(4))
+    assert float(m.lower_bound(rows(beside, PUSH), 2.0)) > 0
 
 
 @pytest.mark.parametrize(
@@ -175,6 +197,7 @@ def test_capped_primitives_never_fit_beyond_the_prior_median():
         ({"lengthscale": 0.0}, "lengthscale must be a number > 0"),
         ({"prior_width": -1.0}, "prior_width must be a number > 0"),
         ({"noises": (0.0,)}, "grids must hold numbers > 0"),
+        ({"capped_noise": 0.3}, "capped_noise 0.3 must be on the noise grid"),
     ],
 )
 def test_refuses_bad_settings(kwargs, message):

@@ -25,10 +25,13 @@ A task's local primitives (:attr:`~ilrl.tasks.layout.StateLayout.local`)
 are the task author's word that a primitive's outcome changes within a few
 centimetres (a push beside an obstacle's corner): a sequence with one of
 their steps keeps the outcome model's shortest lengthscale, a quarter of
-``lengthscale``, however its outcomes fit (measured: with the prior's median
-instead, the held-out workshop task collided in 5 of 6 runs). Before its first failure nothing
-in a push's successes tells it from a lift's, and a fitted width would let
-ten clear pushes carry the eleventh into the obstacle (docs: the method page).
+``lengthscale``, and its largest noise, however its outcomes fit (measured:
+with the prior's median instead, the held-out workshop task collided in 5 of
+6 runs; with the noise fitted, the sorting example collided once in 40 runs,
+a slide run alone 2 cm from its one success). Before its first failure
+nothing in a push's successes tells it from a lift's, and a fitted width
+would let ten clear pushes carry the eleventh into the obstacle (docs: the
+method page).
 """
 
 from __future__ import annotations

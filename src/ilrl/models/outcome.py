@@ -7,14 +7,18 @@ success speaks for other states is a property of the sequence, and the data
 say it. :class:`OutcomeModel` holds one exact GP per *task class and
 sequence* (the class is the state's context features, see
 :class:`~ilrl.tasks.layout.StateLayout`) over the continuous state features,
-on the outcomes ``+1`` (it worked) and ``-1`` (it failed, collided, or the
-teacher rejected it there). Each GP's RBF lengthscale and noise are its own,
+on the outcomes ``+1`` (it worked) and ``-1`` (it failed or collided). Each
+GP's RBF lengthscale and noise are its own,
 fitted by type-II maximum a posteriori: the log marginal likelihood plus a
 log-normal prior on the lengthscale around ``lengthscale``, which keeps it
 sane while the sequence has few outcomes. Successes spread across a class
 with no failure among them fit a long lengthscale, so they carry across it;
 successes next to failures fit a short one; a single contradicting answer
 among many fits a larger noise instead of cutting the lengthscale.
+
+A sequence with a step of a ``capped`` primitive (a task's local one) is held
+at the grid's most cautious point, the shortest lengthscale and the largest
+noise: its successes say little of states beside them.
 
 The fit is a search over a fixed grid of lengthscales and noises: it is
 deterministic, costs ``O(G n^3)`` for the ``n`` outcomes of one sequence, and
@@ -92,9 +96,11 @@ class OutcomeModel(Model):
         lengthscales: The grid the lengthscale is fitted on (``None``: ``lengthscale``
             times ``2**k`` for ``k = -2 .. 5``).
         noises: The grid the noise variance is fitted on.
-        capped: Primitive ids whose sequences' lengthscale is held at
-            ``capped_lengthscale`` (the layout's local primitives).
+        capped: Primitive ids whose sequences' GPs are held at the grid's most
+            cautious point, ``capped_lengthscale`` and ``capped_noise`` (the
+            layout's local primitives).
         capped_lengthscale: Their lengthscale (``None``: the grid's shortest).
+        capped_noise: Their noise variance (``None``: the grid's largest).
 
     Example:
         >>> model = OutcomeModel(6, 12, continuous=(0, 1, 2, 3), context=(4, 5))
@@ -118,6 +124,7 @@ class OutcomeModel(Model):
         noises: Sequence[float] = (0.01, 0.1, 0.5),
         capped: Sequence[int] = (),
         capped_lengthscale: float | None = None,
+        capped_noise: float | None = None,
         dtype: torch.dtype = torch.float64,
     ) -> None:
         super().__init__()
@@ -147,6 +154,11 @@ class OutcomeModel(Model):
             raise ValueError(
                 f"capped_lengthscale {self.capped_lengthscale} must be on the lengthscale "
                 f"grid {grid}"
+            )
+        self.capped_noise = max(self.noises) if capped_noise is None else capped_noise
+        if self.capped_noise not in self.noises:
+            raise ValueError(
+                f"capped_noise {self.capped_noise} must be on the noise grid {list(self.noises)}"
             )
         self.dtype_ = dtype
         self._groups: dict[tuple, _Group] = {}
@@ -261,6 +273,7 @@ class OutcomeModel(Model):
         group.capped = bool(self.capped & set(key[1][: self.max_length]))
         if group.capped:
             mll[ells != self.capped_lengthscale] = -math.inf
+            mll[:, noises != self.capped_noise] = -math.inf
         group.table = mll
 
     def _log_prior(self, median: float) -> Tensor:

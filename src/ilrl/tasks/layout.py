@@ -12,8 +12,8 @@ A layout may also name the **local** primitives: those whose outcome depends
 on the continuous features in ways a success elsewhere does not show (a push
 that slides a box along the table works where its straight path is clear of
 the obstacle, and collides a few centimetres away). The outcome model holds a
-sequence with a local step at its shortest lengthscale, so its successes
-speak only for states close to them (docs: the method page, "The evidence").
+sequence with a local step at its shortest lengthscale and largest noise,
+so its successes speak only for states close to several of them (docs: the method page, "The evidence").
 
 An env declares its layout as the attribute ``state_layout``; the learner
 reads it from ``env.unwrapped.state_layout``. Every setting of the learner is
