@@ -16,6 +16,9 @@ import pytest
 SRC = Path(__file__).resolve().parents[1] / "src"
 PACKAGE = SRC / "ilrl"
 
+#: ilrl's own task plugins, which no generic module imports.
+PLUGINS = ("ilrl.tasks.tabletop", "ilrl.tasks.panda")
+
 #: From the bottom up; a module may import its own layer and the ones below.
 LAYERS = (
     # The core: sequences, kernels, models, acquisition, the decision, records,
@@ -37,10 +40,12 @@ LAYERS = (
         "ilrl.demonstrations",
         "ilrl.plotting",
         "ilrl.animation",
+        "ilrl.tasks.contract",
         "ilrl.tasks.layout",
         "ilrl.tasks.base",
         "ilrl.tasks.spaces",
         "ilrl.tasks.registry",
+        "ilrl.tasks.check",
         "ilrl.tasks",
         "ilrl.extensions",
         "ilrl.learner",
@@ -49,7 +54,7 @@ LAYERS = (
         "ilrl.web",
     ),
     # Task plugins sit beside the chain and meet it in the learner.
-    ("ilrl.tasks.tabletop", "ilrl.tasks.panda"),
+    PLUGINS,
     # Experiments and the command line on top.
     ("ilrl.experiments",),
     ("ilrl.cli",),
@@ -70,9 +75,11 @@ GENERIC = (
     "ilrl.teaching",
     "ilrl.animation",
     "ilrl.web",
+    "ilrl.tasks.contract",
     "ilrl.tasks.layout",
     "ilrl.tasks.base",
     "ilrl.tasks.registry",
+    "ilrl.tasks.check",
 )
 TABLETOP_WORDS = ("grasp", "displace", "push", "retract", "store_a", "store_b", "start_0")
 
@@ -220,3 +227,25 @@ def test_the_parts_do_not_know_the_learner():
         } | {a.name for node in ast.walk(tree) if isinstance(node, ast.Import) for a in node.names}
         assert not {m for m in named if m == "ilrl.learner" or m.startswith("ilrl.learner.")}, name
     assert "ilrl.extensions" in GRAPH["ilrl.learner"]  # the loop knows its parts
+
+
+def _is_plugin(name: str) -> bool:
+    return any(name == p or name.startswith(p + ".") for p in PLUGINS)
+
+
+@pytest.mark.parametrize("name", sorted(n for n in MODULES if not _is_plugin(n)))
+def test_no_generic_module_imports_a_task_plugin(name):
+    """The core, the experiments and the command line meet a task only through its Task
+    (the entry points), not even for their annotations, so a plugin can be left out."""
+    tree = ast.parse(MODULES[name].read_text())
+    named = {
+        node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom) and node.module
+    } | {a.name for node in ast.walk(tree) if isinstance(node, ast.Import) for a in node.names}
+    plugins = sorted(m for m in named if _is_plugin(m))
+    assert not plugins, f"{name} imports the task plugins {plugins}; reach them through the Task"
+
+
+def test_the_plugin_check_sees_the_plugins():
+    assert _is_plugin("ilrl.tasks.tabletop.figures") and not _is_plugin("ilrl.tasks.base")
+    assert any(_is_plugin(m) for m in GRAPH["ilrl.tasks.tabletop.plugin"])
+    assert {"ilrl.cli", "ilrl.experiments.run", "ilrl.experiments.policy_map"} <= set(MODULES)

@@ -163,7 +163,7 @@ def test_baselines_are_deterministic_and_replay_exactly(library, name):
 
 
 def test_learner_names(library):
-    assert set(LEARNERS) == {"ilrl", "always-demo", "pure-rl", "confidence"}
+    assert set(LEARNERS) == {"ilrl", "paper", "always-demo", "pure-rl", "confidence"}
     from ilrl.cli import _LEARNERS
 
     assert tuple(LEARNERS) == _LEARNERS
@@ -174,14 +174,14 @@ def test_learner_names(library):
     try:
         teacher = ScriptedTeacher(library, seed=0)
         policies = {"ilrl": Eq4Policy, "always-demo": AlwaysDemo, "pure-rl": PureRL}
-        policies["confidence"] = Confidence
+        policies |= {"confidence": Confidence, "paper": Eq4Policy}
+        settings = {"ilrl": LearnerSettings(), "paper": LearnerSettings.paper()}
         for name in LEARNERS:
             learner = make_learner(env, teacher, library, config, 0, learner=name)
             assert type(learner.policy) is policies[name]
-            extensions = (
-                LearnerSettings() if name == "ilrl" else LearnerSettings().without_extensions()
-            )
-            assert learner.settings == extensions
+            expected = settings.get(name, LearnerSettings().without_extensions())
+            assert learner.settings == expected
+            assert learner.parts == [] or name == "ilrl"
         assert type(make_learner(env, teacher, library, config, 0).policy) is Eq4Policy
         with pytest.raises(RunError, match="unknown learner"):
             make_learner(env, teacher, library, config, 0, learner="greedy")

@@ -16,6 +16,7 @@ import pytest
 from ilrl.cli import main
 from ilrl.experiments import default_config
 from ilrl.store import STORE_FILENAME, ExperienceStore, StoreError
+from ilrl.tasks.base import TeacherRequest
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 SEQUENCE = "grasp:start_0 displace:target_0 retract:rest"
@@ -53,8 +54,17 @@ def test_demo_prints_the_space_the_encoding_and_the_neighbourhood(max_length, ca
         f"action space: {len(PRIMITIVES)} primitives, {len(REFERENCES)} reference points, "
         f"max_length={max_length}"
     )
-    steps = [tuple(token.split(":")) for token in SEQUENCE.split()]
-    assert lines[1] == f"sequence:   {SEQUENCE}"
+    # The single-box teacher's plan for the task of seed 0, from the plugin itself.
+    from ilrl.tasks.registry import find_experiment
+
+    task, experiment = find_experiment("single-box")
+    env = task.make_env(task.env_table(**experiment.env), max_length=max_length)
+    env.reset(seed=0)
+    plan = task.make_teacher(TeacherRequest("scripted", env, task.make_segmenter(), 0)).plan(env)
+    env.close()
+    steps = [(step.primitive, step.reference) for step in plan]
+    assert len(set(steps)) == len(steps) == 3  # the count below is for three distinct steps
+    assert lines[1] == f"sequence:   {plan} (the single-box teacher's plan for its task of seed 0)"
     # Primitive ids, then reference ids, each padded with -1 to max_length.
     pad = [-1] * (max_length - len(steps))
     ids = [PRIMITIVES.index(p) for p, _ in steps] + pad
@@ -67,7 +77,7 @@ def test_demo_prints_the_space_the_encoding_and_the_neighbourhood(max_length, ca
     count = 3 * (V - 1) + 3 + (4 * V - 3 if max_length > 3 else 0)
     assert lines[3].startswith(f"one-edit neighbourhood: {count} sequences, e.g. ")
     example = lines[3].split("e.g. ")[1].split()
-    assert len(example) in (2, 3, 4) and example != SEQUENCE.split()
+    assert len(example) in (2, 3, 4) and example != str(plan).split()
 
 
 def test_the_demo_command_runs_as_make_demo_runs_it():

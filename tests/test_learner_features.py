@@ -107,7 +107,11 @@ def test_unbounded_and_empty_ranges_are_not_rescaled(env):
     highs = np.array([np.inf, 1.0, 0.5, 6.0, 1.0, 1.0])
     wrapper = gym.ObservationWrapper(env)
     wrapper.observation_space = gym.spaces.Box(lows, highs, dtype=np.float64)
-    learner = InteractiveLearner(wrapper, None, None, LearnerSettings())
+    # The learner says which continuous features it cannot measure in a range.
+    stated = r"features start_x, start_y, target_x: they are measured as they are, times"
+    with pytest.warns(UserWarning, match=stated):
+        learner = InteractiveLearner(wrapper, None, None, LearnerSettings())
+    assert learner.unranged == ("start_x", "start_y", "target_x")
     obs = [0.4, 0.8, 0.5, 3.0, 1.0, 0.5]
     expected = torch.tensor([0.2, 0.4, 0.25, 0.125, 1.0, 0.5], dtype=torch.float64)
     assert torch.allclose(learner.features(obs), expected, rtol=0, atol=1e-15)
@@ -116,7 +120,8 @@ def test_unbounded_and_empty_ranges_are_not_rescaled(env):
 def test_an_unbounded_space_only_scales(env):
     wrapper = gym.ObservationWrapper(env)
     wrapper.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(6,), dtype=np.float64)
-    learner = InteractiveLearner(wrapper, None, None, LearnerSettings())
+    with pytest.warns(UserWarning, match="no finite range"):
+        learner = InteractiveLearner(wrapper, None, None, LearnerSettings())
     obs = [-3.0, 0.8, 10.0, 3.0, 1.0, 0.5]
     expected = torch.tensor([-1.5, 0.4, 5.0, 1.5, 1.0, 0.5], dtype=torch.float64)
     assert torch.equal(learner.features(obs), expected)
@@ -125,7 +130,8 @@ def test_an_unbounded_space_only_scales(env):
 def test_a_space_without_bounds_only_scales(env):
     wrapper = gym.ObservationWrapper(env)
     wrapper.observation_space = gym.spaces.Space(shape=(6,))
-    learner = InteractiveLearner(wrapper, None, None, LearnerSettings())
+    with pytest.warns(UserWarning, match="no finite range"):
+        learner = InteractiveLearner(wrapper, None, None, LearnerSettings())
     obs = [-3.0, 0.8, 10.0, 3.0, 1.0, 0.5]
     expected = torch.tensor([-1.5, 0.4, 5.0, 1.5, 1.0, 0.5], dtype=torch.float64)
     assert torch.equal(learner.features(obs), expected)

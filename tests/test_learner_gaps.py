@@ -31,6 +31,7 @@ from ilrl.extensions import LearnerPart
 from ilrl.learner import InteractiveLearner, LearnerSettings
 from ilrl.records import metrics_from_info
 from ilrl.seeding import int_seed
+from ilrl.tasks.contract import ContractError
 from ilrl.tasks.tabletop import PrimitiveLibrary, ScriptedTeacher
 from ilrl.tasks.tabletop.plugin import EnvTable, make_env
 from test_learner_planning import HISTORY, LIFT, PUSH, stored
@@ -281,7 +282,9 @@ class LowerBoundOnly(gym.ObservationWrapper):
 
 def test_a_space_with_a_lower_bound_only_is_not_rescaled(env):
     wrapped = LowerBoundOnly(env)
-    learner = InteractiveLearner(wrapped, None, None, LearnerSettings())
+    with pytest.warns(UserWarning, match="no finite range for the continuous features start_x, "):
+        learner = InteractiveLearner(wrapped, None, None, LearnerSettings())
+    assert learner.unranged == ("start_x", "start_y", "target_x", "target_y")
     obs, _ = wrapped.reset(seed=6)
     # No finite range: the continuous features keep their values, times the scale.
     expected = torch.tensor([v * f for v, f in zip(obs, FACTORS, strict=True)], dtype=torch.float64)
@@ -390,14 +393,17 @@ class Recording(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
-def test_an_env_that_does_not_say_success_has_none(env, library):
+def test_an_env_that_does_not_say_success_is_refused_in_one_line(env, library):
     silent = Recording(env, silent=True)
     learner = InteractiveLearner(silent, ScriptedTeacher(library, seed=0), library, seed=1)
-    outcome = learner.run_episode()
+    with pytest.raises(ContractError) as caught:
+        learner.run_episode()
     (info,) = silent.infos
     assert "success" not in info and info["reward"] > 0  # it did succeed, but did not say so
-    assert outcome.episode.success is False
-    assert outcome.episode.reward == info["reward"]
+    message = str(caught.value)
+    assert "\n" not in message
+    assert message.startswith("TabletopStackEnv.step(grasp:")
+    assert "info has no 'success': add it as a bool" in message
 
 
 def test_an_outcome_carries_its_steps_info_and_the_episodes_duration(env, library):

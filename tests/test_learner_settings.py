@@ -164,7 +164,7 @@ def test_any_other_weighting_is_refused_with_the_choices(weighting, shown):
 
 def test_an_unknown_setting_is_refused_with_the_valid_keys():
     keys = (
-        "theta, alpha, q_max, success_lengthscale, failure_lengthscale, state_scale, "
+        "preset, theta, alpha, q_max, success_lengthscale, failure_lengthscale, state_scale, "
         "weighting, evidence"
     )
     assert refusal(model_kwargs={}) == f"[learner] unknown key 'model_kwargs'; valid keys: {keys}"

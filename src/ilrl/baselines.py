@@ -14,6 +14,13 @@ names of :data:`LEARNERS`:
 ``ilrl``
     :class:`~ilrl.learner.Eq4Policy`, with the parts of the settings: ilrl's method.
 
+``paper``
+    :class:`~ilrl.learner.Eq4Policy` with the ``paper`` preset of the
+    settings (:meth:`~ilrl.learner.LearnerSettings.paper`): the paper's
+    method as written, the project's reference. It is ``ilrl run X
+    --config F`` with ``[learner] preset = "paper"`` in ``F``, under a name
+    of its own for sweeps (:data:`PRESET_OF`).
+
 ``always-demo``
     :class:`AlwaysDemo`, learning from demonstration only. Our reading:
     in every episode it asks the teacher for a demonstration, segments it and
@@ -50,7 +57,7 @@ names of :data:`LEARNERS`:
 Example:
     >>> from ilrl.baselines import LEARNERS
     >>> sorted(LEARNERS)
-    ['always-demo', 'confidence', 'ilrl', 'pure-rl']
+    ['always-demo', 'confidence', 'ilrl', 'paper', 'pure-rl']
 """
 
 from __future__ import annotations
@@ -68,12 +75,20 @@ from torch import Tensor
 from ilrl.acquisition import optimize_neighborhood
 from ilrl.actions import ActionSequence
 from ilrl.decision import best_known_sequence
-from ilrl.learner import Eq4Policy, InteractiveLearner, LearnerSettings, Plan, PlanningPolicy
+from ilrl.learner import (
+    PRESETS,
+    Eq4Policy,
+    InteractiveLearner,
+    LearnerSettings,
+    Plan,
+    PlanningPolicy,
+)
 from ilrl.teaching import Segmenter, Teacher
 
 __all__ = [
     "DEFAULT_LEARNER",
     "LEARNERS",
+    "PRESET_OF",
     "AlwaysDemo",
     "Confidence",
     "PureRL",
@@ -199,10 +214,15 @@ def _predict(
 #: The learners by name: a factory of each one's planning policy from its own options.
 LEARNERS: Mapping[str, Callable[..., PlanningPolicy]] = {
     "ilrl": Eq4Policy,
+    "paper": Eq4Policy,
     "always-demo": AlwaysDemo,
     "pure-rl": PureRL,
     "confidence": Confidence,
 }
+
+
+#: The learners that are a preset of the settings (:data:`ilrl.learner.PRESETS`), by name.
+PRESET_OF: Mapping[str, str] = {"paper": "paper"}
 
 
 def _factory(name: str) -> Callable[..., PlanningPolicy]:
@@ -255,9 +275,12 @@ def make_learner(
 ) -> InteractiveLearner:
     """An :class:`~ilrl.learner.InteractiveLearner` with the planning policy ``name``.
 
-    ``ilrl`` runs with the parts of ``settings``; a baseline runs without
-    them (:meth:`~ilrl.learner.LearnerSettings.without_extensions`), since
-    they are ilrl's own.
+    ``ilrl`` runs with the parts of ``settings``; ``paper`` with ``settings``
+    whose keys the paper's preset sets take its values (without
+    ``settings``: :meth:`~ilrl.learner.LearnerSettings.paper`);
+    a baseline runs without the parts
+    (:meth:`~ilrl.learner.LearnerSettings.without_extensions`), since they
+    are ilrl's own.
 
     Args:
         name: A name of :data:`LEARNERS`.
@@ -273,6 +296,9 @@ def make_learner(
     """
     policy = make_policy(name, **dict(options or {}))
     settings = settings if settings is not None else LearnerSettings()
-    if name != DEFAULT_LEARNER:
+    preset = PRESET_OF.get(name)
+    if preset is not None and settings.preset != preset:
+        settings = settings.model_copy(update={"preset": preset, **PRESETS[preset]})
+    if name != DEFAULT_LEARNER and preset is None:
         settings = settings.without_extensions()
     return InteractiveLearner(env, teacher, segmenter, settings, policy=policy, **kwargs)

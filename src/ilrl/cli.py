@@ -19,7 +19,8 @@ r"""The ``ilrl`` command line.
     a teaching console in the browser, at the URL it prints, with ``--host``
     and ``--port``, see docs "Teaching from the browser"), ``--gui`` (the
     simulator's own window), ``--learner
-    ilrl|always-demo|pure-rl|confidence`` (default ``ilrl``; the others are
+    ilrl|paper|always-demo|pure-rl|confidence`` (default ``ilrl``; ``paper``
+    is the paper's method, ``[learner] preset = "paper"``; the others are
     the baselines of :mod:`ilrl.baselines`), ``--teacher-mistakes EPS`` (the
     scripted teacher errs in a fraction EPS of its answers) and
     ``--teacher-approves any|own-plan`` (``own-plan``: it approves only the
@@ -40,7 +41,8 @@ r"""The ``ilrl`` command line.
         ilrl sweep single-box --seeds 0-3 --learners ilrl --teacher-mistakes 0,0.1 --out sw/eps
 
     Rerunning the same command skips the finished runs and resumes the
-    others. Options: ``--learners A,B`` (default: all four), ``--episodes N``,
+    others. Options: ``--learners A,B`` (default: all five, e.g.
+    ``ilrl,paper,pure-rl``), ``--episodes N``,
     ``--config FILE.toml``, ``--workers K`` (default: the number of CPUs),
     ``--backend local|ray``, ``--ray-address ADDR``, ``--workspaces K`` and
     ``--first-workspace W`` (random workspaces), ``--teacher-mistakes
@@ -63,8 +65,18 @@ r"""The ``ilrl`` command line.
     from the store) and write its animation, a GIF or an MP4
     (:mod:`ilrl.experiments.replay`).
 
-``ilrl demo``
-    A short demonstration of the sequence machinery.
+``ilrl tasks``
+    The installed task plugins, their experiments, teachers and ``[env]``
+    keys, and the learner presets (``[learner] preset``).
+
+``ilrl check-task NAME``
+    Check that a task plugin keeps the task contract
+    (:func:`ilrl.tasks.check_task`): one line per problem, naming what to
+    fix; exit status 1 if there is one.
+
+``ilrl demo [EXPERIMENT]``
+    A short demonstration of the sequence machinery, on an experiment's
+    action space and its teacher's plan (default ``single-box``).
 
 Exit status (:data:`EXIT_CODES`):
 
@@ -106,20 +118,35 @@ EXIT_CODES = {
 _EPILOG = "exit status: " + "; ".join(f"{code} {what}" for code, what in EXIT_CODES.items())
 
 #: The names of :data:`ilrl.baselines.LEARNERS`, without importing torch to build the parser.
-_LEARNERS = ("ilrl", "always-demo", "pure-rl", "confidence")
+_LEARNERS = ("ilrl", "paper", "always-demo", "pure-rl", "confidence")
 
 
 def _demo(args: argparse.Namespace) -> int:
-    from ilrl.actions import ActionSequence
-    from ilrl.tasks.tabletop.vocabulary import action_space
+    from ilrl.experiments.config import ConfigError, default_config
+    from ilrl.experiments.run import make_env, task_of
+    from ilrl.tasks.base import TeacherRequest
+    from ilrl.tasks.contract import action_space_of
 
-    space = action_space(max_length=args.max_length)
-    seq = ActionSequence.parse("grasp:start_0 displace:target_0 retract:rest")
+    try:
+        config = default_config(args.experiment).replace(learner={"max_length": args.max_length})
+    except ConfigError as exc:
+        return _fail("ilrl demo", str(exc))
+    task = task_of(config)
+    env = make_env(config)
+    try:
+        space = action_space_of(env)
+        env.reset(seed=0)
+        segmenter = task.make_segmenter()
+        teacher = task.make_teacher(TeacherRequest(task.teachers[0], env, segmenter, seed=0))
+        demo = teacher.demonstrate(env)
+        seq = demo.intended if demo.intended is not None else segmenter.segment(demo.trajectory)
+    finally:
+        env.close()
     print(
         f"action space: {len(space.primitives)} primitives, {len(space.references)} "
         f"reference points, max_length={space.max_length}"
     )
-    print(f"sequence:   {seq}")
+    print(f"sequence:   {seq} (the {args.experiment} teacher's plan for its task of seed 0)")
     print(f"encoding:   {space.encode(seq)[0].long().tolist()}")
     neighbours = space.neighbors(seq)
     print(f"one-edit neighbourhood: {len(neighbours)} sequences, e.g. {neighbours[0]}")
@@ -437,9 +464,8 @@ def _policy_map(args: argparse.Namespace) -> int:
         return _fail(prog, f"--out {png} is a directory; give a file name, e.g. {png / POLICY_MAP}")
     try:
         from ilrl.plotting import save_figure
-        from ilrl.tasks.tabletop.figures import plot_policy_map, task_config
 
-        save_figure(plot_policy_map(pmap, task_config(config.env)), png)
+        save_figure(pmap.figure(config.env), png)
     except ImportError as exc:
         return _fail(prog, str(exc))
     data = png.with_name(POLICY_MAP_DATA) if args.out is None else png.with_suffix(".json")
@@ -494,6 +520,7 @@ def _experiment(text: str) -> str:
 
 
 def _tasks(args: argparse.Namespace) -> int:
+    from ilrl.learner import PRESETS
     from ilrl.tasks.registry import broken_tasks, installed_tasks
 
     tasks = installed_tasks()
@@ -503,12 +530,45 @@ def _tasks(args: argparse.Namespace) -> int:
         print(", ".join(task.env_table.model_fields))
         for e in task.experiments:
             print(f"  ilrl run {e.name:<14} {e.episodes:>4} episodes  {e.description}")
+    presets = ", ".join(f"{n} (ilrl run X --learner {n})" if n != "ilrl" else n for n in PRESETS)
+    print(f"learner presets ([learner] preset = NAME): {presets}")
     for name, why in broken_tasks().items():
         print(f"{name}: not usable: {why}", file=sys.stderr)
     if not tasks:
         print("no task plugins are installed", file=sys.stderr)
         return 1
     return 0
+
+
+def _check_task(args: argparse.Namespace) -> int:
+    prog = "ilrl check-task"
+    from ilrl.tasks import check_task
+    from ilrl.tasks.check import CHECKS
+    from ilrl.tasks.registry import TaskError, broken_tasks, find_experiment, installed_tasks
+
+    tasks = installed_tasks()
+    name = args.name
+    if name not in tasks:
+        if name in broken_tasks():
+            return _fail(prog, f"task {name!r} is installed but not usable: {broken_tasks()[name]}")
+        try:
+            task, _ = find_experiment(name)  # an experiment's name stands for its task
+        except TaskError:
+            known = ", ".join(tasks) or "none"
+            return _fail(prog, f"no task or experiment {name!r}; installed tasks: {known}")
+    else:
+        task = tasks[name]
+    report = check_task(task)
+    for problem in report.problems:
+        print(f"{task.name}: {problem}")
+    if report.skipped:
+        print(f"{task.name}: not checked, as they need what failed: {', '.join(report.skipped)}")
+    if report.ok:
+        print(f"{task.name}: passes the {len(CHECKS)} checks ({', '.join(CHECKS)})")
+        return 0
+    n = len(report.problems)
+    print(f"{task.name}: {n} problem{'s' if n != 1 else ''}", file=sys.stderr)
+    return 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -583,7 +643,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--learner",
         choices=_LEARNERS,
         default="ilrl",
-        help="ilrl (default) or a baseline (ilrl.baselines)",
+        help='ilrl (default), paper (the paper\'s method: [learner] preset = "paper") or a '
+        "baseline (ilrl.baselines)",
     )
     run.add_argument(
         "--teacher-mistakes",
@@ -700,11 +761,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--start",
         nargs=2,
         type=_unit,
-        default=(0.2, 0.5),
+        default=None,
         metavar=("X", "Y"),
-        help="the fixed start, normalised (default 0.2 0.5)",
+        help="the fixed start, normalised (the tabletop's default: 0.2 0.5)",
     )
-    pm.add_argument("--grid", type=_positive, default=12, metavar="N", help="targets per axis")
+    pm.add_argument(
+        "--grid", type=_positive, default=None, metavar="N", help="targets per axis (12)"
+    )
     pm.add_argument(
         "--after",
         nargs="+",
@@ -713,7 +776,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="K",
         help="numbers of episodes (default 10 20 30 60)",
     )
-    pm.add_argument("--boxes", type=_positive, default=1, metavar="N", help="stack size (1)")
+    pm.add_argument("--boxes", type=_positive, default=None, metavar="N", help="stack size (1)")
     pm.add_argument(
         "--out", default=None, metavar="FILE.png", help="default DIR/fig3_policy_map.png"
     )
@@ -728,6 +791,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     tasks.set_defaults(func=_tasks)
 
+    check = sub.add_parser(
+        "check-task",
+        help="check that a task plugin keeps the task contract",
+        description="Build every experiment of a task and try a few episodes' worth of resets, "
+        "demonstrations and steps, as the learner would; print one line per problem, naming "
+        "what to fix (exit status 1 if there is one). The contract: docs, the task contract.",
+    )
+    check.add_argument("name", metavar="NAME", help="an installed task (or one of its experiments)")
+    check.set_defaults(func=_check_task)
+
     rp = sub.add_parser(
         "replay",
         help="re-simulate a stored episode and write its animation (GIF or MP4)",
@@ -741,7 +814,15 @@ def build_parser() -> argparse.ArgumentParser:
     rp.set_defaults(func=_replay)
 
     demo = sub.add_parser("demo", help="a short demonstration of the sequence machinery")
-    demo.add_argument("--max-length", type=int, default=12)
+    demo.add_argument(
+        "experiment",
+        nargs="?",
+        default="single-box",
+        type=_experiment,
+        metavar="EXPERIMENT",
+        help="whose action space and teacher's plan to show (default single-box)",
+    )
+    demo.add_argument("--max-length", type=_positive, default=12)
     demo.set_defaults(func=_demo)
     return parser
 

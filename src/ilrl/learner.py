@@ -24,24 +24,29 @@ other planning policies in the same loop.
 Every executed sequence and every rejected proposal becomes an experience of
 the value model, which is updated in place by rank-one Cholesky extensions.
 
-The env follows Gymnasium: ``reset(seed=...)`` returns the state vector,
-``step`` accepts an :class:`~ilrl.actions.ActionSequence` and returns
-``info`` with ``success``; ``env.unwrapped.action_sequence_space`` is the
-:class:`~ilrl.actions.ActionSpace`, and ``env.unwrapped.state_layout`` the
-:class:`~ilrl.tasks.layout.StateLayout`. The teacher and the segmenter follow
-:mod:`ilrl.teaching`.
+The env follows Gymnasium and the task contract (:mod:`ilrl.tasks.contract`;
+docs: the task contract): ``reset(seed=...)`` returns the state vector,
+``step`` accepts an :class:`~ilrl.actions.ActionSequence` and returns a
+reward and ``info`` with the bools ``success`` and ``collision``; the env
+declares ``action_sequence_space`` (the :class:`~ilrl.actions.ActionSpace`)
+and ``state_layout`` (the :class:`~ilrl.tasks.layout.StateLayout`), read
+through ``get_wrapper_attr`` so that a Gymnasium wrapper may declare them.
+A step that breaks the contract stops the run with a one-line
+:class:`~ilrl.tasks.contract.ContractError`. The teacher and the segmenter
+follow :mod:`ilrl.teaching`.
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable, Sequence
+import warnings
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol
 
 import numpy as np
 import torch
-from pydantic import Field
+from pydantic import Field, model_validator
 from torch import Tensor
 
 from ilrl.acquisition import ExpectedDeviation, optimize_neighborhood
@@ -60,10 +65,18 @@ from ilrl.models import MixtureQModel
 from ilrl.records import DemonstrationRecord, Episode, metrics_from_info
 from ilrl.seeding import int_seed
 from ilrl.tables import Table
+from ilrl.tasks.contract import (
+    ContractError,
+    action_space_of,
+    env_attribute,
+    env_name,
+    step_problem,
+)
 from ilrl.tasks.layout import StateLayout, state_layout_of
-from ilrl.teaching import Question, Segmenter, Teacher
+from ilrl.teaching import CountingTeacher, Question, Segmenter, Teacher
 
 __all__ = [
+    "PRESETS",
     "EpisodeOutcome",
     "Eq4Policy",
     "InteractiveLearner",
@@ -71,6 +84,23 @@ __all__ = [
     "Plan",
     "PlanningPolicy",
 ]
+
+
+#: The learner's presets: the settings each one starts from, where they differ
+#: from the fields' defaults (ilrl's recommended method). ``paper`` is the
+#: paper's method as written: its ``theta = 0.25`` and failure width 0.055,
+#: ``alpha = 1`` (the paper gives none), the fraction-of-variance weighting, no
+#: state scaling and no evidence part.
+PRESETS: Mapping[str, Mapping[str, Any]] = {
+    "ilrl": {},
+    "paper": {
+        "alpha": 1.0,
+        "failure_lengthscale": 0.055,
+        "state_scale": None,
+        "weighting": "reduction",
+        "evidence": None,
+    },
+}
 
 
 class LearnerSettings(Table):
@@ -82,9 +112,16 @@ class LearnerSettings(Table):
     :class:`~ilrl.tasks.layout.StateLayout`, so none names a feature index:
     the same defaults serve any task that declares its layout. They were
     tuned on the tabletop's seeds 0–39 and judged on other seeds and tasks
-    (docs: results). :meth:`paper` gives the paper's method as written.
+    (docs: results).
+
+    ``preset`` names where the settings start (:data:`PRESETS`): a key that
+    is not given takes the preset's value, else the field's default, so
+    ``LearnerSettings(preset="paper", theta=0.3)`` is the paper's method
+    with another threshold. :meth:`paper` is ``LearnerSettings(preset="paper")``.
 
     Attributes:
+        preset: ``"ilrl"`` (the recommended method) or ``"paper"`` (the
+            paper's method as written).
         theta: Act alone when the eq. (4) score is below this.
         alpha: Weight of the value gap against the state distance in eq. (4).
             The paper does not give it; 0.25 (ours) keeps a task whose best
@@ -107,6 +144,7 @@ class LearnerSettings(Table):
             candidate may be executed, as in the paper).
     """
 
+    preset: Literal["ilrl", "paper"] = "ilrl"
     theta: float = Field(0.25, gt=0.0, le=1e6)
     alpha: float = Field(0.25, ge=0.0, le=1e6)
     q_max: float = Field(1.0, gt=0.0, le=1e6)
@@ -116,20 +154,25 @@ class LearnerSettings(Table):
     weighting: Literal["precision", "reduction"] = "precision"
     evidence: EvidenceSettings | None = EvidenceSettings()
 
+    @model_validator(mode="before")
+    @classmethod
+    def _start_from_preset(cls, data: Any) -> Any:
+        if not isinstance(data, Mapping):
+            return data
+        name = data.get("preset", "ilrl")
+        if not isinstance(name, str) or name not in PRESETS:
+            return data  # the preset field's own check names the problem
+        return {**cls.preset_values(name), **data}
+
+    @classmethod
+    def preset_values(cls, name: str) -> dict[str, Any]:
+        """The values preset ``name`` gives, as this schema holds them (see :data:`PRESETS`)."""
+        return dict(PRESETS[name])
+
     @classmethod
     def paper(cls) -> LearnerSettings:
-        """The paper's method as written: no state scaling, no evidence part.
-
-        The paper's ``theta = 0.25`` and failure width 0.055; ``alpha = 1``
-        (the paper gives none) and the fraction-of-variance weighting.
-        """
-        return cls(
-            alpha=1.0,
-            failure_lengthscale=0.055,
-            state_scale=None,
-            weighting="reduction",
-            evidence=None,
-        )
+        """The paper's method as written: the ``paper`` preset (see :data:`PRESETS`)."""
+        return cls(preset="paper")
 
     def without_extensions(self) -> LearnerSettings:
         """These settings with ilrl's parts off (the baselines use them)."""
@@ -279,7 +322,8 @@ class InteractiveLearner:
             complete (e.g. to commit it to an experience store).
 
     Raises:
-        TypeError: If the settings need a state layout and the env declares none.
+        TypeError: If the env declares no ``action_sequence_space``, or the
+            settings need a state layout and the env declares none.
         ValueError: If the layout does not fit the env's observation.
 
     Example:
@@ -307,7 +351,7 @@ class InteractiveLearner:
         self.policy: PlanningPolicy = policy if policy is not None else Eq4Policy()
         self.seed = int(seed)
         self.on_episode = on_episode
-        self.space: ActionSpace = env.unwrapped.action_sequence_space
+        self.space: ActionSpace = action_space_of(env)
         self.state_dim = int(np.prod(env.observation_space.shape))
         self.next_episode = 1
         self.timings = {"simulation": 0.0, "model": 0.0, "teacher": 0.0}
@@ -317,7 +361,8 @@ class InteractiveLearner:
             self.layout = state_layout_of(env)
             self.layout.check_size(self.state_dim)
         else:
-            self.layout = getattr(env.unwrapped, "state_layout", None)
+            declared = env_attribute(env, "state_layout")
+            self.layout = declared if isinstance(declared, StateLayout) else None
         self._offset, factors = self._feature_map(env.observation_space)
         self.state_factors = torch.as_tensor(factors, dtype=torch.float64)
         self._scaled = s.state_scale is not None
@@ -332,6 +377,7 @@ class InteractiveLearner:
     def _feature_map(self, space: Any) -> tuple[Tensor | None, tuple[float, ...]]:
         """The offset and per-feature factors from an observation to model features."""
         s = self.settings
+        self.unranged: tuple[str, ...] = ()
         if s.state_scale is None:
             return None, (1.0,) * self.state_dim
         assert self.layout is not None
@@ -340,11 +386,24 @@ class InteractiveLearner:
         high = np.asarray(getattr(space, "high", np.full(self.state_dim, np.inf)), dtype=np.float64)
         low, high = low.reshape(-1), high.reshape(-1)
         offset = np.zeros(self.state_dim)
+        unranged = []
         for i in self.layout.continuous:
             # Continuous features are measured in units of their declared range.
             if np.isfinite(low[i]) and np.isfinite(high[i]) and high[i] > low[i]:
                 offset[i] = low[i]
                 factors[i] /= high[i] - low[i]
+            else:
+                unranged.append(self.layout.feature_names[i])
+        self.unranged = tuple(unranged)
+        if unranged:
+            warnings.warn(
+                f"{env_name(self.env)}.observation_space gives no finite range for the continuous "
+                f"features {', '.join(unranged)}: they are measured as they are, times "
+                f"state_scale; declare finite low and high bounds to measure them in units of "
+                f"their range",
+                UserWarning,
+                stacklevel=3,
+            )
         offset_tensor = torch.as_tensor(offset) if offset.any() else None
         return offset_tensor, tuple(factors)
 
@@ -395,9 +454,10 @@ class InteractiveLearner:
         time in the order the episodes recorded them (a rejected proposal
         before the executed sequence), so the model is bit-for-bit the one an
         uninterrupted run would hold, and the episodes that follow are the
-        same. A teacher that counts its demonstrations (``n_demonstrations``,
-        as :class:`~ilrl.tasks.tabletop.ScriptedTeacher` does to draw each
-        demonstration's noise) is advanced by the replayed demonstrations.
+        same. A teacher that counts its demonstrations
+        (:class:`~ilrl.teaching.CountingTeacher`, as the tabletop's scripted
+        teacher does to draw each demonstration's noise) is advanced by the
+        replayed demonstrations.
         """
         demonstrations = 0
         for ep in episodes:
@@ -414,7 +474,7 @@ class InteractiveLearner:
                 part.record(ep, state)
             demonstrations += ep.demonstrated
             self.next_episode += 1
-        if demonstrations and hasattr(self.teacher, "n_demonstrations"):
+        if demonstrations and isinstance(self.teacher, CountingTeacher):
             self.teacher.n_demonstrations += demonstrations
 
     @property
@@ -498,6 +558,9 @@ class InteractiveLearner:
         t0 = time.perf_counter()
         _, reward, _, _, info = self.env.step(seq)
         self.timings["simulation"] += time.perf_counter() - t0
+        problem = step_problem(info, reward)
+        if problem is not None:
+            raise ContractError(f"{env_name(self.env)}.step({seq}): {problem}")
         return float(reward), info
 
     def _demonstration(self) -> tuple[ActionSequence, DemonstrationRecord]:
@@ -568,7 +631,7 @@ class InteractiveLearner:
             proposal=proposal,
             executed=executed,
             reward=reward,
-            success=bool(info.get("success", False)),
+            success=bool(info["success"]),
             decision_score=plan.score,
             time_s=time.perf_counter() - t_start,
             metrics=metrics_from_info(info),

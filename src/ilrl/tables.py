@@ -22,6 +22,7 @@ Example:
 from __future__ import annotations
 
 import difflib
+import json
 import math
 from collections.abc import Mapping, Sequence
 from typing import Annotated, Any, ClassVar, get_args
@@ -29,7 +30,7 @@ from typing import Annotated, Any, ClassVar, get_args
 from annotated_types import Ge, Gt, Le, Lt
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
 
-__all__ = ["Point", "Table", "closest", "describe", "problems"]
+__all__ = ["Point", "Table", "closest", "describe", "problems", "to_toml"]
 
 
 class Table(BaseModel):
@@ -236,3 +237,52 @@ def problems(error: ValidationError, table: str, model: type[BaseModel]) -> list
         else:
             lines.append(f"[{name}] {message}")
     return lines
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)  # a basic TOML string
+    if isinstance(value, (int, float)):
+        return repr(value)  # exact for float and int, and valid TOML for both
+    raise TypeError(f"{describe(value)} cannot be written in TOML")
+
+
+def to_toml(tables: Mapping[str, Mapping[str, Any]]) -> str:
+    """Tables (``model_dump(mode="json")`` of each, by name) as the text of a TOML file.
+
+    Floats are written in their shortest exact form, so that reading the text
+    back gives the same numbers; a nested mapping becomes a sub-table
+    ``[name.key]``. A key whose value is ``None`` is left out, with a comment
+    that says so: TOML has no null, and a table that allows ``None`` must give
+    it back when the key is absent (a preset does, see
+    :class:`~ilrl.learner.LearnerSettings`).
+
+    Raises:
+        TypeError: For a value TOML cannot hold (named by its table and key).
+    """
+
+    def table(name: str, data: Mapping[str, Any]) -> list[str]:
+        lines = ["", f"[{name}]"]
+        for key, value in data.items():
+            if isinstance(value, Mapping):
+                continue
+            if value is None:
+                lines.append(f"# {key}: none")
+                continue
+            try:
+                lines.append(f"{key} = {_toml_value(value)}")
+            except TypeError as exc:
+                raise TypeError(f"[{name}] {key}: {exc}") from None
+        for key, value in data.items():
+            if isinstance(value, Mapping):
+                lines += table(f"{name}.{key}", value)
+        return lines
+
+    lines: list[str] = []
+    for name, data in tables.items():
+        lines += table(name, data)
+    return "\n".join(lines[1:]) + "\n"

@@ -71,6 +71,7 @@ from ilrl.seeding import episode_rng
 
 __all__ = [
     "MISTAKES",
+    "CountingTeacher",
     "DryRun",
     "EpisodeFrames",
     "Fallible",
@@ -103,9 +104,8 @@ class Teacher(Protocol):
     module docs): ``plan(env)``, the sequence it would show;
     ``alternatives(env)``, other sequences a person might show for the task
     (which may or may not work); ``perform(env, sequence)``, a demonstration
-    of a given sequence; and ``n_demonstrations``, the count of
-    demonstrations given, which the learner advances on resume so that a
-    teacher drawing noise per demonstration stays deterministic.
+    of a given sequence. A teacher whose demonstrations draw noise keeps
+    their count as :class:`CountingTeacher` says.
     """
 
     def demonstrate(self, env: Any) -> Any:
@@ -115,6 +115,23 @@ class Teacher(Protocol):
     def judge(self, env: Any, sequence: ActionSequence) -> bool:
         """Whether the teacher approves ``sequence`` for the env's current task."""
         ...
+
+
+@runtime_checkable
+class CountingTeacher(Protocol):
+    """A teacher that counts the demonstrations it gives, in ``n_demonstrations``.
+
+    A teacher that draws the noise of demonstration ``k`` from ``k`` (as the
+    tabletop's and the Panda's scripted teachers do) keeps ``k`` here: an
+    ``int``, 0 when built, one more after each ``demonstrate`` and
+    ``perform``. A resumed run does not ask again for the demonstrations its
+    store holds; the learner adds their number to ``n_demonstrations``
+    (:meth:`~ilrl.learner.InteractiveLearner.replay`), so that the next
+    demonstration is the one an uninterrupted run would get. A teacher that
+    draws nothing need not count.
+    """
+
+    n_demonstrations: int
 
 
 @runtime_checkable

@@ -21,12 +21,12 @@ from ilrl.experiments import (
     summarize,
 )
 from ilrl.experiments.figures import FIGURES, moving_average
-from ilrl.experiments.policy_map import classify, policy_map
+from ilrl.experiments.policy_map import policy_map
 from ilrl.experiments.run import OUTPUT_FILES, make_env
 from ilrl.files import LOCK_FILENAME
 from ilrl.store import STORE_FILENAME, Episode, ExperienceStore
 from ilrl.tasks.tabletop.figures import FIGURES as TABLETOP_FIGURES
-from ilrl.tasks.tabletop.figures import episode_task, task_config
+from ilrl.tasks.tabletop.figures import classify, episode_task, task_config
 
 EPISODES = 12
 

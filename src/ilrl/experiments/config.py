@@ -19,6 +19,7 @@ TOML file; every key is optional. For the tabletop's ``stack``::
     store_b = [0.9, 0.9]
 
     [learner]
+    preset = "ilrl"                # where the settings start: "ilrl" or "paper" (the paper's)
     theta = 0.25                   # eq. (4): ask the teacher above this score
     alpha = 0.25                   # weight of the value gap in eq. (4)
     q_max = 1.0
@@ -55,18 +56,17 @@ Example:
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Literal
 
-from pydantic import Field, ValidationError
+from pydantic import Field, ValidationError, model_validator
 
 from ilrl.extensions import EvidenceSettings
-from ilrl.learner import LearnerSettings
-from ilrl.tables import Table, closest, describe, problems
+from ilrl.learner import PRESETS, LearnerSettings
+from ilrl.tables import Table, closest, describe, problems, to_toml
 
 try:
     import tomllib
@@ -125,9 +125,18 @@ class LearnerConfig(LearnerSettings):
 
     The same schema, with what a TOML file cannot say made explicit: the
     evidence part is switched off with ``[learner.evidence] enabled = false``,
-    not with a missing value, and ``state_scale`` is a number. It adds
-    ``max_length``, the longest action sequence the task's env encodes.
-    :meth:`settings` gives the learner's settings.
+    not with a missing value, and ``state_scale`` is a number except where
+    the preset leaves the observation unscaled (``preset = "paper"``, with
+    ``state_scale`` left out). It adds ``max_length``, the longest action
+    sequence the task's env encodes. :meth:`settings` gives the learner's
+    settings.
+
+    ``preset = "paper"`` starts the table from the paper's method
+    (:data:`~ilrl.learner.PRESETS`); the keys written beside it override the
+    preset's values. Where a table is laid over another
+    (:meth:`ExperimentConfig.replace`, a ``--config`` file over the
+    experiment's defaults), a change of preset resets the keys presets set
+    to the new preset's values, unless the same change gives them.
     """
 
     removed_keys: ClassVar[dict[str, str]] = {
@@ -138,8 +147,25 @@ class LearnerConfig(LearnerSettings):
     }
 
     max_length: int = Field(12, ge=1, le=32)
-    state_scale: float = Field(0.5, gt=0.0, le=1e6)
     evidence: EvidenceTable = EvidenceTable()
+
+    @classmethod
+    def preset_values(cls, name: str) -> dict[str, Any]:
+        """The values preset ``name`` gives, as the file's table holds them."""
+        values = dict(PRESETS[name])
+        if "evidence" in values and values["evidence"] is None:
+            values["evidence"] = {"enabled": False}
+        return values
+
+    @model_validator(mode="after")
+    def _scaled_unless_the_preset_says(self) -> LearnerConfig:
+        unscaled = self.preset_values(self.preset).get("state_scale", 0.5) is None
+        if self.state_scale is None and not unscaled:
+            raise ValueError(
+                'state_scale: expected a number in (0, 1e+06]; only preset = "paper" '
+                "measures the observation as it is (leave state_scale out there)"
+            )
+        return self
 
     def settings(self) -> LearnerSettings:
         """The :class:`~ilrl.learner.LearnerSettings` of this table."""
@@ -272,7 +298,7 @@ class ExperimentConfig:
         for table, changes in tables.items():
             if table not in _TABLES:
                 raise ConfigError([f"unknown table [{table}]; valid tables: {_VALID_TABLES}"])
-            data[table] = _merge(data[table], changes)
+            data[table] = _overlay(table, data[table], changes)
         return ExperimentConfig.from_dict(data)
 
     def to_dict(self) -> dict[str, Any]:
@@ -291,28 +317,9 @@ class ExperimentConfig:
         ``episodes`` are not settings of the file and appear only in a comment.
         """
 
-        def value(v: Any) -> str:
-            if isinstance(v, (list, tuple)):
-                return "[" + ", ".join(value(x) for x in v) + "]"
-            if isinstance(v, bool):
-                return "true" if v else "false"
-            if isinstance(v, str):
-                return json.dumps(v)  # a basic TOML string
-            return repr(v)  # exact for float and int, and valid TOML for both
-
-        def table(name: str, data: Mapping[str, Any]) -> list[str]:
-            plain = [f"{k} = {value(v)}" for k, v in data.items() if not isinstance(v, Mapping)]
-            lines = ["", f"[{name}]", *plain]
-            for k, v in data.items():
-                if isinstance(v, Mapping):
-                    lines += table(f"{name}.{k}", v)
-            return lines
-
         data = self.to_dict()
-        lines = [f"# ilrl run {self.name} ({self.task} task, default {self.episodes} episodes)"]
-        for name in _TABLES:
-            lines += table(name, data[name])
-        return "\n".join(lines) + "\n"
+        header = f"# ilrl run {self.name} ({self.task} task, default {self.episodes} episodes)\n\n"
+        return header + to_toml({name: data[name] for name in _TABLES})
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "config") -> ExperimentConfig:
@@ -340,7 +347,7 @@ class ExperimentConfig:
         for name in _TABLES:
             default = getattr(base, name).model_dump(mode="json")
             table, more = _validate(
-                type(getattr(base, name)), _merge(default, data.get(name, {})), name
+                type(getattr(base, name)), _overlay(name, default, data.get(name, {})), name
             )
             tables[name] = table
             found += more
@@ -350,6 +357,22 @@ class ExperimentConfig:
             return cls(base.name, base.task, episodes, *(tables[name] for name in _TABLES))
         except ConfigError as exc:
             raise ConfigError(exc.problems, source) from None
+
+
+def _overlay(table: str, base: Mapping[str, Any], changes: Any) -> Any:
+    """``changes`` laid over a table's ``base``, a change of ``[learner] preset`` included.
+
+    A new preset resets the keys that presets set to its own values (those
+    ``changes`` does not give), so that ``preset = "paper"`` over the
+    recommended defaults is the paper's method, not a mixture of the two.
+    """
+    if table == "learner" and isinstance(changes, Mapping):
+        name = changes.get("preset")
+        if isinstance(name, str) and name in PRESETS and name != base.get("preset", "ilrl"):
+            fresh = LearnerConfig(preset=name).model_dump(mode="json")
+            governed = {key for values in PRESETS.values() for key in values}
+            base = {**base, **{key: fresh[key] for key in governed}}
+    return _merge(base, changes)
 
 
 def _merge(base: Mapping[str, Any], changes: Any) -> Any:
@@ -442,7 +465,7 @@ def load_config(path: str | os.PathLike[str], experiment: str) -> ExperimentConf
     for name in _TABLES:
         table, more = _validate(
             type(getattr(base, name)),
-            _merge(getattr(base, name).model_dump(mode="json"), data.get(name, {})),
+            _overlay(name, getattr(base, name).model_dump(mode="json"), data.get(name, {})),
             name,
         )
         if name in data and not isinstance(data[name], Mapping):

@@ -1,21 +1,16 @@
-r"""The learner's strategy over a grid of targets (the paper's Fig. 3): ``ilrl policy-map DIR``.
+r"""A run's strategy map (the tabletop's is the paper's Fig. 3): ``ilrl policy-map DIR``.
 
-For a fixed start and every admissible target of a grid, :func:`policy_map`
-asks a learner rebuilt from the first ``k`` stored episodes of a run what it
-would do there: if eq. (4) lets it act alone, the sequence it would execute
-(the expected-deviation choice around ``a_hat``, paper eq. 5), classified
-as ``lift`` (it displaces the box), ``push``, ``lift+push`` or ``none`` (no
-move); otherwise ``ask`` (it would propose to the teacher, or ask for a
-demonstration). The learner is rebuilt by replaying the episodes exactly as
-``--resume`` does, with the run's stored settings; nothing is executed and
-nothing is written to the store.
-
-Targets that ``reset`` would refuse (on or next to the obstacle, on a storage
-location or on the start; :meth:`~ilrl.tasks.tabletop.task.StackTask.inadmissible`)
-are left out of the grid.
+A task that has one (:attr:`~ilrl.tasks.base.Task.policy_map`) asks learners
+rebuilt from the first ``k`` stored episodes of a run what they would do in
+states of its choosing, without executing anything: the tabletop, for a fixed
+start and a grid of targets, whether the learner would lift, push or ask
+(:mod:`ilrl.tasks.tabletop.policy_map`). This module does the generic part:
+it opens the store, reads the run's settings and learner, and builds the
+learners by replaying the episodes exactly as ``--resume`` does; nothing is
+written to the store.
 
 Example:
-    >>> pm = policy_map("runs/single-box")  # doctest: +SKIP
+    >>> pm = policy_map("runs/single-box", grid=12)  # doctest: +SKIP
     >>> pm.strategies[60].count("push")  # doctest: +SKIP
     41
 """
@@ -29,14 +24,11 @@ from typing import Any
 
 from ilrl.actions import ActionSequence
 from ilrl.store import STORE_FILENAME, ExperienceStore, StoreError
-from ilrl.tasks.tabletop.figures import PolicyMap, classify
 
-__all__ = ["AFTER", "DEFAULT_START", "PolicyMap", "classify", "policy_map"]
+__all__ = ["AFTER", "policy_map"]
 
 #: The stages of the paper's Fig. 3: after 10, 20, 30 and 60 episodes.
 AFTER = (10, 20, 30, 60)
-#: The default start: left of the obstacle, so that targets behind it need a lift.
-DEFAULT_START = (0.2, 0.5)
 
 
 class _NoTeacher:
@@ -64,29 +56,30 @@ def _open(source: str | os.PathLike[str] | ExperienceStore) -> tuple[ExperienceS
 def policy_map(
     source: str | os.PathLike[str] | ExperienceStore,
     *,
-    start: Sequence[float] = DEFAULT_START,
-    grid: int = 12,
     after: Sequence[int] = AFTER,
-    n_boxes: int = 1,
-) -> PolicyMap:
-    """The strategy a run's learner would choose for each grid target, after each stage.
+    **options: Any,
+) -> Any:
+    """The strategy map of a run's learner after each stage, as its task draws it.
 
     Args:
         source: A run's directory, its store file, or an open store.
-        start: The fixed start (normalised x, y); must be admissible.
-        grid: Targets per axis, spread over the sampled area of the workspace.
         after: Numbers of episodes to rebuild the learner from; stages beyond
             the stored episodes are dropped (all of them: the last stored one).
-        n_boxes: The stack in every grid task (the highlighted box is the bottom one).
+        options: The task's own options (the tabletop: ``start``, ``grid``,
+            ``n_boxes``); ``None`` values are left out, so the task's
+            defaults apply.
+
+    Returns:
+        What the task's ``policy_map`` returns: an object with ``to_dict()``
+        (``policy_map.json``) and ``figure(env_table)``.
 
     Raises:
         StoreError: If ``source`` is not a store (or holds no episode).
-        ValueError: For an inadmissible start, a grid below 2 or bad stages.
+        ValueError: For a task without a policy map, bad stages or options
+            the task refuses (one line each).
     """
     from ilrl.experiments.run import make_env, make_learner, stored_config, stored_learner, task_of
 
-    if isinstance(grid, bool) or not isinstance(grid, int) or grid < 2:
-        raise ValueError(f"--grid must be an integer of at least 2, got {grid!r}")
     stages = sorted({int(k) for k in after})
     if not stages or stages[0] < 1:
         raise ValueError(f"the stages must be positive numbers of episodes, got {list(after)}")
@@ -101,25 +94,21 @@ def policy_map(
             store.close()
     if not episodes:
         raise StoreError(f"{store.path} holds no episode yet")
-    if not 1 <= n_boxes <= config.env.max_boxes:
+    task = task_of(config)
+    if task.policy_map is None:
         raise ValueError(
-            f"the stack must have 1 to {config.env.max_boxes} boxes in this run, got {n_boxes}"
+            f"task {config.task!r} draws no policy map ({store.path} holds one of its runs); "
+            f"the tabletop's experiments have one"
         )
     kept = [k for k in stages if k <= len(episodes)] or [len(episodes)]
-    if config.task != "tabletop":
-        raise ValueError(
-            f"the policy map is the tabletop's Fig. 3; {store.path} holds a run of task "
-            f"{config.task!r}"
-        )
     env = make_env(config)
     try:
-        from ilrl.tasks.tabletop.policy_map import grid_policy_map
-
-        library = task_of(config).make_segmenter()
+        segmenter = task.make_segmenter()
 
         def new_learner() -> Any:
-            return make_learner(env, _NoTeacher(), library, config, seed, learner=learner_name)
+            return make_learner(env, _NoTeacher(), segmenter, config, seed, learner=learner_name)
 
-        return grid_policy_map(env, episodes, new_learner, start, grid, kept, n_boxes)
+        given = {key: value for key, value in options.items() if value is not None}
+        return task.policy_map(env, config.env, episodes, new_learner, kept, **given)
     finally:
         env.close()

@@ -34,7 +34,9 @@ Resuming
 
 Learners
     ``learner`` names the learner (:data:`ilrl.baselines.LEARNERS`): ``ilrl``
-    (the default) or one of the baselines of :mod:`ilrl.baselines`. It is
+    (the default), ``paper`` (the configuration with ``[learner] preset =
+    "paper"``, the paper's method) or one of the baselines of
+    :mod:`ilrl.baselines`. It is
     stored with the run's configuration (key ``learner_name``, beside the
     ``learner`` table of settings) and in ``summary.json`` (key ``learner``);
     a store written before learners were named holds an ``ilrl`` run. A
@@ -305,6 +307,16 @@ def make_learner(
         )
     except ValueError as exc:
         raise RunError(str(exc)) from None
+
+
+def _with_preset(config: ExperimentConfig, learner: str) -> ExperimentConfig:
+    """``config`` with the ``[learner]`` preset a learner's name stands for (``paper``)."""
+    from ilrl.baselines import PRESET_OF
+
+    preset = PRESET_OF.get(learner)
+    if preset is None or config.learner.preset == preset:
+        return config
+    return config.replace(learner={"preset": preset})
 
 
 def stored_config(store: ExperienceStore) -> tuple[ExperimentConfig, str]:
@@ -675,6 +687,8 @@ def run_experiment(
             config = default_config(config)
         except ConfigError as exc:
             raise RunError(str(exc)) from None
+    if isinstance(config, ExperimentConfig):
+        config = _with_preset(config, learner)
     if not resume:
         assert isinstance(config, ExperimentConfig)
         _check_teacher(config, teacher)

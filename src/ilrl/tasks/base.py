@@ -8,7 +8,7 @@ nothing in ilrl's core knows its names:
   pydantic model in strict mode, see :class:`~ilrl.experiments.config.Table`);
 - a scripted teacher (and any other teacher kinds it supports);
 - a segmenter, which turns a demonstration's trajectory into a sequence;
-- optionally its figures.
+- optionally its figures and its policy map.
 
 A plugin is a :class:`Task` instance, announced in the ``ilrl.tasks``
 entry-point group of its package's metadata::
@@ -113,6 +113,15 @@ class Task:
             person teaching it sees: the scene, the vocabulary's meanings, dry
             runs) from the segmenter (``None``: the task's default) and a
             seed; ``None``: the task has none.
+        policy_map: Draws what a run's learner would do over states of the
+            task's choosing (``ilrl policy-map``; the tabletop's is the
+            paper's Fig. 3), called as ``policy_map(env, env_table, episodes,
+            new_learner, stages, **options)`` with the run's env, ``[env]``
+            table and episodes, a factory of learners with the run's settings
+            (each rebuilt by replaying episodes), the stages (numbers of
+            episodes) and the command's options; it returns an object with
+            ``to_dict()`` and ``figure(env_table)``, and raises
+            ``ValueError`` for options it refuses. ``None``: the task has none.
     """
 
     name: str
@@ -127,6 +136,7 @@ class Task:
     longest_plan: Callable[[Any], int] | None = None
     random_workspace: Callable[[int, Any], Mapping[str, Any]] | None = None
     view: Callable[[Any, int], Any] | None = None
+    policy_map: Callable[..., Any] | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:

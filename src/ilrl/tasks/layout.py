@@ -16,9 +16,10 @@ sequence with a local step at its shortest lengthscale, so its successes
 speak only for states close to them (docs: the method page, "The evidence").
 
 An env declares its layout as the attribute ``state_layout``; the learner
-reads it from ``env.unwrapped.state_layout``. Every setting of the learner is
-expressed per group (a scale for the continuous group; the outcome model's
-lengthscale over it), so no setting names a feature index.
+reads it through ``env.get_wrapper_attr("state_layout")``, so a Gymnasium
+wrapper may declare its own (:func:`~ilrl.tasks.contract.env_attribute`).
+Every setting of the learner is expressed per group (a scale for the
+continuous group; the outcome model's lengthscale over it), so no setting names a feature index.
 
 Example:
     >>> layout = StateLayout(continuous=(0, 1, 2, 3), context=(4, 5))
@@ -31,6 +32,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
+
+from ilrl.tasks.contract import env_attribute, env_name
 
 __all__ = ["StateLayout", "state_layout_of"]
 
@@ -155,19 +158,21 @@ _HOW = (
 
 
 def state_layout_of(env: Any) -> StateLayout:
-    """The :class:`StateLayout` an env declares on ``env.unwrapped.state_layout``.
+    """The :class:`StateLayout` an env declares as ``state_layout`` (wrappers included).
 
     Raises:
         TypeError: If the env declares none, or something else; the message
             shows how to declare one.
     """
-    layout = getattr(getattr(env, "unwrapped", env), "state_layout", None)
+    layout = env_attribute(env, "state_layout")
     if layout is None:
         raise TypeError(
-            f"{type(getattr(env, 'unwrapped', env)).__name__} declares no state_layout, which "
-            f"ilrl's recommended settings need; {_HOW}. (LearnerSettings.paper(), the "
-            f"paper's method as written, runs without one.)"
+            f"{env_name(env)} declares no state_layout, which ilrl's recommended settings "
+            f"need; {_HOW}. (LearnerSettings.paper(), the paper's method as written, runs "
+            f"without one.)"
         )
     if not isinstance(layout, StateLayout):
-        raise TypeError(f"env.unwrapped.state_layout must be a StateLayout, got {layout!r}; {_HOW}")
+        raise TypeError(
+            f"{env_name(env)}.state_layout must be a StateLayout, got {layout!r}; {_HOW}"
+        )
     return layout

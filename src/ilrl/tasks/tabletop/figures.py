@@ -7,7 +7,7 @@
   the tabletop's experiments (:data:`FIGURES`).
 - **Fig. 3** (:func:`plot_policy_map`): for a fixed start and a grid of
   targets, the strategy the learner would choose after 10, 20, 30 and 60
-  episodes (``ilrl policy-map``, :mod:`ilrl.experiments.policy_map`).
+  episodes (``ilrl policy-map``, :mod:`ilrl.tasks.tabletop.policy_map`).
 """
 
 from __future__ import annotations
@@ -72,7 +72,7 @@ def classify(sequence: ActionSequence | str | None) -> str:
 
 @dataclass
 class PolicyMap:
-    """What :func:`~ilrl.experiments.policy_map.policy_map` found.
+    """What :func:`~ilrl.tasks.tabletop.policy_map.grid_policy_map` found.
 
     Attributes:
         start: The fixed start (normalised x, y).
@@ -100,6 +100,10 @@ class PolicyMap:
     demonstrations: dict[int, int]
     skipped: list[tuple[tuple[float, float], str]]
     episodes: int = 0
+
+    def figure(self, table: Any) -> Figure:
+        """Fig. 3 of this map, in the workspace of an ``[env]`` table (:func:`plot_policy_map`)."""
+        return plot_policy_map(self, task_config(table))
 
     def to_dict(self) -> dict[str, Any]:
         """A JSON-compatible form (``policy_map.json``)."""

@@ -179,6 +179,13 @@ def figures() -> dict[str, Any]:
     return dict(FIGURES)
 
 
+def policy_map(*args: Any, **options: Any) -> Any:
+    """Fig. 3 of a run (:func:`~ilrl.tasks.tabletop.policy_map.task_policy_map`)."""
+    from ilrl.tasks.tabletop.policy_map import task_policy_map
+
+    return task_policy_map(*args, **options)
+
+
 def longest_plan(table: EnvTable) -> int:
     """The most steps the scripted teacher's plan can take under ``table``.
 
@@ -278,4 +285,5 @@ TASK = Task(
     longest_plan=longest_plan,
     random_workspace=random_workspace,
     view=make_view,
+    policy_map=policy_map,
 )

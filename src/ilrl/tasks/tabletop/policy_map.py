@@ -2,8 +2,10 @@
 
 :func:`grid_policy_map` asks learners rebuilt from the first ``k`` episodes of
 a run what they would do for a fixed start and every admissible target of a
-grid (``ilrl policy-map``, :mod:`ilrl.experiments.policy_map`, does the
-rebuilding from a store).
+grid; :func:`task_policy_map` is the tabletop's
+:attr:`~ilrl.tasks.base.Task.policy_map`, which ``ilrl policy-map``
+(:mod:`ilrl.experiments.policy_map`) calls with the learners it rebuilds
+from a store.
 """
 
 from __future__ import annotations
@@ -17,7 +19,46 @@ import torch
 from ilrl.records import Episode
 from ilrl.tasks.tabletop.figures import PolicyMap, classify
 
-__all__ = ["grid_policy_map"]
+__all__ = ["DEFAULT_START", "grid_policy_map", "task_policy_map"]
+
+#: The default start: left of the obstacle, so that targets behind it need a lift.
+DEFAULT_START = (0.2, 0.5)
+
+
+def task_policy_map(
+    env: Any,
+    table: Any,
+    episodes: Sequence[Episode],
+    new_learner: Callable[[], Any],
+    kept: Sequence[int],
+    *,
+    start: Sequence[float] = DEFAULT_START,
+    grid: int = 12,
+    n_boxes: int = 1,
+) -> PolicyMap:
+    """The tabletop's Fig. 3 of a run (see :func:`grid_policy_map`), its options checked.
+
+    Args:
+        env: The run's env.
+        table: The run's ``[env]`` table.
+        episodes: The run's episodes, in order.
+        new_learner: Builds a fresh learner on ``env`` with the run's settings.
+        kept: The numbers of episodes to rebuild from.
+        start: The fixed start (normalised x, y); must be admissible.
+        grid: Targets per axis, spread over the sampled area of the workspace.
+        n_boxes: The stack in every grid task (the highlighted box is the bottom one).
+
+    Raises:
+        ValueError: For a grid below 2, a stack the run's table does not
+            hold, or an inadmissible start.
+    """
+    if isinstance(grid, bool) or not isinstance(grid, int) or grid < 2:
+        raise ValueError(f"--grid must be an integer of at least 2, got {grid!r}")
+    if not 1 <= n_boxes <= table.max_boxes:
+        raise ValueError(
+            f"the stack must have 1 to {table.max_boxes} boxes in this run, got {n_boxes}"
+        )
+    return grid_policy_map(env, episodes, new_learner, start, grid, kept, n_boxes)
 
 
 def grid_policy_map(
