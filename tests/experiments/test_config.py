@@ -112,7 +112,10 @@ class TestErrors:
                 "[env] unknown key 'obstacle_centre' (did you mean 'obstacle_center'?)",
             ),
             ("[learner]\ntheat = 0.3", "(did you mean 'theta'?)"),
-            ("[learner]\nzzz = 0.3", "[learner] unknown key 'zzz'; valid keys: preset, theta, alpha"),
+            (
+                "[learner]\nzzz = 0.3",
+                "[learner] unknown key 'zzz'; valid keys: preset, theta, alpha",
+            ),
             ("[enviroment]\nmax_boxes = 1", "unknown table [enviroment] (did you mean [env]?)"),
             ("[learn]\ntheta = 1", "unknown table [learn] (did you mean [learner]?)"),
             ("[plots]\nx = 1", "unknown table [plots]; valid tables: [env], [learner], [teacher]"),

@@ -85,6 +85,9 @@ CHECKS = (
     "segmenter",
 )
 
+#: The checks that try a few episodes and report the first that shows a problem.
+_PER_EPISODE = frozenset({"reset", "context", "info", "reward", "teacher", "segmenter"})
+
 #: The least difference between two values of a context feature: at the
 #: recommended lengthscale 0.25, classes 0.5 apart correlate at most e^-2.
 CONTEXT_SPACING = 0.5
@@ -141,7 +144,13 @@ class TaskReport:
         return any(p.check == check for p in self.problems)
 
     def add(self, check: str, message: str) -> None:
-        """Record a problem (once: a second identical line is dropped)."""
+        """Record a problem: once per check of the episodes, once per line of the others.
+
+        The checks that try episodes (:data:`_PER_EPISODE`) report the first
+        episode that shows a problem, not every one.
+        """
+        if check in _PER_EPISODE and self.failed(check):
+            return
         problem = TaskProblem(check, message)
         if problem not in self.problems:
             self.problems.append(problem)
@@ -485,13 +494,19 @@ def _episodes(part: _Built, space: Any, report: TaskReport, seeds: list[int]) ->
         executed = intended if intended is not None else segmented
         if executed is None:
             return
-        _step(part, executed, seed, report, judged=True)
+        # Judged in the state it was shown in, before the step, as the learner asks.
+        try:
+            approved = teacher.judge(env, executed)
+        except Exception as exc:
+            report.add("teacher", _raised(f"judge(env, {executed})", exc))
+            approved = None
+        _step(part, executed, seed, report, approved)
 
 
 def _step(
-    part: _Built, sequence: ActionSequence, seed: int, report: TaskReport, judged: bool
+    part: _Built, sequence: ActionSequence, seed: int, report: TaskReport, approved: Any
 ) -> None:
-    env, teacher = part.env, part.teacher
+    env = part.env
     try:
         out = env.step(sequence)
     except Exception as exc:
@@ -522,21 +537,16 @@ def _step(
             + "; the scripted teacher must show a sequence that works",
         )
         return
-    if judged:
-        env.reset(seed=seed)
-        try:
-            approved = teacher.judge(env, sequence)
-        except Exception as exc:
-            report.add("teacher", _raised(f"judge(env, {sequence})", exc))
-            return
-        if not isinstance(approved, (bool, np.bool_)):
-            report.add("teacher", f"judge must return a bool, got {approved!r}")
-        elif not approved:
-            report.add(
-                "teacher",
-                f"judge rejects {sequence} for reset(seed={seed}), the sequence its own "
-                f"demonstration performs and which succeeds; approve what works",
-            )
+    if approved is None:
+        return
+    if not isinstance(approved, (bool, np.bool_)):
+        report.add("teacher", f"judge must return a bool, got {approved!r}")
+    elif not approved:
+        report.add(
+            "teacher",
+            f"judge rejects {sequence} for reset(seed={seed}), the sequence its own "
+            f"demonstration performs and which succeeds; approve what works",
+        )
 
 
 def _learners(built: list[_Built], report: TaskReport) -> None:
@@ -557,13 +567,15 @@ def _learners(built: list[_Built], report: TaskReport) -> None:
                 )
 
 
-def check_task(task: Task, *, episodes: int = 3) -> TaskReport:
+def check_task(task: Task, *, episodes: int = 3, resets: int = 20) -> TaskReport:
     """Check a task plugin against the task contract (see the module docs).
 
     Args:
         task: The :class:`~ilrl.tasks.base.Task`.
-        episodes: How many of a run's first episodes to try (resets,
-            demonstrations, steps) on the first experiment.
+        episodes: How many of a run's first episodes to try (demonstrations,
+            judgements, steps) on the first experiment.
+        resets: How many of a run's first resets to try (each twice), and
+            to read the context features' values from.
 
     Returns:
         A :class:`TaskReport`: ``ok`` when every check passed; otherwise each
@@ -579,7 +591,7 @@ def check_task(task: Task, *, episodes: int = 3) -> TaskReport:
         report.skipped = [c for c in CHECKS if c != "experiments"]
         return report
     report = TaskReport(task.name)
-    seeds = _seeds(episodes)
+    seeds = _seeds(max(episodes, resets))
     with _quiet():
         built = _build(task, report)
     try:
@@ -603,7 +615,7 @@ def check_task(task: Task, *, episodes: int = 3) -> TaskReport:
         if not states:
             report.skipped += ["info", "reward", "teacher", "segmenter"]
             return report
-        _episodes(first, space, report, seeds)
+        _episodes(first, space, report, seeds[:episodes])
         if report.failed("info"):
             report.skipped.append("reward")
         return report
