@@ -40,8 +40,12 @@ import importlib.util
 import sys
 from pathlib import Path
 
+from pydantic import Field, ValidationError
+
 from ilrl.experiments.summary import summarize
 from ilrl.learner import InteractiveLearner, LearnerSettings
+from ilrl.tables import Point, Table, from_toml, problems, to_toml
+from ilrl.tasks import check_task
 from ilrl.tasks.base import TeacherRequest
 
 if importlib.util.find_spec("ilrl_sorting") is None:  # not installed: the repository's copy
@@ -65,7 +69,14 @@ from ilrl_sorting import TASK, SortingSegmenter, SortingTable, SortingTeacher, m
 #    :pyobject: state_layout
 #
 # The observation space holds the continuous features' true bounds: the
-# learner measures each in units of its range.
+# learner measures each in units of its range. A continuous feature
+# without a finite range is measured as it is (the learner warns, and ``ilrl
+# check-task`` reports it). The context features are not scaled at all: the
+# learner compares them for equality to tell a new task class, and the kernels
+# compare them at the state's lengthscale, 0.25, so their values lie 0.5 or
+# more apart; the sorting task uses the integers themselves (kinds 0, 1, 2;
+# fragile 0 or 1), the tabletop 0, 0.5 and 1 for its box count. The task
+# contract page (:ref:`task-contract`) says all an env declares.
 #
 # A layout may also name *local* primitives: those whose outcome depends on
 # the positions in a way that a success elsewhere does not show, such as the
@@ -96,10 +107,14 @@ print("low:", env.observation_space.low, "high:", env.observation_space.high)
 #
 # ``reset(seed=...)`` draws the item and the tote from ``self.np_random``, and
 # ``simulate`` runs a sequence on the current task without ending the
-# episode; ``step`` is ``simulate`` once. ``info`` holds ``success``,
-# ``collision`` and ``work`` (J), which the learner records. The reward is the
-# paper's eq. (7): -1 on a collision, 0 on a failure, and on a success a
-# value in (0, 1) that falls with the work.
+# episode; ``step`` is ``simulate`` once. ``info`` must hold ``success`` and
+# ``collision``, each a bool: the learner stops with a one-line
+# :class:`~ilrl.tasks.contract.ContractError` where either is missing or not
+# a bool. It records every other scalar of ``info`` as a metric of the episode
+# (here ``work``, in J, ``reason`` and ``item``). The reward is positive
+# exactly when ``success`` is true, since the value model counts a positive
+# reward as a success; here it is the paper's eq. (7): -1 on a collision, 0 on
+# a failure, and on a success a value in (0, 1) that falls with the work.
 #
 # Here is a sturdy item of kind 0 at 0.9 m, its bin at 0.2 m, with the tote at
 # several places on the belt:
@@ -136,9 +151,14 @@ for tote in (0.1, 0.3, 0.5, 0.7, 1.1):
 # :class:`~ilrl.teaching.Fallible` make it a less perfect teacher (the
 # ``[teacher]`` table, ``ilrl run --teacher-mistakes 0.1``): ``plan(env)``,
 # ``alternatives(env)`` (here the slide and the lift, whether they work or
-# not) and ``perform(env, sequence)`` (a demonstration of any sequence). The
-# segmenter reads a trajectory back into a sequence, from the hand's height
-# (on the belt or in the air), the gripper and the nearest reference point:
+# not) and ``perform(env, sequence)`` (a demonstration of any sequence). It
+# counts its demonstrations in ``n_demonstrations``
+# (:class:`~ilrl.teaching.CountingTeacher`), which a resumed run advances by
+# the demonstrations it does not ask for again; a teacher that draws noise per
+# demonstration needs it to stay deterministic, and one that draws nothing may
+# leave it out. The segmenter reads a trajectory back into a sequence, from
+# the hand's height (on the belt or in the air), the gripper and the nearest
+# reference point:
 teacher, segmenter = SortingTeacher(), SortingSegmenter()
 env.reset(seed=0, options={"kind": 0, "item": 0.9, "tote": 0.5, "fragile": False})
 demo = teacher.demonstrate(env)
@@ -172,6 +192,61 @@ for e in TASK.experiments:
     print(f"{e.name}: {e.episodes} episodes, [env] {dict(e.env)} - {e.description}")
 
 
+# %%
+# The ``[env]`` table
+# -------------------
+# ``[env]`` tables come from TOML files (``ilrl run sorting --config F``) and
+# go into the experience store, so their keys must read back from TOML as they
+# went in. :mod:`ilrl.tables` has what a table needs:
+# :class:`~ilrl.tables.Table` (strict: ``"2"`` is not a number, and no
+# unknown keys), :func:`~ilrl.tables.Point` for a pair of numbers in a range,
+# :func:`~ilrl.tables.problems` for one line per problem of a validation
+# error, naming the key, and :func:`~ilrl.tables.to_toml` and
+# :func:`~ilrl.tables.from_toml` to write tables out and read them back. The
+# sorting table holds single numbers only; a task with a position in the
+# plane declares it as a ``Point``, since TOML has arrays and no tuples, and a
+# plain ``tuple[float, float]`` refuses them:
+class FeederTable(Table):
+    """An ``[env]`` table with a position: where a feeder stands, normalised."""
+
+    feeder: Point(0.0, 1.0) = Field((0.5, 0.0), description="the feeder's (x, y)")
+    speed: float = Field(0.2, gt=0.0, le=1.0, description="the belt's speed (m/s)")
+
+
+class PlainTable(Table):
+    """The same position as a plain tuple."""
+
+    feeder: tuple[float, float] = (0.5, 0.0)
+
+
+text = to_toml({"env": {"feeder": [0.3, 0.1], "speed": 0.25}})
+print(text)
+data = from_toml(text)["env"]
+print(FeederTable.model_validate(data))
+try:
+    PlainTable.model_validate({"feeder": data["feeder"]})
+except ValidationError as exc:  # the plain tuple refuses TOML's array
+    print(problems(exc, "env", PlainTable))
+try:
+    FeederTable.model_validate({"feeder": [0.3, 1.5], "sped": 0.25})
+except ValidationError as exc:
+    print("\n".join(problems(exc, "env", FeederTable)))
+
+# %%
+# Checking the plugin
+# -------------------
+# ``ilrl check-task sorting`` (:func:`ilrl.tasks.check_task` in Python)
+# checks a plugin against the task contract in a few seconds: the layout
+# against the observation space and its bounds, the context encoding, that
+# ``reset`` is deterministic per seed, the ``info`` keys and their types, that
+# reward and success agree, that the teacher's demonstrations succeed and that
+# it approves them, that the segmenter reads them back, that ``[env]``
+# round-trips through TOML and that each experiment builds. Each problem gets
+# one line that names what to fix:
+report = check_task(TASK)
+print("passes:", report.ok, "| checks:", ", ".join(report.passed))
+
+
 def run(settings: LearnerSettings | None, seed: int = 0) -> dict:
     """One run of the ``sorting`` experiment; ``settings=None``: the recommended ones."""
     env = TASK.make_env(TASK.env_table(**experiment.env), max_length=12)
@@ -196,7 +271,9 @@ def run(settings: LearnerSettings | None, seed: int = 0) -> dict:
 # recommended method, reads the env's layout to scale the positions and to
 # keep the outcome model's evidence per task class. The sorting task sets nothing
 # of its own. Beside it, :meth:`~ilrl.learner.LearnerSettings.paper` is the
-# paper's method as written. Each run has 100 episodes, seed 0; in the lines
+# paper's method as written: the ``paper`` preset, ``[learner] preset =
+# "paper"`` in a config file, or ``ilrl run sorting --learner paper`` (and
+# ``ilrl sweep sorting --learners ilrl,paper``). Each run has 100 episodes, seed 0; in the lines
 # below an episode is ``D`` (a demonstration), ``P`` (an approved proposal),
 # ``.`` (the learner acted alone) or ``x`` (a collision).
 runs = {"recommended": run(None), "paper": run(LearnerSettings.paper())}

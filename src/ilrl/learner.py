@@ -135,8 +135,10 @@ class LearnerSettings(Table):
         state_scale: Factor of the continuous features in the model, after
             each is mapped to ``[0, 1]`` by the observation space's bounds
             (where they are finite); context features keep factor 1, so task
-            classes stay apart. ``None``: the observation as it is, as in the
-            paper (no state layout needed).
+            classes stay apart (they are not scaled by their bounds: a task
+            encodes its classes 0.5 or more apart, docs: the task contract).
+            ``None``: the observation as it is, as in the paper (no state
+            layout needed).
         weighting: The mixture's per-query weighting rule (see
             :class:`~ilrl.models.MixtureQModel`): ``"precision"`` (ours) or
             ``"reduction"``.
@@ -320,6 +322,10 @@ class InteractiveLearner:
             ``(seed, t)`` alone, so a resumed run repeats an uninterrupted one.
         on_episode: Called with each :class:`EpisodeOutcome` once it is
             complete (e.g. to commit it to an experience store).
+
+    The learner's ``unranged`` attribute names the continuous features that
+    the observation space gives no finite range (measured as they are, times
+    ``state_scale``; the learner warns once when built).
 
     Raises:
         TypeError: If the env declares no ``action_sequence_space``, or the

@@ -6,9 +6,16 @@ the scene's reference-point positions at the time, so that it can be segmented
 and labelled with nothing else (:ref:`method-demonstrations`).
 
 A :class:`MotionModel` turns one :class:`~ilrl.actions.Step` into a
-:class:`Trajectory` in a given :class:`Scene`. The environment's executor runs
-whatever motion model it is given: a scripted minimum-jerk profile
-(``ilrl.tasks.tabletop``) or the HMM primitive library (``ilrl.demonstrations``).
+:class:`Trajectory` in a given :class:`Scene`. An env's executor runs
+whatever motion model it is given; the tabletop's are a scripted
+minimum-jerk profile and its HMM primitive library.
+
+Nothing here is required of a task plugin. The learner needs a trajectory
+only as a demonstration's, for the task's own segmenter to read back, and a
+task that makes its trajectories otherwise (the sorting example's are
+waypoints) never builds a :class:`Scene` or a :class:`MotionModel`. The
+scene's heights and held count are what the tabletop's motion models use; a
+plugin that builds scenes may leave them at their defaults.
 """
 
 from __future__ import annotations
@@ -53,10 +60,12 @@ class Scene:
     Args:
         hand: The hand's current position, shape ``3``.
         references: Reference-point name to position, each of shape ``3``.
-        table_height: Height of the table's top surface.
+        table_height: Height of the surface the task works on (the
+            tabletop: its table's top; default 0).
         clearance_height: Height a carried object's bottom must exceed to pass
-            over every obstacle.
-        holding: The number of boxes currently held (0 if the hand is empty).
+            over every obstacle (default 0: none).
+        holding: How many objects the hand holds (0 if it is empty); a
+            motion model that carries a stack uses it (the tabletop's boxes).
     """
 
     hand: np.ndarray
@@ -163,7 +172,7 @@ class MotionModel(Protocol):
         """A trajectory of ``step.primitive`` from ``scene.hand`` to ``step.reference``.
 
         It starts at ``scene.hand``; its gripper is closed where the primitive
-        holds an object (``grasp`` closes at its end; ``displace`` and ``push``
-        open at theirs).
+        holds an object, as the task's primitives define (the tabletop's
+        ``grasp`` closes at its end, its ``displace`` and ``push`` open at theirs).
         """
         ...

@@ -30,7 +30,7 @@ from typing import Annotated, Any, ClassVar, get_args
 from annotated_types import Ge, Gt, Le, Lt
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError
 
-__all__ = ["Point", "Table", "closest", "describe", "problems", "to_toml"]
+__all__ = ["Point", "Table", "closest", "describe", "from_toml", "problems", "to_toml"]
 
 
 class Table(BaseModel):
@@ -286,3 +286,23 @@ def to_toml(tables: Mapping[str, Mapping[str, Any]]) -> str:
     for name, data in tables.items():
         lines += table(name, data)
     return "\n".join(lines[1:]) + "\n"
+
+
+def from_toml(text: str) -> dict[str, Any]:
+    """The tables of a TOML file's text (Python's ``tomllib``, or ``tomli`` on Python 3.10).
+
+    Raises:
+        ModuleNotFoundError: On Python 3.10 without ``tomli``, saying what to install.
+        ValueError: If the text is not valid TOML (``tomllib.TOMLDecodeError``).
+    """
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+        try:
+            import tomli as tomllib  # type: ignore[no-redef]
+        except ModuleNotFoundError:
+            raise ModuleNotFoundError(
+                "reading TOML on Python 3.10 needs the 'tomli' package: pip install tomli "
+                "(Python 3.11 and later read TOML themselves)"
+            ) from None
+    return tomllib.loads(text)

@@ -28,6 +28,7 @@ from ilrl.actions import ActionSequence
 from ilrl.decision import Decision
 from ilrl.records import Episode, metrics_from_info
 from ilrl.seeding import int_seed
+from ilrl.tasks.contract import action_space_of, step_problem
 
 __all__ = ["AnswersError", "episodes_from_answers", "read_answers", "replay_answers"]
 
@@ -83,7 +84,7 @@ def episodes_from_answers(env: Any, rows: Iterable[Mapping[str, str]], seed: int
         AnswersError: For a gap in the episodes, an unknown decision, or a
             proposal row whose approval does not match what was executed.
     """
-    space = env.unwrapped.action_sequence_space
+    space = action_space_of(env)
     episodes: list[Episode] = []
     for expected, row in enumerate(rows, start=1):
         try:
@@ -110,6 +111,9 @@ def episodes_from_answers(env: Any, rows: Iterable[Mapping[str, str]], seed: int
             raise AnswersError(f"episode {number}: {exc}") from None
         obs, _ = env.reset(seed=int_seed(seed, number, "env"))
         _, reward, _, _, info = env.step(executed)
+        problem = step_problem(info, reward)
+        if problem is not None:
+            raise AnswersError(f"episode {number}: the env's step({executed}): {problem}")
         try:
             episodes.append(
                 Episode(
@@ -120,7 +124,7 @@ def episodes_from_answers(env: Any, rows: Iterable[Mapping[str, str]], seed: int
                     proposal=proposed,
                     executed=executed,
                     reward=float(reward),
-                    success=bool(info.get("success", False)),
+                    success=bool(info["success"]),
                     decision_score=None,
                     time_s=0.0,
                     metrics=metrics_from_info(info),

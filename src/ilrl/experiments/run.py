@@ -521,10 +521,10 @@ def check_stored(store: ExperienceStore, episodes: list[Any], env: Any) -> None:
             the message names the store, the episode and the cause.
     """
     from ilrl.actions import ActionSpace
+    from ilrl.tasks.contract import env_attribute
 
-    u = getattr(env, "unwrapped", env)
-    space = getattr(u, "action_sequence_space", None)
-    layout = getattr(u, "state_layout", None)
+    space = env_attribute(env, "action_sequence_space")
+    layout = env_attribute(env, "state_layout")
     width = getattr(layout, "size", None)
     for expected, ep in enumerate(episodes, start=1):
         where = f"{store.path}: episode {ep.episode}"
@@ -630,7 +630,7 @@ def run_experiment(
         force: Replace a run already in ``out``.
         teacher: A teacher kind of the task, e.g. ``"scripted"``, ``"terminal"`` or ``"web"``.
         learner: The learner, a name of :data:`ilrl.baselines.LEARNERS`
-            (``"ilrl"``, ``"always-demo"``, ``"pure-rl"`` or ``"confidence"``);
+            (``"ilrl"``, ``"paper"``, ``"always-demo"``, ``"pure-rl"`` or ``"confidence"``);
             on resume it must be the stored run's.
         progress: Show a progress bar with the running counts (one line per
             episode with the terminal teacher, whose prompts share the terminal).
@@ -839,7 +839,9 @@ def _run_locked(
             if gui:
                 raise RunError(f"the {task.name!r} task's env has no GUI (--gui): {exc}") from None
             raise
-        layout = getattr(env.unwrapped, "state_layout", None)
+        from ilrl.tasks.contract import env_attribute
+
+        layout = env_attribute(env, "state_layout")
         state_names = None if layout is None else layout.feature_names
         teacher_obj: Any = None
         try:

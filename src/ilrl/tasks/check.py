@@ -63,8 +63,8 @@ import numpy as np
 
 from ilrl.actions import ActionSequence
 from ilrl.seeding import int_seed
+from ilrl.tables import from_toml, to_toml
 from ilrl.tables import problems as table_problems
-from ilrl.tables import to_toml
 from ilrl.tasks.base import Task, TeacherRequest
 from ilrl.tasks.contract import action_space_of, env_name, info_problem, reward_problem
 from ilrl.tasks.layout import state_layout_of
@@ -250,7 +250,6 @@ def _close(env: Any) -> None:
 
 
 def _toml(task: Task, built: list[_Built], report: TaskReport) -> None:
-    import tomllib
     from pydantic import ValidationError
 
     for part in built:
@@ -261,7 +260,7 @@ def _toml(task: Task, built: list[_Built], report: TaskReport) -> None:
         except TypeError as exc:
             report.add("toml", f"{where}: {exc}; give the key a number, string, bool or array")
             continue
-        read = tomllib.loads(text).get("env", {})
+        read = from_toml(text).get("env", {})
         try:
             back = task.env_table.model_validate(read)
         except ValidationError as exc:

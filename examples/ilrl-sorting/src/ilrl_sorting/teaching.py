@@ -53,7 +53,8 @@ class SortingTeacher:
 
     def __init__(self, seed: int = 0) -> None:
         self.seed = int(seed)
-        #: Demonstrations given so far (the learner advances it on ``--resume``).
+        #: Demonstrations given so far (:class:`~ilrl.teaching.CountingTeacher`;
+        #: the learner advances it on ``--resume``).
         self.n_demonstrations = 0
 
     def plan(self, env: Any) -> ActionSequence:
