@@ -337,3 +337,11 @@ def test_the_check_is_fast():
     check_task(TASK)
     assert time.perf_counter() - t0 < 5.0
     assert sys.modules["ilrl_sorting"].TASK is TASK
+
+
+@pytest.mark.parametrize("package", ["ilrl_restock", "ilrl_workshop"])
+def test_the_held_out_example_plugins_pass(package):
+    import importlib
+
+    report = check_task(importlib.import_module(package).TASK)
+    assert report.ok, report.problems

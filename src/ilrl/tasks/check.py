@@ -146,8 +146,8 @@ class TaskReport:
     def add(self, check: str, message: str) -> None:
         """Record a problem: once per check of the episodes, once per line of the others.
 
-        The checks that try episodes (:data:`_PER_EPISODE`) report the first
-        episode that shows a problem, not every one.
+        The checks that try episodes (reset, context, info, reward, teacher and
+        segmenter) report the first episode that shows a problem, not every one.
         """
         if check in _PER_EPISODE and self.failed(check):
             return
