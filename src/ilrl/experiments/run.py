@@ -34,7 +34,9 @@ Resuming
 
 Learners
     ``learner`` names the learner (:data:`ilrl.baselines.LEARNERS`): ``ilrl``
-    (the default) or one of the baselines of :mod:`ilrl.baselines`. It is
+    (the default), ``paper`` (the configuration with ``[learner] preset =
+    "paper"``, the paper's method) or one of the baselines of
+    :mod:`ilrl.baselines`. It is
     stored with the run's configuration (key ``learner_name``, beside the
     ``learner`` table of settings) and in ``summary.json`` (key ``learner``);
     a store written before learners were named holds an ``ilrl`` run. A
@@ -307,6 +309,16 @@ def make_learner(
         raise RunError(str(exc)) from None
 
 
+def _with_preset(config: ExperimentConfig, learner: str) -> ExperimentConfig:
+    """``config`` with the ``[learner]`` preset a learner's name stands for (``paper``)."""
+    from ilrl.baselines import PRESET_OF
+
+    preset = PRESET_OF.get(learner)
+    if preset is None or config.learner.preset == preset:
+        return config
+    return config.replace(learner={"preset": preset})
+
+
 def stored_config(store: ExperienceStore) -> tuple[ExperimentConfig, str]:
     """The configuration and teacher kind a store's run was started with.
 
@@ -509,10 +521,10 @@ def check_stored(store: ExperienceStore, episodes: list[Any], env: Any) -> None:
             the message names the store, the episode and the cause.
     """
     from ilrl.actions import ActionSpace
+    from ilrl.tasks.contract import env_attribute
 
-    u = getattr(env, "unwrapped", env)
-    space = getattr(u, "action_sequence_space", None)
-    layout = getattr(u, "state_layout", None)
+    space = env_attribute(env, "action_sequence_space")
+    layout = env_attribute(env, "state_layout")
     width = getattr(layout, "size", None)
     for expected, ep in enumerate(episodes, start=1):
         where = f"{store.path}: episode {ep.episode}"
@@ -618,7 +630,7 @@ def run_experiment(
         force: Replace a run already in ``out``.
         teacher: A teacher kind of the task, e.g. ``"scripted"``, ``"terminal"`` or ``"web"``.
         learner: The learner, a name of :data:`ilrl.baselines.LEARNERS`
-            (``"ilrl"``, ``"always-demo"``, ``"pure-rl"`` or ``"confidence"``);
+            (``"ilrl"``, ``"paper"``, ``"always-demo"``, ``"pure-rl"`` or ``"confidence"``);
             on resume it must be the stored run's.
         progress: Show a progress bar with the running counts (one line per
             episode with the terminal teacher, whose prompts share the terminal).
@@ -675,6 +687,8 @@ def run_experiment(
             config = default_config(config)
         except ConfigError as exc:
             raise RunError(str(exc)) from None
+    if isinstance(config, ExperimentConfig):
+        config = _with_preset(config, learner)
     if not resume:
         assert isinstance(config, ExperimentConfig)
         _check_teacher(config, teacher)
@@ -825,7 +839,9 @@ def _run_locked(
             if gui:
                 raise RunError(f"the {task.name!r} task's env has no GUI (--gui): {exc}") from None
             raise
-        layout = getattr(env.unwrapped, "state_layout", None)
+        from ilrl.tasks.contract import env_attribute
+
+        layout = env_attribute(env, "state_layout")
         state_names = None if layout is None else layout.feature_names
         teacher_obj: Any = None
         try:
