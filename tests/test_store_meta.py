@@ -13,6 +13,7 @@ import pytest
 from ilrl import __version__
 from ilrl.store import (
     APPLICATION_ID,
+    SCHEMA_VERSION,
     ExperienceStore,
     NotAStoreError,
     OlderSchemaError,
@@ -92,7 +93,7 @@ def test_damaged_meta_values(path: Path, statement: str, why: str):
 def test_meta_schema_version_must_match_the_file(path: Path):
     sql(path, "UPDATE meta SET value = '1' WHERE key = 'schema_version'")
     message = (
-        f"{path}: meta schema_version 1 disagrees with the file's user_version 3; "
+        f"{path}: meta schema_version 1 disagrees with the file's user_version {SCHEMA_VERSION}; "
         f"the store is damaged"
     )
     with pytest.raises(StoreError, match=exact(message)):
@@ -101,9 +102,9 @@ def test_meta_schema_version_must_match_the_file(path: Path):
 
 def _older(written_by: str, schema: int = 1) -> str:
     return (
-        f"was written by an older ilrl (store schema {schema}; this ilrl reads schema 3), whose "
-        "settings meant other things; start a new run (or read it with the ilrl that "
-        f"wrote it, {written_by})"
+        f"was written by an older ilrl (store schema {schema}; this ilrl reads schema "
+        f"{SCHEMA_VERSION}), whose settings meant other things; start a new run "
+        f"(or read it with the ilrl that wrote it, {written_by})"
     )
 
 
@@ -145,7 +146,7 @@ def test_meta_table_holds_what_create_was_given(path: Path):
     assert rows.pop("created") != ""
     assert rows == {
         "application": "ilrl.experience",
-        "schema_version": "3",
+        "schema_version": str(SCHEMA_VERSION),
         "experiment": "stack",
         "seed": "3",
         "config": '{"a": 1}',

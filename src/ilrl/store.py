@@ -112,7 +112,7 @@ __all__ = [
 ]
 
 #: The schema version this ilrl writes and the newest it reads.
-SCHEMA_VERSION = 3
+SCHEMA_VERSION = 4
 #: SQLite's application id for ilrl stores: the bytes "ILRL".
 APPLICATION_ID = 0x494C524C
 #: The ``application`` value of the ``meta`` table.

@@ -24,7 +24,7 @@ from ilrl.experiments.figures import FIGURES, moving_average
 from ilrl.experiments.policy_map import policy_map
 from ilrl.experiments.run import OUTPUT_FILES, make_env
 from ilrl.files import LOCK_FILENAME
-from ilrl.store import STORE_FILENAME, Episode, ExperienceStore
+from ilrl.store import SCHEMA_VERSION, STORE_FILENAME, Episode, ExperienceStore
 from ilrl.tasks.tabletop.figures import FIGURES as TABLETOP_FIGURES
 from ilrl.tasks.tabletop.figures import classify, episode_task, task_config
 
@@ -473,7 +473,9 @@ def test_a_store_of_an_older_version_is_refused_naming_both_versions(tmp_path: P
     with sqlite3.connect(out / STORE_FILENAME) as db:
         db.execute("PRAGMA user_version=1")
         db.execute("UPDATE meta SET value = '1' WHERE key = 'schema_version'")
-    with pytest.raises(RunError, match=r"older ilrl \(store schema 1; this ilrl reads schema 3\)"):
+    with pytest.raises(
+        RunError, match=rf"older ilrl \(store schema 1; this ilrl reads schema {SCHEMA_VERSION}\)"
+    ):
         run_experiment("single-box", out, seed=4, episodes=4, figures=False, resume=True)
 
 

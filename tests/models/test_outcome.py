@@ -183,8 +183,10 @@ def test_one_success_of_a_capped_sequence_is_not_sure_beside_it():
         k = math.exp(-0.5 * 0.01**2 / fit.lengthscale**2)
         bound = k / (1 + fit.noise) - 2 * math.sqrt(1 - k**2 / (1 + fit.noise))
         assert float(m.lower_bound(rows(beside, code), 2.0)) == pytest.approx(bound, abs=1e-9)
-    assert float(m.lower_bound(rows(beside, PUSH), 2.0)) < 0 < float(
-        m.lower_bound(rows(beside, LIFT), 2.0)
+    assert (
+        float(m.lower_bound(rows(beside, PUSH), 2.0))
+        < 0
+        < float(m.lower_bound(rows(beside, LIFT), 2.0))
     )
     # Consistent successes close by make the capped sequence sure there too.
     m.add(rows([[0.2, 0.2]] * 4, PUSH), torch.ones(4))

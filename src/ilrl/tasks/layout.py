@@ -13,7 +13,8 @@ on the continuous features in ways a success elsewhere does not show (a push
 that slides a box along the table works where its straight path is clear of
 the obstacle, and collides a few centimetres away). The outcome model holds a
 sequence with a local step at its shortest lengthscale and largest noise,
-so its successes speak only for states close to several of them (docs: the method page, "The evidence").
+so its successes speak only for states close to several of them (docs: the
+method page, "The evidence").
 
 An env declares its layout as the attribute ``state_layout``; the learner
 reads it through ``env.get_wrapper_attr("state_layout")``, so a Gymnasium
