@@ -6,7 +6,11 @@ demonstration, a proposal previewed and approved, one rejected and followed
 by a typed demonstration with a step that does nothing (confirmed), a
 second tab's answer to an answered question refused, and a reload in the
 middle. The store is then checked against what was clicked. A second test
-kills the server while a question is pending and resumes it.
+kills the server while a question is pending and resumes it. A third types
+demonstrations that collide, fail or have an idle step, on a 1366x768 window:
+each gets a confirmation next to Submit that names what will happen, nothing
+is stored until it is confirmed, and typos get their message next to the
+button pressed, steps counted from 1.
 """
 
 from __future__ import annotations
@@ -71,6 +75,15 @@ def says(page, text: str) -> str:
     message = page.get_by_role("alert")
     expect(message).to_contain_text(text, timeout=WAIT)
     return message.inner_text()
+
+
+def asks_to_confirm(page, text: str) -> str:
+    """Wait until the confirmation next to Submit names ``text``; its text."""
+    from playwright.sync_api import expect
+
+    box = page.get_by_role("alertdialog")
+    expect(box).to_contain_text(text, timeout=WAIT)
+    return box.inner_text()
 
 
 def stored_count(out: Path) -> int:
@@ -174,7 +187,7 @@ def test_five_episodes_taught_through_the_page(web_run, browser, tmp_path, shoot
             assert "you rejected" in page.locator("#why").inner_text()
             field.fill(TYPED)
             submit.click()
-            says(page, "do nothing")
+            asks_to_confirm(page, "Step 1 retract:rest does nothing")
             assert page.locator("#dry-steps li.idle").count() == 1
             page.get_by_role("button", name="Submit anyway").click()
             rejected = (episode, proposal, TYPED)
@@ -281,4 +294,88 @@ def test_a_killed_console_resumes_with_the_pending_question(web_run, browser, tm
         page.get_by_role("button", name="Submit demonstration").click()
     assert resumed.wait() == 0, "".join(resumed.stderr)
     assert stored_count(out) == 2
+    page.close()
+
+
+#: Typed demonstrations of episode 1 (seed 0) that need a confirmation, and what it names.
+COLLIDES = "grasp:start_0 push:target_0 retract:rest"
+RISKY = [
+    (COLLIDES, ["Step 2 push:target_0 hits the obstacle", "step 3 will not run"]),
+    ("grasp:start_0 displace:store_a_0 retract:rest", ["The task will not be solved: failed:"]),
+    (TYPED, ["Step 1 retract:rest does nothing"]),
+]
+
+
+def gap(page, below, above) -> float:
+    """Pixels from the bottom of ``above`` to the top of ``below``, both inside the viewport."""
+    a, b = above.bounding_box(), below.bounding_box()
+    height = page.viewport_size["height"]
+    assert 0 <= a["y"] and b["y"] + b["height"] <= height, "out of view"
+    return b["y"] - (a["y"] + a["height"])
+
+
+def test_typed_demonstrations_are_confirmed_and_refused_where_the_eye_is(web_run, browser, tmp_path):
+    out = tmp_path / "run"
+    run = web_run(1)
+    page = browser.new_page(viewport={"width": 1366, "height": 768})
+    page.goto(run.url)
+    q = next_question(page, None)
+    field = page.get_by_label("Demonstration")
+    submit = page.get_by_role("button", name="Submit demonstration")
+    message = page.get_by_role("alert")
+
+    # Errors: next to the button pressed, steps counted from 1, the task's own example.
+    for typed, text in [
+        ("grasp:start_0 jump:start_0", "step 2 (jump:start_0) has unknown primitive 'jump'"),
+        ("grasp:start_0 grasp:moon", "step 2 (grasp:moon) has unknown reference point 'moon'"),
+        ("grasp:start_0 grasp", "step 2 (grasp) is malformed: write a step as primitive:"
+         "reference, e.g. grasp:start_0"),
+    ]:
+        field.fill(typed)
+        submit.click()
+        assert "open:door" not in says(page, text)
+        assert 0 <= gap(page, message, submit) < 40
+        assert field.get_attribute("aria-invalid") == "true"
+    field.fill(COLLIDES)
+    assert field.get_attribute("aria-invalid") == "false"  # an edit clears the mark
+    upload = page.get_by_role("button", name="Submit trajectory file")
+    upload.click()
+    says(page, "Choose a trajectory file first")
+    assert 0 <= gap(page, message, upload) < 40
+
+    # Check names the risk too; Submit asks, next to itself, and runs nothing.
+    page.get_by_role("button", name="Check").click()
+    says(page, "Submit will ask you to confirm: Step 2 push:target_0 hits the obstacle")
+    box = page.get_by_role("alertdialog")
+    for typed, names in RISKY:
+        field.fill(typed)
+        assert box.is_hidden()  # a changed sequence is not the one confirmed
+        submit.click()
+        for name in names:
+            asks_to_confirm(page, name)
+        assert 0 <= gap(page, box, submit) < 40
+        assert stored_count(out) == 0 and page.evaluate("state.question.id") == q["id"]
+    assert page.locator("#dry-steps li.idle").count() == 1
+    page.get_by_role("button", name="Change it").click()
+    assert box.is_hidden()
+
+    # Only the page's confirmation of this very sequence executes it.
+    for confirm in [None, True, TYPED]:
+        status, reply = post(
+            run.base + "/api/demonstrate",
+            {"question": q["id"], "sequence": COLLIDES, "confirm": confirm},
+            run.token,
+        )
+        assert status == 200 and reply["needs_confirmation"] and reply["confirm"] == COLLIDES
+    assert stored_count(out) == 0
+    field.fill(COLLIDES)
+    submit.click()
+    asks_to_confirm(page, "Step 2 push:target_0 hits the obstacle")
+    assert page.locator("#dry-steps li.stops").count() == 1
+    page.get_by_role("button", name=re.compile("^Submit anyway")).click()
+    committed(page, 1)
+    assert run.wait() == 0, "".join(run.stderr)
+    with ExperienceStore.open(out / "experience.sqlite", read_only=True) as store:
+        episode = store.episode(1)
+    assert str(episode.executed) == COLLIDES and episode.collision
     page.close()

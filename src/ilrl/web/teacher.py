@@ -17,9 +17,10 @@ The rules the page relies on:
 - bad input (an unknown primitive or reference point, an empty sequence, a
   file that is no trajectory) is refused with the task view's message and
   changes nothing: the question stays pending;
-- a typed or built sequence is dry-run first, and a sequence with steps that
-  do nothing needs the teacher's confirmation; it is executed exactly as
-  given (an exact demonstration);
+- a typed or built sequence is dry-run first, and a sequence that collides,
+  fails or has steps that do nothing is executed only after the teacher has
+  seen what will happen and confirmed that very sequence; it is executed
+  exactly as given (an exact demonstration);
 - a trajectory file whose segmentation differs from what the teacher says it
   shows is not used until the teacher chooses which one is executed;
 - closing the browser changes nothing: the run waits for an answer.
@@ -44,10 +45,10 @@ from dataclasses import asdict
 from typing import IO, Any
 
 from ilrl.actions import ActionSequence
-from ilrl.teaching import DryRun, Question, TeachingView
+from ilrl.teaching import DryRun, Question, TeachingView, Vocabulary
 from ilrl.web.refusal import MAX_UPLOAD_BYTES, Refused
 
-__all__ = ["MAX_UPLOAD_BYTES", "Refused", "WebTeacher"]
+__all__ = ["MAX_UPLOAD_BYTES", "Refused", "WebTeacher", "check_steps", "warnings"]
 
 #: Animations kept in memory (the last episodes' and previews').
 _KEEP = 8
@@ -61,15 +62,84 @@ class _Answer:
         self.reply = reply
 
 
+def _stop(dry: DryRun) -> int | None:
+    """The index of the step after which the robot stops (later steps do not run), if any."""
+    ran = [s.ran for s in dry.steps]
+    if all(ran) or not any(ran):
+        return None
+    return max(i for i, r in enumerate(ran) if r)
+
+
+def warnings(dry: DryRun) -> list[str]:
+    """What a dry run says will go wrong, one sentence each, steps numbered from 1.
+
+    The robot stopping at a step (a collision), the task not being solved,
+    and every step that does nothing; empty when the sequence is safe to
+    execute without asking.
+    """
+    out = []
+    n = len(dry.steps)
+    stop = _stop(dry)
+    if stop is not None:
+        s = dry.steps[stop]
+        later = f"step {stop + 2}" if stop + 2 == n else f"steps {stop + 2}-{n}"
+        out.append(f"step {stop + 1} {s.step} {s.does}; {later} will not run")
+    if not dry.success:
+        out.append(f"the task will not be solved: {dry.outcome}")
+    for i, s in enumerate(dry.steps, start=1):
+        if s.does_nothing:
+            out.append(f"step {i} {s.step} does nothing: {s.does}")
+    return out
+
+
 def _dry(dry: DryRun) -> dict[str, Any]:
+    stop = _stop(dry)
     return {
         "sequence": dry.sequence,
-        "steps": [asdict(s) for s in dry.steps],
+        "steps": [{**asdict(s), "stops": i == stop} for i, s in enumerate(dry.steps)],
         "success": dry.success,
         "outcome": dry.outcome,
         "reward": dry.reward,
         "idle": len(dry.idle_steps),
+        "warnings": warnings(dry),
     }
+
+
+def check_steps(text: str, vocabulary: Vocabulary) -> None:
+    """Refuse a typed sequence whose steps are not of ``vocabulary``, naming the first bad one.
+
+    Steps are counted from 1, as the dry run counts them, and the example of
+    a well-formed step is the task's own (the first step of its example).
+
+    Raises:
+        ValueError: For a malformed step or an unknown primitive or reference point.
+    """
+    example = _example_step(vocabulary)
+    for i, token in enumerate(text.replace(",", " ").split(), start=1):
+        primitive, colon, reference = token.partition(":")
+        if not colon or not primitive or not reference or ":" in reference:
+            raise ValueError(
+                f"step {i} ({token}) is malformed: write a step as primitive:reference, "
+                f"e.g. {example}"
+            )
+        if primitive not in vocabulary.primitives:
+            raise ValueError(
+                f"step {i} ({token}) has unknown primitive {primitive!r}; use one of "
+                f"{', '.join(vocabulary.primitives)}"
+            )
+        if reference not in vocabulary.references:
+            raise ValueError(
+                f"step {i} ({token}) has unknown reference point {reference!r}; use one of "
+                f"{', '.join(vocabulary.references)}"
+            )
+
+
+def _example_step(vocabulary: Vocabulary) -> str:
+    for token in vocabulary.example.replace(",", " ").split():
+        primitive, colon, reference = token.partition(":")
+        if primitive in vocabulary.primitives and reference in vocabulary.references:
+            return token
+    return f"{next(iter(vocabulary.primitives))}:{next(iter(vocabulary.references))}"
 
 
 class WebTeacher:
@@ -360,6 +430,7 @@ class WebTeacher:
         if not isinstance(text, str):
             raise Refused("give the demonstration as text, e.g. " + self._example())
         try:
+            check_steps(text, self.view.vocabulary(self._env))
             return self.view.parse(self._env, text)
         except ValueError as error:
             raise Refused(f"Not a valid sequence: {error}") from None
@@ -393,14 +464,23 @@ class WebTeacher:
         return job
 
     def job_demonstrate(self, qid: Any, text: Any, confirm: Any) -> Callable[[], Any]:
-        """A job: a typed or built sequence as the demonstration (dry-run, confirmed if idle)."""
+        """A job: a typed or built sequence as the demonstration.
+
+        It is dry-run first; if the dry run has warnings (it collides, fails
+        or has steps that do nothing) it is executed only when ``confirm`` is
+        the text of this very sequence, which the page sends once the person
+        has seen the warnings and pressed Submit anyway. Anything else (no
+        confirmation, ``True``, another sequence's text) gets the warnings
+        back and executes nothing.
+        """
 
         def job() -> Any:
             q = self._pending(qid, ("demonstrate",))
             sequence = self._parse(text)
             dry = self.view.dry_run(self._env, sequence)
-            if dry.idle_steps and confirm is not True:
-                return {"needs_confirmation": True, "dry_run": _dry(dry)}
+            found = _dry(dry)
+            if found["warnings"] and confirm != str(sequence):
+                return {"needs_confirmation": True, "dry_run": found, "confirm": str(sequence)}
             demo = self.view.perform(self._env, sequence)
             self.timings["answer"].append(time.time() - q["asked_at"])
             return _Answer(demo, {"ok": True, "summary": f"demonstrated {sequence}"})
