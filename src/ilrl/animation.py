@@ -42,6 +42,9 @@ def caption_frames(
 ) -> list[np.ndarray]:
     """The frames with a caption band: the step being run, and the outcome on the last frame.
 
+    A caption wider than the frame is wrapped at spaces; the band is as tall
+    as the longest caption needs, the same on every frame.
+
     Args:
         rendering: The frames of one run of ``sequence``.
         sequence: The sequence that ran (its steps' text is shown).
@@ -53,27 +56,55 @@ def caption_frames(
     from PIL import Image, ImageDraw, ImageFont
 
     steps = [str(s) for s in sequence]
-    out = []
     try:
-        font = ImageFont.load_default(size=13)
+        font = ImageFont.load_default(size=14)
     except TypeError:  # Pillow < 10.1: the fixed bitmap font
         font = ImageFont.load_default()
+    measure = ImageDraw.Draw(Image.new("RGB", (1, 1)))
+    texts = []
     for i, frame in enumerate(rendering.frames):
-        h, w = frame.image.shape[:2]
-        band = 22
-        canvas = Image.new("RGB", (w, h + band), (32, 32, 32))
-        canvas.paste(Image.fromarray(frame.image), (0, 0))
-        last = i == len(rendering.frames) - 1
-        if last:
+        if i == len(rendering.frames) - 1:
             text = outcome or "done"
         elif frame.step < len(steps):
             text = f"step {frame.step + 1}/{len(steps)}: {steps[frame.step]}"
         else:
             text = "settling"
-        text = f"t = {frame.time:4.1f} s  {text}"
-        ImageDraw.Draw(canvas).text((6, h + 5), text, fill=(240, 240, 240), font=font)
+        texts.append(f"t = {frame.time:4.1f} s  {text}")
+    width = rendering.frames[0].image.shape[1] if rendering.frames else 0
+    wrapped = [_wrap(t, font, width - 2 * _MARGIN, measure) for t in texts]
+    top, bottom = measure.textbbox((0, 0), "Ag(_", font=font)[1::2]
+    line = bottom - top + 4
+    band = 2 * _MARGIN + line * max((len(w) for w in wrapped), default=1)
+    out = []
+    for frame, lines in zip(rendering.frames, wrapped, strict=True):
+        h, w = frame.image.shape[:2]
+        canvas = Image.new("RGB", (w, h + band), (32, 32, 32))
+        canvas.paste(Image.fromarray(frame.image), (0, 0))
+        draw = ImageDraw.Draw(canvas)
+        for k, text in enumerate(lines):
+            at = (_MARGIN, h + _MARGIN + k * line - top)
+            draw.text(at, text, fill=(240, 240, 240), font=font)
         out.append(np.asarray(canvas))
     return out
+
+
+#: Pixels around a caption's text.
+_MARGIN = 6
+
+
+def _wrap(text: str, font: Any, width: int, draw: Any) -> list[str]:
+    """``text`` broken at spaces into lines no wider than ``width`` pixels (a longer word alone)."""
+    lines: list[str] = []
+    current = ""
+    for word in text.split(" "):
+        trial = f"{current} {word}" if current else word
+        if current and draw.textlength(trial, font=font) > width:
+            lines.append(current)
+            current = word
+        else:
+            current = trial
+    lines.append(current)
+    return lines
 
 
 def animation_bytes(images: Sequence[np.ndarray], fps: float, format: str = "gif") -> bytes:

@@ -15,13 +15,16 @@ button pressed, steps counted from 1.
 
 from __future__ import annotations
 
+import io
 import json
 import re
 import urllib.error
 import urllib.request
 from pathlib import Path
 
+import numpy as np
 import pytest
+from PIL import Image
 
 from ilrl.store import ExperienceStore
 
@@ -314,7 +317,9 @@ def gap(page, below, above) -> float:
     return b["y"] - (a["y"] + a["height"])
 
 
-def test_typed_demonstrations_are_confirmed_and_refused_where_the_eye_is(web_run, browser, tmp_path):
+def test_typed_demonstrations_are_confirmed_and_refused_where_the_eye_is(
+    web_run, browser, tmp_path
+):
     out = tmp_path / "run"
     run = web_run(1)
     page = browser.new_page(viewport={"width": 1366, "height": 768})
@@ -324,12 +329,21 @@ def test_typed_demonstrations_are_confirmed_and_refused_where_the_eye_is(web_run
     submit = page.get_by_role("button", name="Submit demonstration")
     message = page.get_by_role("alert")
 
+    # At 100 % zoom the field draws the underscore: start_0 does not read "start 0".
+    shots = []
+    for text in ["start_0", "start 0"]:
+        field.fill(text)
+        shots.append(np.asarray(Image.open(io.BytesIO(field.screenshot())).convert("L")))
+    assert (np.abs(shots[0].astype(int) - shots[1]) > 40).sum() >= 5
+
     # Errors: next to the button pressed, steps counted from 1, the task's own example.
     for typed, text in [
         ("grasp:start_0 jump:start_0", "step 2 (jump:start_0) has unknown primitive 'jump'"),
         ("grasp:start_0 grasp:moon", "step 2 (grasp:moon) has unknown reference point 'moon'"),
-        ("grasp:start_0 grasp", "step 2 (grasp) is malformed: write a step as primitive:"
-         "reference, e.g. grasp:start_0"),
+        (
+            "grasp:start_0 grasp",
+            "step 2 (grasp) is malformed: write a step as primitive:reference, e.g. grasp:start_0",
+        ),
     ]:
         field.fill(typed)
         submit.click()
@@ -374,6 +388,15 @@ def test_typed_demonstrations_are_confirmed_and_refused_where_the_eye_is(web_run
     assert page.locator("#dry-steps li.stops").count() == 1
     page.get_by_role("button", name=re.compile("^Submit anyway")).click()
     committed(page, 1)
+    # Its replay: large enough to see, with the outcome's caption wrapped, not cut.
+    gif = page.get_by_role("img", name=re.compile("^Animation of episode 1"))
+    gif.wait_for(timeout=WAIT)
+    page.wait_for_function("document.getElementById('last-img').naturalWidth > 0", timeout=WAIT)
+    size = page.evaluate(
+        "[document.getElementById('last-img').naturalWidth,"
+        " document.getElementById('last-img').naturalHeight]"
+    )
+    assert size[0] >= 480 and size[1] >= 360 + 40, size
     assert run.wait() == 0, "".join(run.stderr)
     with ExperienceStore.open(out / "experience.sqlite", read_only=True) as store:
         episode = store.episode(1)

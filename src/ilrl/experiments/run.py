@@ -342,7 +342,15 @@ def _run_config(config: ExperimentConfig, teacher: str, learner: str = "ilrl") -
 class _Progress:
     """The running counts, shown on a tqdm bar or as one line per episode."""
 
-    def __init__(self, total: int, done: list[Any], mode: str, desc: str, stream: IO[str]):
+    def __init__(
+        self,
+        total: int,
+        done: list[Any],
+        mode: str,
+        desc: str,
+        stream: IO[str],
+        paced_by_a_person: bool = False,
+    ):
         self.mode = mode
         self.stream = stream
         self.n = self.asked = self.demos = self.collisions = 0
@@ -353,8 +361,16 @@ class _Progress:
         if mode == "bar":
             from tqdm.auto import tqdm
 
+            # A person's answer times say nothing of the episodes to come: no rate, no ETA.
+            untimed = "{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}{postfix}]"
             self.bar = tqdm(
-                total=total, initial=self.n, desc=desc, unit="ep", file=stream, dynamic_ncols=True
+                total=total,
+                initial=self.n,
+                desc=desc,
+                unit="ep",
+                file=stream,
+                dynamic_ncols=True,
+                bar_format=untimed if paced_by_a_person else None,
             )
             self._postfix()
 
@@ -865,7 +881,8 @@ def _run_locked(
                 (teacher_output or sys.stdout) if mode == "lines" else sys.stderr
             )
             desc = f"{config.name} seed {seed}" + ("" if learner == "ilrl" else f" {learner}")
-            progress_bar = _Progress(total, done, mode, desc, stream)
+            paced = bool(getattr(teacher_obj, "paced_by_a_person", False))
+            progress_bar = _Progress(total, done, mode, desc, stream, paced)
             try:
                 for _ in range(total - len(done)):
                     learner_obj.run_episode()

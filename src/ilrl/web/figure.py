@@ -23,11 +23,17 @@ if TYPE_CHECKING:
 __all__ = ["decisions_figure", "decisions_png"]
 
 
+#: The smallest font of the figure, in points: it is shown at about its own size on the page.
+FONT = 9.5
+
+
 def decisions_figure(episodes: Sequence[Episode]) -> Figure:
     """The decisions of ``episodes`` (a strip) over their cumulative counts."""
+    from matplotlib.ticker import MaxNLocator
+
     eps = list(episodes)
-    fig = new_figure((5.6, 3.0))
-    top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=[1, 1.6])
+    fig = new_figure((5.0, 3.4))
+    top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=[1, 1.7])
     n = np.array([e.episode for e in eps], dtype=float)
     for kind, color in DECISION_COLORS.items():
         x = [e.episode for e in eps if e.outcome == kind]
@@ -35,11 +41,20 @@ def decisions_figure(episodes: Sequence[Episode]) -> Figure:
             top.bar(x, 1.0, width=0.9, color=color, linewidth=0, label=DECISION_LABELS[kind])
     bad = [e.episode for e in eps if not e.success]
     if bad:
-        top.plot(bad, [1.15] * len(bad), "x", color="#222222", ms=5, label="failed or collided")
+        top.plot(bad, [1.15] * len(bad), "x", color="#222222", ms=6, label="failed or collided")
     top.set_ylim(0, 1.35)
     top.set_yticks([])
-    top.set_title("Decision per episode", fontsize=9)
-    top.legend(fontsize=6, ncol=3, loc="upper center", bbox_to_anchor=(0.5, -0.05), frameon=False)
+    top.set_title("Decision per episode", fontsize=FONT + 1)
+    if eps:  # a legend of nothing would only be matplotlib's warning
+        top.legend(
+            fontsize=FONT,
+            ncol=2,
+            loc="upper center",
+            bbox_to_anchor=(0.5, -0.08),
+            frameon=False,
+            handlelength=1.2,
+            columnspacing=1.0,
+        )
     asked = np.cumsum([e.asked_teacher for e in eps])
     demos = np.cumsum([e.demonstrated for e in eps])
     if len(eps):
@@ -49,6 +64,9 @@ def decisions_figure(episodes: Sequence[Episode]) -> Figure:
             where="post",
             color=DECISION_COLORS["proposal_accepted"],
             lw=2,
+            marker="o",
+            ms=4,
+            markevery=[-1],
             label=f"teacher requests ({int(asked[-1])})",
         )
         bottom.step(
@@ -57,17 +75,31 @@ def decisions_figure(episodes: Sequence[Episode]) -> Figure:
             where="post",
             color=DECISION_COLORS["demonstration"],
             lw=2,
+            marker="o",
+            ms=4,
+            markevery=[-1],
             label=f"demonstrations ({int(demos[-1])})",
         )
-        bottom.set_xlim(0.4, max(n[-1], 5) + 0.6)
-        bottom.legend(fontsize=7, loc="upper left")
+        bottom.legend(fontsize=FONT, loc="lower left", bbox_to_anchor=(0, 1), ncol=2, frameon=False)
     else:
         bottom.text(
-            0.5, 0.5, "no episode yet", ha="center", va="center", transform=bottom.transAxes
+            0.5,
+            0.5,
+            "no episode yet",
+            ha="center",
+            va="center",
+            fontsize=FONT,
+            transform=bottom.transAxes,
         )
-    bottom.set_xlabel("episode", fontsize=8)
-    bottom.set_ylabel("count", fontsize=8)
-    bottom.tick_params(labelsize=7)
+    # Counts from 0, with room above: one episode's count of 1 is not zoomed into 0.96-1.04.
+    top_count = max(int(asked[-1]) if len(eps) else 0, 3)
+    bottom.set_ylim(0, top_count * 1.15)
+    bottom.set_xlim(0.4, max(n[-1] if len(eps) else 0, 5) + 0.6)
+    bottom.yaxis.set_major_locator(MaxNLocator(integer=True, nbins=4))
+    bottom.xaxis.set_major_locator(MaxNLocator(integer=True))
+    bottom.set_xlabel("episode", fontsize=FONT)
+    bottom.set_ylabel("count", fontsize=FONT)
+    bottom.tick_params(labelsize=FONT)
     bottom.grid(alpha=0.3)
     return fig
 
@@ -75,5 +107,5 @@ def decisions_figure(episodes: Sequence[Episode]) -> Figure:
 def decisions_png(episodes: Sequence[Episode]) -> bytes:
     """:func:`decisions_figure` as PNG bytes."""
     buffer = io.BytesIO()
-    decisions_figure(episodes).savefig(buffer, format="png", dpi=110)
+    decisions_figure(episodes).savefig(buffer, format="png", dpi=100)
     return buffer.getvalue()

@@ -136,7 +136,7 @@ def check_steps(text: str, vocabulary: Vocabulary) -> None:
 
 def _example_step(vocabulary: Vocabulary) -> str:
     for token in vocabulary.example.replace(",", " ").split():
-        primitive, colon, reference = token.partition(":")
+        primitive, _, reference = token.partition(":")
         if primitive in vocabulary.primitives and reference in vocabulary.references:
             return token
     return f"{next(iter(vocabulary.primitives))}:{next(iter(vocabulary.references))}"
@@ -159,7 +159,11 @@ class WebTeacher:
     Attributes:
         timings: Seconds each episode's animation took (``"animation"``) and
             from each question to its answer (``"answer"``).
+        paced_by_a_person: ``True``: the run goes at a person's pace, so its
+            progress bar shows no rate or time left.
     """
+
+    paced_by_a_person = True
 
     def __init__(
         self,

@@ -51,14 +51,21 @@ class TabletopView:
             segments trajectory files (default: the task's default library).
         seed: Seed of the performance of typed sequences.
         scene_size: (width, height) of the scene's picture in pixels.
+        frame_size: (width, height) of the frames of episodes and previews
+            (the env's own ``frame_size`` is for recordings, and small).
     """
 
     def __init__(
-        self, library: Any = None, seed: int = 0, scene_size: tuple[int, int] = (640, 480)
+        self,
+        library: Any = None,
+        seed: int = 0,
+        scene_size: tuple[int, int] = (640, 480),
+        frame_size: tuple[int, int] = (480, 360),
     ) -> None:
         self._library = library
         self.seed = int(seed)
         self.scene_size = scene_size
+        self.frame_size = frame_size
 
     @property
     def library(self) -> Any:
@@ -243,7 +250,13 @@ class TabletopView:
 
     def render_episode(self, env: Any, sequence: ActionSequence) -> EpisodeFrames:
         """The frames of ``sequence`` simulated on the current task (the episode is unchanged)."""
-        return _unwrapped(env).render_episode(sequence)
+        u = _unwrapped(env)
+        kept = u.frame_size
+        u.frame_size = self.frame_size
+        try:
+            return u.render_episode(sequence)
+        finally:
+            u.frame_size = kept
 
     # ------------------------------------------------------ demonstrations
     def perform(self, env: Any, sequence: ActionSequence) -> Demonstration:
