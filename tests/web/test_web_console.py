@@ -318,7 +318,7 @@ def gap(page, below, above) -> float:
 
 
 def test_typed_demonstrations_are_confirmed_and_refused_where_the_eye_is(
-    web_run, browser, tmp_path
+    web_run, browser, tmp_path, shoot
 ):
     out = tmp_path / "run"
     run = web_run(1)
@@ -386,6 +386,10 @@ def test_typed_demonstrations_are_confirmed_and_refused_where_the_eye_is(
     submit.click()
     asks_to_confirm(page, "Step 2 push:target_0 hits the obstacle")
     assert page.locator("#dry-steps li.stops").count() == 1
+    shoot(page, "console-confirm")
+    # The counts figure is shown at its own size: its 9.5-pt fonts are not scaled down.
+    shown, natural = page.evaluate("[figure.clientWidth, figure.naturalWidth]")
+    assert shown >= 0.95 * natural, (shown, natural)
     page.get_by_role("button", name=re.compile("^Submit anyway")).click()
     committed(page, 1)
     # Its replay: large enough to see, with the outcome's caption wrapped, not cut.
