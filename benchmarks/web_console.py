@@ -83,10 +83,10 @@ def browser_part(episodes: int) -> None:
                 if (q && q.id !== questionId) window.__shown = performance.now();
                 draw(q);
               };
-              say = (text, kind) => {
+              say = (text, kind, near) => {
                 const done = /^(Approved|Demonstration taken)/.test(text);
                 if (done) window.__result = performance.now();
-                tell(text, kind);
+                tell(text, kind, near);
               };
             }"""
         )
@@ -114,7 +114,8 @@ def browser_part(episodes: int) -> None:
                 t1 = time.perf_counter()
                 answers.append(t1 - t0)
                 shown, result = page.evaluate("[window.__shown, window.__result]")
-                questions.append((result - shown) / 1000)
+                if shown is not None:  # the first question may be drawn before the hook is in
+                    questions.append((result - shown) / 1000)
                 page.wait_for_function(
                     "(n) => { const i = document.getElementById('last-img');"
                     " return i.alt.startsWith(`Animation of episode ${n}:`) && i.complete"

@@ -20,7 +20,7 @@ from ilrl.actions import ActionSequence
 from ilrl.records import Episode
 from ilrl.teaching import DryRun, EpisodeFrames, Frame, StepReport, Vocabulary
 from ilrl.web.teacher import WebTeacher, check_steps
-from ilrl.web.teacher import warnings as dry_warnings
+from ilrl.web.teacher import dry_run_warnings as dry_warnings
 
 VOCABULARY = Vocabulary(
     {"grasp": "close the gripper", "push": "slide", "retract": "open and go"},

@@ -392,6 +392,7 @@ def test_typed_demonstrations_are_confirmed_and_refused_where_the_eye_is(
     assert shown >= 0.95 * natural, (shown, natural)
     page.get_by_role("button", name=re.compile("^Submit anyway")).click()
     committed(page, 1)
+    says(page, f"Demonstration taken: {COLLIDES}")  # in view once the question's card closes
     # Its replay: large enough to see, with the outcome's caption wrapped, not cut.
     gif = page.get_by_role("img", name=re.compile("^Animation of episode 1"))
     gif.wait_for(timeout=WAIT)
@@ -400,7 +401,7 @@ def test_typed_demonstrations_are_confirmed_and_refused_where_the_eye_is(
         "[document.getElementById('last-img').naturalWidth,"
         " document.getElementById('last-img').naturalHeight]"
     )
-    assert size[0] >= 480 and size[1] >= 360 + 40, size
+    assert size[0] >= 400 and size[1] >= 300 + 40, size
     assert run.wait() == 0, "".join(run.stderr)
     with ExperienceStore.open(out / "experience.sqlite", read_only=True) as store:
         episode = store.episode(1)

@@ -48,7 +48,7 @@ from ilrl.actions import ActionSequence
 from ilrl.teaching import DryRun, Question, TeachingView, Vocabulary
 from ilrl.web.refusal import MAX_UPLOAD_BYTES, Refused
 
-__all__ = ["MAX_UPLOAD_BYTES", "Refused", "WebTeacher", "check_steps", "warnings"]
+__all__ = ["MAX_UPLOAD_BYTES", "Refused", "WebTeacher", "check_steps", "dry_run_warnings"]
 
 #: Animations kept in memory (the last episodes' and previews').
 _KEEP = 8
@@ -70,7 +70,7 @@ def _stop(dry: DryRun) -> int | None:
     return max(i for i, r in enumerate(ran) if r)
 
 
-def warnings(dry: DryRun) -> list[str]:
+def dry_run_warnings(dry: DryRun) -> list[str]:
     """What a dry run says will go wrong, one sentence each, steps numbered from 1.
 
     The robot stopping at a step (a collision), the task not being solved,
@@ -101,7 +101,7 @@ def _dry(dry: DryRun) -> dict[str, Any]:
         "outcome": dry.outcome,
         "reward": dry.reward,
         "idle": len(dry.idle_steps),
-        "warnings": warnings(dry),
+        "warnings": dry_run_warnings(dry),
     }
 
 

@@ -60,7 +60,7 @@ class TabletopView:
         library: Any = None,
         seed: int = 0,
         scene_size: tuple[int, int] = (640, 480),
-        frame_size: tuple[int, int] = (480, 360),
+        frame_size: tuple[int, int] = (400, 300),
     ) -> None:
         self._library = library
         self.seed = int(seed)
