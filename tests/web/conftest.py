@@ -34,19 +34,22 @@ SHOTS = os.environ.get("ILRL_CONSOLE_SCREENSHOTS")
 class WebRun:
     """A child ``ilrl run ... --teacher web --port 0`` and the URL it printed."""
 
-    def __init__(self, out: Path, episodes: int, *extra: str) -> None:
+    def __init__(self, out: Path, episodes: int, *extra: str, quiet: bool = True) -> None:
         paths = [str(SRC), *filter(None, [os.environ.get("PYTHONPATH")])]
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(paths), "PYTHONUNBUFFERED": "1"}
         argv = [sys.executable, "-m", "ilrl.cli", "run", "single-box", "--teacher", "web"]
         argv += ["--port", "0", "--episodes", str(episodes), "--seed", "0", "--out", str(out)]
-        argv += ["--no-figures", "--quiet", *extra]
+        argv += ["--no-figures", *(["--quiet"] if quiet else []), *extra]
         self.proc = subprocess.Popen(
             argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env, text=True
         )
         self.lines: queue.Queue[str] = queue.Queue()
         self.stderr: list[str] = []
         threading.Thread(target=self._read, daemon=True).start()
-        threading.Thread(target=lambda: self.stderr.extend(self.proc.stderr), daemon=True).start()
+        self._errors = threading.Thread(
+            target=lambda: self.stderr.extend(self.proc.stderr), daemon=True
+        )
+        self._errors.start()
         self.url = self._url()
         self.base, _, self.token = self.url.partition("/?token=")
 
@@ -65,7 +68,9 @@ class WebRun:
             raise AssertionError("the run printed no URL: " + "".join(self.stderr)) from None
 
     def wait(self, timeout: float = 90) -> int:
-        return self.proc.wait(timeout)
+        code = self.proc.wait(timeout)
+        self._errors.join(10)  # all of its stderr read
+        return code
 
     def kill(self) -> None:
         if self.proc.poll() is None:
@@ -77,8 +82,8 @@ class WebRun:
 def web_run(tmp_path: Path) -> Iterator:
     runs: list[WebRun] = []
 
-    def start(episodes: int, *extra: str, out: Path | None = None) -> WebRun:
-        run = WebRun(out or tmp_path / "run", episodes, *extra)
+    def start(episodes: int, *extra: str, out: Path | None = None, quiet: bool = True) -> WebRun:
+        run = WebRun(out or tmp_path / "run", episodes, *extra, quiet=quiet)
         runs.append(run)
         return run
 

@@ -10,7 +10,7 @@ kills the server while a question is pending and resumes it. A third types
 demonstrations that collide, fail or have an idle step, on a 1366x768 window:
 each gets a confirmation next to Submit that names what will happen, nothing
 is stored until it is confirmed, and typos get their message next to the
-button pressed, steps counted from 1.
+button pressed, steps counted from 1; its progress bar shows no ETA.
 """
 
 from __future__ import annotations
@@ -321,7 +321,7 @@ def test_typed_demonstrations_are_confirmed_and_refused_where_the_eye_is(
     web_run, browser, tmp_path, shoot
 ):
     out = tmp_path / "run"
-    run = web_run(1)
+    run = web_run(1, quiet=False)  # with its progress bar
     page = browser.new_page(viewport={"width": 1366, "height": 768})
     page.goto(run.url)
     q = next_question(page, None)
@@ -403,6 +403,9 @@ def test_typed_demonstrations_are_confirmed_and_refused_where_the_eye_is(
     )
     assert size[0] >= 400 and size[1] >= 300 + 40, size
     assert run.wait() == 0, "".join(run.stderr)
+    # The bar counts, but a person's pace makes no ETA (tqdm's "<00:00" left, its "s/ep").
+    bar = "".join(run.stderr)
+    assert "1/1" in bar and not re.search(r"<\d|s/ep|ep/s", bar), bar
     with ExperienceStore.open(out / "experience.sqlite", read_only=True) as store:
         episode = store.episode(1)
     assert str(episode.executed) == COLLIDES and episode.collision
