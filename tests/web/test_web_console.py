@@ -370,8 +370,8 @@ def test_typed_demonstrations_are_confirmed_and_refused_where_the_eye_is(
         assert 0 <= gap(page, box, submit) < 40
         assert stored_count(out) == 0 and page.evaluate("state.question.id") == q["id"]
     assert page.locator("#dry-steps li.idle").count() == 1
-    page.get_by_role("button", name="Change it").click()
-    assert box.is_hidden()
+    page.keyboard.press("Enter")  # the focus is on Change it: a stray Enter runs nothing
+    assert box.is_hidden() and stored_count(out) == 0
 
     # Only the page's confirmation of this very sequence executes it.
     for confirm in [None, True, TYPED]:

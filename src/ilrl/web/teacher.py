@@ -63,7 +63,7 @@ class _Answer:
 
 
 def _stop(dry: DryRun) -> int | None:
-    """The index of the step after which the robot stops (later steps do not run), if any."""
+    """The index of the step where the robot stops: the last that runs when later ones do not."""
     ran = [s.ran for s in dry.steps]
     if all(ran) or not any(ran):
         return None
