@@ -276,6 +276,12 @@ def test_a_killed_console_resumes_with_the_pending_question(web_run, browser, tm
     )
     assert stored_count(out) == 0
     page.get_by_role("button", name="Execute what I said").click()
+    # What it said ends in a step that does nothing: confirmed like a typed sequence.
+    asks_to_confirm(page, "Step 4 retract:rest does nothing")
+    chosen = page.get_by_role("button", name="Execute what I said")
+    assert 0 <= gap(page, page.get_by_role("alertdialog"), chosen) < 40
+    assert stored_count(out) == 0
+    page.get_by_role("button", name="Submit anyway").click()
     committed(page, 1)
     with ExperienceStore.open(out / "experience.sqlite", read_only=True) as store:
         assert str(store.episode(1).executed) == said
@@ -313,7 +319,7 @@ def gap(page, below, above) -> float:
     """Pixels from the bottom of ``above`` to the top of ``below``, both inside the viewport."""
     a, b = above.bounding_box(), below.bounding_box()
     height = page.viewport_size["height"]
-    assert 0 <= a["y"] and b["y"] + b["height"] <= height, "out of view"
+    assert 0 <= a["y"] and b["y"] + b["height"] <= height + 1, "out of view"  # + sub-pixels
     return b["y"] - (a["y"] + a["height"])
 
 

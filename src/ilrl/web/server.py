@@ -222,6 +222,7 @@ class ConsoleServer:
                         d.get("data"),
                         d.get("said"),
                         d.get("choice"),
+                        d.get("confirm"),
                     ),
                     ("demonstrate",),
                 ),

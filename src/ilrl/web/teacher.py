@@ -22,7 +22,8 @@ The rules the page relies on:
   seen what will happen and confirmed that very sequence; it is executed
   exactly as given (an exact demonstration);
 - a trajectory file whose segmentation differs from what the teacher says it
-  shows is not used until the teacher chooses which one is executed;
+  shows is not used until the teacher chooses which one is executed, and
+  what will be executed is confirmed as a typed sequence is;
 - closing the browser changes nothing: the run waits for an answer.
 """
 
@@ -492,9 +493,14 @@ class WebTeacher:
         return job
 
     def job_upload(
-        self, qid: Any, name: Any, data: Any, said: Any, choice: Any
+        self, qid: Any, name: Any, data: Any, said: Any, choice: Any, confirm: Any = None
     ) -> Callable[[], Any]:
-        """A job: a recorded trajectory file as the demonstration (see the module docs)."""
+        """A job: a recorded trajectory file as the demonstration (see the module docs).
+
+        What it will execute (the segmentation, or what the teacher said it
+        shows) is dry-run, and confirmed as a typed sequence is: with warnings,
+        only a ``confirm`` naming this choice and sequence executes it.
+        """
         from ilrl.demonstrations import Demonstration
 
         def job() -> Any:
@@ -539,6 +545,11 @@ class WebTeacher:
                 summary = f"trajectory {label}: executed as said, {stated}"
             else:
                 return {"mismatch": True, "segmented": str(segmented), "said": str(stated)}
+            executed = stated if result.exact else segmented
+            found = _dry(self.view.dry_run(self._env, executed))
+            key = f"{choice or 'read'} {executed}"
+            if found["warnings"] and confirm != key:
+                return {"needs_confirmation": True, "dry_run": found, "confirm": key}
             self.timings["answer"].append(time.time() - q["asked_at"])
             return _Answer(result, {"ok": True, "summary": summary})
 
