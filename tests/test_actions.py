@@ -94,7 +94,7 @@ class TestSpaceValidation:
         assert self.space.dim == 8
 
     def test_unknown_primitive(self):
-        with pytest.raises(ValueError, match=r"step 1 \(jump:rest\).*'jump'.*'grasp'"):
+        with pytest.raises(ValueError, match=r"step 2 \(jump:rest\).*'jump'.*'grasp'"):
             self.space.parse("grasp:start_0 jump:rest")
 
     def test_unknown_reference(self):
@@ -275,3 +275,17 @@ def test_decode_refuses_bool_and_complex_encodings(dtype):
     X = space.encode([ActionSequence.parse("grasp:a")]).to(dtype)
     with pytest.raises(TypeError, match="real-valued encoding"):
         space.decode(X)
+
+
+def test_a_spaces_messages_count_steps_from_1_in_its_own_vocabulary():
+    space = ActionSpace(["grasp", "push"], ["start_0", "rest"], max_length=3)
+    with pytest.raises(ValueError, match=r"^step 2 \(jump:rest\) has unknown primitive 'jump'"):
+        space.parse("grasp:start_0 jump:rest")
+    with pytest.raises(ValueError, match=r"^step 1 \(grasp:moon\) has unknown reference point"):
+        space.parse("grasp:moon")
+    with pytest.raises(ValueError) as caught:
+        space.parse("grasp:start_0 push")
+    assert str(caught.value).endswith("of the task, e.g. 'grasp:start_0'")
+    with pytest.raises(ValueError) as caught:
+        space.parse("  ")
+    assert str(caught.value).endswith("separated by spaces, e.g. 'grasp:start_0'")

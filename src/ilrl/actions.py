@@ -60,7 +60,7 @@ class Step:
         if len(parts) != 2 or not parts[0] or not parts[1]:
             raise ValueError(
                 f"malformed step {text!r}: write a step as 'primitive{_SEPARATOR}reference', "
-                f"e.g. 'open{_SEPARATOR}door'"
+                f"a primitive and a reference point of the task"
             )
         return cls(parts[0], parts[1])
 
@@ -129,8 +129,8 @@ class ActionSequence(Sequence[Step]):
         tokens = text.replace(",", " ").split()
         if not tokens:
             raise ValueError(
-                "an action sequence must hold at least one step, got empty text; write e.g. "
-                "'open:door walk:hall close:door'"
+                "an action sequence must hold at least one step, got empty text; write its "
+                "steps as primitive:reference, separated by spaces"
             )
         return cls(Step.parse(token) for token in tokens)
 
@@ -261,7 +261,8 @@ class ActionSpace:
                 f"{self.max_length}; shorten it or build the ActionSpace with a larger "
                 f"max_length"
             )
-        for position, step in enumerate(seq):
+        # Counted from 1, as a person counts the steps they typed.
+        for position, step in enumerate(seq, start=1):
             if step.primitive not in self._primitive_id:
                 raise ValueError(
                     f"step {position} ({step}) has unknown primitive {step.primitive!r}; "
@@ -275,8 +276,17 @@ class ActionSpace:
         return seq
 
     def parse(self, text: str) -> ActionSequence:
-        """Parse the text form and validate it against this space."""
-        return self.validate(ActionSequence.parse(text))
+        """Parse the text form and validate it against this space.
+
+        A malformed text's error ends with an example in this space's own
+        vocabulary (its first primitive and reference point).
+        """
+        try:
+            seq = ActionSequence.parse(text)
+        except ValueError as exc:
+            example = f"{self.primitives[0]}{_SEPARATOR}{self.references[0]}"
+            raise ValueError(f"{exc}, e.g. {example!r}") from None
+        return self.validate(seq)
 
     # --------------------------------------------------------------- encoding
     def encode(
