@@ -183,10 +183,11 @@ def test_the_search_returns_none_when_no_part_admits_a_candidate(env):
         PROPOSE,
         learner.best_known_sequence(state),
         decision.score,
-        f"the eq. 4 score {decision.score:.3f} is below θ = {theta:g}, but no candidate "
-        f"of its search is sure enough to try alone",
+        "it knows what it would do, but is not sure enough that it works here",
         "no_safe_candidate",
         theta,
+        f"eq. (4) score {decision.score:.3f}, θ = {theta:g}: below θ, but no candidate of its "
+        f"search passes its parts' bounds",
     )
 
 
@@ -209,7 +210,7 @@ class Asking(LearnerPart):
 
     def explain(self, state, sequence):
         self.explained.append(sequence)
-        return None if self.note is None else f"{self.note} ({sequence})"
+        return None if self.note is None else (f"{self.note} ({sequence})", f"n({sequence})")
 
 
 @pytest.mark.parametrize("theta, admit_none", [(10.0, True), (1e-9, False)])
@@ -228,28 +229,34 @@ def test_every_proposal_goes_through_the_parts_and_ends_with_their_notes(env, th
     assert first.proposals == [asked] and silent.proposals == [FAR_A]
     assert first.explained == silent.explained == [FAR_B]
     if admit_none:
-        base = (
-            f"the eq. 4 score {decision.score:.3f} is below θ = 10, but no candidate of its "
-            f"search is sure enough to try alone"
+        base = "it knows what it would do, but is not sure enough that it works here"
+        numbers = (
+            f"eq. (4) score {decision.score:.3f}, θ = 10: below θ, but no candidate of its "
+            f"search passes its parts' bounds"
         )
         assert plan.cause == "no_safe_candidate"
     else:
         base = (
-            f"the eq. 4 score {decision.score:.3f} is not below θ = 1e-09: no success it "
-            f"knows is near enough and good enough here"
+            "none of its successes is close enough to this situation for it to be sure what to do"
+        )
+        numbers = (
+            f"eq. (4) score {decision.score:.3f}, θ = 1e-09: not below θ (no success near "
+            f"enough and good enough)"
         )
         assert plan.cause == "score"
-    assert plan.reason == f"{base}. first says ({FAR_B})"
+    assert plan.reason == f"{base}; first says ({FAR_B})"
+    assert plan.details == f"{numbers}; n({FAR_B})"
     # Two notes are joined with a semicolon; a plan to act asks nothing of them.
     both = InteractiveLearner(
         env, None, None, settings, parts=[Asking(LIFT, "one"), Asking(PUSH, "two")]
     )
     both.replay(stored(env, HISTORY))
     if not admit_none:
-        assert both.plan(state).reason.endswith(f". one ({PUSH}); two ({PUSH})")
+        assert both.plan(state).reason.endswith(f"; one ({PUSH}); two ({PUSH})")
+        assert both.plan(state).details.endswith(f"; n({PUSH}); n({PUSH})")
     else:
         acting = both.plan(state)
-        assert acting.kind is ACT and ". one" not in acting.reason
+        assert acting.kind is ACT and "one (" not in acting.reason and "n(" not in acting.details
 
 
 def test_the_search_charges_its_time_to_the_model(env):
@@ -275,9 +282,10 @@ def test_a_plan_says_why_with_eq_4s_score(env, theta):
             ACT,
             choice,
             score,
-            f"the eq. 4 score {score:.3f} is below θ = 10: it acts alone",
+            "it is sure enough of what to do here: it acts alone",
             "score",
             10.0,
+            f"eq. (4) score {score:.3f}, θ = 10: below θ",
         )
     else:
         assert decision.kind is PROPOSE
@@ -285,10 +293,11 @@ def test_a_plan_says_why_with_eq_4s_score(env, theta):
             PROPOSE,
             decision.proposal,
             score,
-            f"the eq. 4 score {score:.3f} is not below θ = 1e-09: no success it knows is "
-            f"near enough and good enough here",
+            "none of its successes is close enough to this situation for it to be sure what to do",
             "score",
             1e-9,
+            f"eq. (4) score {score:.3f}, θ = 1e-09: not below θ (no success near enough and "
+            f"good enough)",
         )
 
 
@@ -310,13 +319,15 @@ def test_a_new_task_class_is_named_in_the_proposal(library):
             PROPOSE,
             decision.proposal,
             decision.score,
-            f"this is a new task class for it (no success yet with these context features "
-            f"n_boxes, box); the eq. 4 score {decision.score:.3f} is not below θ = 1e-09. "
+            "this kind of task is new to it: it has not yet solved one with these context "
+            "features n_boxes, box; "
             # The evidence part's note: the sequence has no outcome in this class.
-            f"it has not tried {decision.proposal} in this task class yet (it acts alone "
-            f"above 97.7 %)",
+            f"it has not run {decision.proposal} in this kind of task yet (it acts alone "
+            f"only when 97.7 % sure)",
             "new_task_class",
             1e-9,
+            f"eq. (4) score {decision.score:.3f}, θ = 1e-09: not below θ; outcome model of "
+            f"{decision.proposal} in this class: no outcome, prior N(0, 1)",
         )
         # In the class of the success it is the score again.
         same = learner.plan(learner.features(obs_a))
@@ -329,7 +340,12 @@ def test_with_no_success_the_plan_asks_for_a_demonstration(env):
     learner = InteractiveLearner(env, None, None, LearnerSettings())
     state = learner.features(env.reset(seed=0)[0])
     assert learner.plan(state) == Plan(
-        DEMONSTRATE, None, None, "it has no success yet to start from", "no_success", None
+        DEMONSTRATE,
+        None,
+        None,
+        "it has not succeeded at anything yet, so it needs you to show it once",
+        "no_success",
+        None,
     )
 
 
@@ -383,7 +399,9 @@ def test_an_exact_demonstration_is_executed_as_given_else_its_segmentation(table
     # The teacher was told why before it was asked.
     (question,) = teacher.questions
     assert (question.episode, question.kind, question.cause) == (1, DEMONSTRATE, "no_success")
-    assert question.reason == "it has no success yet to start from"
+    assert (
+        question.reason == "it has not succeeded at anything yet, so it needs you to show it once"
+    )
     # A second computation of the episode: the same reset, the same sequence.
     obs, _ = table.reset(seed=int_seed(2, 1, "env"))
     assert ep.state == tuple(map(float, obs))

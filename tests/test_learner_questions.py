@@ -80,7 +80,7 @@ def test_every_question_says_why_against_eq_4(library):
         if kind == "question" and item.kind == PROPOSE:
             assert item.theta == theta and item.reason
             if item.cause in ("score", "new_task_class"):
-                assert item.score >= theta and f"θ = {theta:g}" in item.reason
+                assert item.score >= theta and f"θ = {theta:g}: not below θ" in item.details
             if item.cause == "no_safe_candidate":
                 assert item.score < theta
     rejected = [q for q in questions if q.cause == "rejected"]

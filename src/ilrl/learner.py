@@ -203,6 +203,7 @@ class Plan:
         reason: Why, in words for the teacher (see :class:`~ilrl.teaching.Question`).
         cause: The reason as a key (see :class:`~ilrl.teaching.Question`).
         threshold: What ``score`` was compared with (``None``: nothing).
+        details: The numbers behind ``reason``, in the method's terms.
     """
 
     kind: Decision
@@ -211,6 +212,7 @@ class Plan:
     reason: str = ""
     cause: str = ""
     threshold: float | None = None
+    details: str = ""
 
     def __post_init__(self) -> None:
         try:
@@ -264,34 +266,34 @@ class Eq4Policy:
         theta = learner.settings.theta
         score = decision.score
         if decision.kind == DEMONSTRATE:
-            why = "it has no success yet to start from"
+            why = "it has not succeeded at anything yet, so it needs you to show it once"
             return Plan(DEMONSTRATE, None, score, why, "no_success")
         assert score is not None
+        eq4 = f"eq. (4) score {score:.3f}, θ = {theta:g}"
         if decision.kind == ACT:
             choice = learner.choose_autonomously(state, decision.proposal)
             if choice is not None:
-                why = f"the eq. 4 score {score:.3f} is below θ = {theta:g}: it acts alone"
-                return Plan(ACT, choice, score, why, "score", theta)
+                why = "it is sure enough of what to do here: it acts alone"
+                return Plan(ACT, choice, score, why, "score", theta, f"{eq4}: below θ")
             cause = "no_safe_candidate"
-            why = (
-                f"the eq. 4 score {score:.3f} is below θ = {theta:g}, but no candidate of its "
-                f"search is sure enough to try alone"
-            )
+            why = "it knows what it would do, but is not sure enough that it works here"
+            numbers = f"{eq4}: below θ, but no candidate of its search passes its parts' bounds"
             proposal = learner.best_known_sequence(state)
         elif learner.in_new_task_class(state):
             cause = "new_task_class"
             why = (
-                f"this is a new task class for it (no success yet with these "
-                f"{learner.context_names()}); the eq. 4 score {score:.3f} is not below "
-                f"θ = {theta:g}"
+                f"this kind of task is new to it: it has not yet solved one with these "
+                f"{learner.context_names()}"
             )
+            numbers = f"{eq4}: not below θ"
             proposal = decision.proposal
         else:
             cause = "score"
             why = (
-                f"the eq. 4 score {score:.3f} is not below θ = {theta:g}: no success it knows "
-                f"is near enough and good enough here"
+                "none of its successes is close enough to this situation for it to be sure "
+                "what to do"
             )
+            numbers = f"{eq4}: not below θ (no success near enough and good enough)"
             proposal = decision.proposal
         assert proposal is not None
         t0 = time.perf_counter()
@@ -300,8 +302,9 @@ class Eq4Policy:
         notes = [note for part in learner.parts if (note := part.explain(state, proposal))]
         learner.timings["model"] += time.perf_counter() - t0
         if notes:
-            why = f"{why}. " + "; ".join(notes)
-        return Plan(PROPOSE, proposal, score, why, cause, theta)
+            why = f"{why}; " + "; ".join(words for words, _ in notes)
+            numbers = f"{numbers}; " + "; ".join(n for _, n in notes if n)
+        return Plan(PROPOSE, proposal, score, why, cause, theta, numbers)
 
 
 class InteractiveLearner:
@@ -606,7 +609,15 @@ class InteractiveLearner:
             executed = plan.sequence
         elif plan.kind is DEMONSTRATE:
             self._tell(
-                Question(episode, DEMONSTRATE, plan.reason, plan.cause, plan.score, plan.threshold)
+                Question(
+                    episode,
+                    DEMONSTRATE,
+                    plan.reason,
+                    plan.cause,
+                    plan.score,
+                    plan.threshold,
+                    details=plan.details,
+                )
             )
             executed, demonstration = self._demonstration()
         else:
@@ -614,7 +625,14 @@ class InteractiveLearner:
             assert proposal is not None
             self._tell(
                 Question(
-                    episode, PROPOSE, plan.reason, plan.cause, plan.score, plan.threshold, proposal
+                    episode,
+                    PROPOSE,
+                    plan.reason,
+                    plan.cause,
+                    plan.score,
+                    plan.threshold,
+                    proposal,
+                    details=plan.details,
                 )
             )
             t0 = time.perf_counter()

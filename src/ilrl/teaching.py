@@ -161,6 +161,9 @@ class Question:
         score: The eq. 4 score (``None`` without one).
         theta: The threshold it is compared with (``None``: not used).
         proposal: The proposed sequence (for ``propose``), or the rejected one.
+        details: The numbers behind ``reason``, in the method's terms (the
+            eq. (4) score against ``theta``, what its models say of the
+            proposal), for a teacher who asks for them.
     """
 
     episode: int
@@ -170,6 +173,7 @@ class Question:
     score: float | None = None
     theta: float | None = None
     proposal: ActionSequence | None = None
+    details: str = ""
 
 
 @dataclass(frozen=True)

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 import pytest
 import torch
 
@@ -149,13 +152,42 @@ def test_the_explanation_gives_the_counts_and_how_sure_it_is():
     e = part()
     s = state(0.2, 0.2)
     assert e.explain(s, LIFT) == (
-        f"it has not tried {LIFT} in this task class yet (it acts alone above 97.7 %)"
+        f"it has not run {LIFT} in this kind of task yet (it acts alone only when 97.7 % sure)",
+        f"outcome model of {LIFT} in this class: no outcome, prior N(0, 1)",
     )
-    e.record(episode(1, s, LIFT), s)
-    e.record(episode(2, state(0.3, 0.2), LIFT, success=False), state(0.3, 0.2))
-    text = e.explain(s, LIFT)
-    assert text.startswith(f"{LIFT} worked 1 of 2 times in this task class; how sure it is")
-    assert text.endswith("(it acts alone above 97.7 %)")
+    done = [(state(0.2, 0.2), True, False), (state(0.3, 0.2), False, False)]
+    done.append((state(0.45, 0.45), False, True))
+    for n, (at, success, collision) in enumerate(done, start=1):
+        e.record(episode(n, at, LIFT, success=success, collision=collision), at)
+    (fit,) = e.model.groups().values()
+    # The posterior in closed form, from the fitted lengthscale and noise.
+    S = np.array([at[:2].tolist() for at, _, _ in done])
+    y = np.array([1.0, -1.0, -1.0])
+
+    def k(a, b):
+        return np.exp(-0.5 * ((a[:, None] - b[None]) ** 2).sum(-1) / fit.lengthscale**2)
+
+    K = k(S, S) + fit.noise * np.eye(3)
+    for query, where in (((0.2, 0.2), "some of them close to here"), ((0.0, 0.45), None)):
+        q = np.array([query])
+        mu = float((k(q, S) @ np.linalg.solve(K, y))[0])
+        sd = math.sqrt(1 - float((k(q, S) @ np.linalg.solve(K, k(q, S).T))[0, 0]))
+        near = float(np.sqrt(((S - q) ** 2).sum(-1)).min())
+        if where is None:
+            assert near > fit.lengthscale
+            where = "but none of them close to here"
+        sure = 0.5 * (1 + math.erf(mu / sd / math.sqrt(2)))
+        words, numbers = e.explain(state(*query), LIFT)
+        assert words == (
+            f"it has run {LIFT} 3 times in this kind of task (1 worked, 1 failed, 1 collided), "
+            f"{where}: it is {100 * sure:.0f} % sure that it works here, and it acts alone "
+            f"only when 97.7 % sure"
+        )
+        assert numbers.startswith(
+            f"outcome model of {LIFT} in this class: mean {mu:.2f}, sd {sd:.2f}, bound "
+            f"mean - 2 sd = {mu - 2 * sd:.2f}; fitted lengthscale {fit.lengthscale:g} "
+            f"(the nearest outcome {near:.3g} away), noise {fit.noise:g}, 3 outcomes"
+        )
 
 
 def test_it_needs_a_layout_and_known_local_primitives():

@@ -128,7 +128,8 @@ def test_five_episodes_taught_through_the_page(web_run, browser, tmp_path, shoot
     scene.wait_for()
     assert page.evaluate("document.getElementById('scene-img').naturalWidth") > 0
     assert page.locator("#scene").get_by_text("start_0", exact=True).is_visible()  # labelled
-    assert "no success yet" in page.locator("#why").inner_text()
+    assert "has not succeeded at anything yet" in page.locator("#why").inner_text()
+    assert not page.locator("#why-numbers").is_visible()  # a demonstration has no numbers
     shoot(page, "console-demonstrate")
 
     # Bad input gets a message and changes nothing.
@@ -182,6 +183,13 @@ def test_five_episodes_taught_through_the_page(web_run, browser, tmp_path, shoot
         episode = q["episode"]
         if q["kind"] == "propose" and rejected is None:
             proposal = q["proposal"]["sequence"]
+            # The reason in words; the numbers behind it on demand.
+            assert "eq. (4)" not in page.locator("#why").inner_text()
+            assert not page.locator("#why-details").is_visible()
+            page.get_by_text("The numbers behind it").click()
+            numbers = page.locator("#why-details").inner_text()
+            assert numbers == q["details"] and f"θ = {q['theta']:g}" in numbers
+            assert f"outcome model of {proposal} in this class" in numbers
             page.get_by_role("button", name="Reject").click()
             q = next_question(page, previous)
             previous = q["id"]

@@ -96,8 +96,13 @@ class LearnerPart:
         """
         return admitted
 
-    def explain(self, state: Tensor, sequence: ActionSequence) -> str | None:
-        """What the part's model says of ``sequence`` at ``state``, for the teacher."""
+    def explain(self, state: Tensor, sequence: ActionSequence) -> tuple[str, str] | None:
+        """What the part's model says of ``sequence`` at ``state``, for the teacher.
+
+        Returns:
+            ``(words, numbers)``: a clause in the teacher's words, then the
+            model's quantities behind it (``""``: none); ``None``: nothing to say.
+        """
         return None
 
     def proposal(self, state: Tensor, proposal: ActionSequence) -> ActionSequence:

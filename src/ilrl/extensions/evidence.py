@@ -113,6 +113,9 @@ class Evidence(LearnerPart):
             lengthscale=self.settings.lengthscale,
             capped=self._local_ids,
         )
+        # How many of each (class, sequence)'s failures were collisions: words for the
+        # teacher only; the outcome model counts every failure alike.
+        self._collisions: dict[tuple, int] = {}
         self._continuous = torch.zeros(learner.state_dim, dtype=torch.bool)
         self._continuous[list(layout.continuous)] = True
 
@@ -125,10 +128,11 @@ class Evidence(LearnerPart):
         ``-1`` is the value model's (the paper's rule), where the search's values
         and the proposals see it.
         """
-        self.model.add(
-            self.learner.inputs(state, [episode.executed]),
-            torch.tensor([1.0 if episode.success else -1.0], dtype=torch.float64),
-        )
+        x = self.learner.inputs(state, [episode.executed])
+        self.model.add(x, torch.tensor([1.0 if episode.success else -1.0], dtype=torch.float64))
+        if episode.collision:
+            key = self.model.key(x[0])
+            self._collisions[key] = self._collisions.get(key, 0) + 1
 
     def _tried_here(self, state: Tensor) -> list[ActionSequence]:
         """The sequences with outcomes in ``state``'s task class, in first-tried order."""
@@ -172,21 +176,53 @@ class Evidence(LearnerPart):
             value_ok = value_ok & ~local
         return admitted & torch.where(tried, outcome_ok, value_ok)
 
-    def explain(self, state: Tensor, sequence: ActionSequence) -> str | None:
-        """How often ``sequence`` worked in this class, and how sure the model is of it here."""
+    def explain(self, state: Tensor, sequence: ActionSequence) -> tuple[str, str] | None:
+        """How often ``sequence`` ran in this class and how it went; how sure the model is here.
+
+        The words say whether any of its outcomes lies within one fitted
+        lengthscale of ``state`` (how far one outcome carries); the numbers
+        give the outcome model's posterior and fit.
+        """
         x = self.learner.inputs(state, [sequence])
         group = self.model.group_of(x[0])
         kappa = self.settings.confidence
-        need = f"it acts alone above {100 * _normal_cdf(kappa):.1f} %"
-        if group is None:
-            return f"it has not tried {sequence} in this task class yet ({need})"
+        need = f"it acts alone only when {100 * _normal_cdf(kappa):.1f} % sure"
+        if group is None or group.fit is None:
+            return (
+                f"it has not run {sequence} in this kind of task yet ({need})",
+                f"outcome model of {sequence} in this class: no outcome, prior N(0, 1)",
+            )
+        n = group.y.shape[0]
         worked = int((group.y > 0).sum())
+        collided = self._collisions.get(self.model.key(x[0]), 0)
+        failed = n - worked - collided
+        how = [f"{worked} worked"]
+        if failed:
+            how.append(f"{failed} failed")
+        if collided:
+            how.append(f"{collided} collided")
+        fit = group.fit
+        near = torch.cdist(x[:, self.model.continuous].to(group.S.dtype), group.S).min()
+        close = float(near) <= fit.lengthscale
+        if n == 1:
+            where = "close to here" if close else "but not close to here"
+        else:
+            where = "some of them close to here" if close else "but none of them close to here"
         mean, var = self.model.predict(x)
-        sure = _normal_cdf(float(mean[0]) / max(float(var[0]) ** 0.5, 1e-12))
-        return (
-            f"{sequence} worked {worked} of {group.y.shape[0]} times in this task class; "
-            f"how sure it is that it works here: {100 * sure:.0f} % ({need})"
+        sd = max(float(var[0]) ** 0.5, 1e-12)
+        sure = _normal_cdf(float(mean[0]) / sd)
+        runs = "once" if n == 1 else f"{n} times"
+        words = (
+            f"it has run {sequence} {runs} in this kind of task ({', '.join(how)}), {where}: "
+            f"it is {100 * sure:.0f} % sure that it works here, and {need}"
         )
+        numbers = (
+            f"outcome model of {sequence} in this class: mean {float(mean[0]):.2f}, "
+            f"sd {sd:.2f}, bound mean - {kappa:g} sd = {float(mean[0]) - kappa * sd:.2f}; "
+            f"fitted lengthscale {fit.lengthscale:g} (the nearest outcome {float(near):.3g} "
+            f"away), noise {fit.noise:g}, {n} outcome{'s' if n != 1 else ''}"
+        )
+        return words, numbers
 
     def proposal(self, state: Tensor, proposal: ActionSequence) -> ActionSequence:
         """Of the sequences tried here with a positive outcome mean, the one whose

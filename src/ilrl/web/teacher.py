@@ -336,6 +336,7 @@ class WebTeacher:
             "episode": why.episode if why is not None else None,
             "kind": kind,
             "reason": why.reason if why is not None else "",
+            "details": why.details if why is not None else "",
             "cause": why.cause if why is not None else "",
             "score": why.score if why is not None else None,
             "theta": why.theta if why is not None else None,

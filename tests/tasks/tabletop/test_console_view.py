@@ -94,5 +94,8 @@ def test_a_typed_demonstration_is_executed_as_typed(library):
     # help lists the primitives and reference points with their meanings
     assert "push       slide what the hand holds" in text and "store_b_2" in text
     # why it asks, and the outcome with its reason after the episode
-    assert "--- Episode 1: the robot asks because it has no success yet to start from." in text
+    assert (
+        "--- Episode 1: the robot asks because it has not succeeded at anything yet, so it "
+        "needs you to show it once." in text
+    )
     assert "--- Episode 1 (demonstration): executed push:target_0 retract:rest: failed:" in text

@@ -355,6 +355,8 @@ class TerminalTeacher:
     def on_question(self, question: Any) -> None:
         """Say which episode asks and why (called by the learner before each question)."""
         self._say(f"--- Episode {question.episode}: the robot asks because {question.reason}.")
+        if question.details:
+            self._say(f"    (the numbers: {question.details})")
 
     def on_outcome(self, outcome: Any) -> None:
         """Print an episode's outcome and its reason (called once it is committed)."""
