@@ -526,7 +526,7 @@ def _tasks(args: argparse.Namespace) -> int:
     tasks = installed_tasks()
     for task in tasks.values():
         print(f"{task.name}: {task.description}")
-        print(f"  teachers: {', '.join(task.teachers)}; [env] keys: ", end="")
+        print(f"  teachers: {', '.join(task.teacher_kinds)}; [env] keys: ", end="")
         print(", ".join(task.env_table.model_fields))
         for e in task.experiments:
             print(f"  ilrl run {e.name:<14} {e.episodes:>4} episodes  {e.description}")
@@ -620,7 +620,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--teacher",
         default="scripted",
         metavar="KIND",
-        help="scripted (default) or another of the task's teachers (tabletop: terminal, web)",
+        help="scripted (default), web (the browser console, every task) or another of the "
+        "task's teachers (tabletop: terminal)",
     )
     run.add_argument(
         "--host",

@@ -233,15 +233,19 @@ class ScenePicture:
     """A rendered picture of the current task's scene.
 
     Attributes:
-        image: ``height x width x 3`` ``uint8`` RGB.
+        image: ``height x width x 3`` ``uint8`` RGB, or ``None`` where the
+            task draws no picture (``features`` then describes the scene).
         points: Reference-point name to its (column, row) in the image, in
             pixels from the top left (points outside the image are left out).
         alt: A text description of the picture, starting with ``"Scene"``.
+        features: The state's features by name, each value as text, shown
+            as a table beside (or instead of) the picture; empty: none.
     """
 
-    image: np.ndarray
+    image: np.ndarray | None
     points: Mapping[str, tuple[float, float]]
     alt: str
+    features: Mapping[str, str] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -272,6 +276,9 @@ class DryRun:
         success: Whether the task would be solved.
         outcome: The outcome and its reason, in words.
         reward: The reward it would earn.
+        simulated: Whether the sequence was tried at all; ``False`` where the
+            env cannot try a sequence beforehand (``success`` and ``reward``
+            then say nothing, and ``outcome`` says so).
     """
 
     sequence: str
@@ -279,6 +286,7 @@ class DryRun:
     success: bool
     outcome: str
     reward: float
+    simulated: bool = True
 
     @property
     def idle_steps(self) -> tuple[StepReport, ...]:
@@ -299,7 +307,11 @@ class TeachingView(Protocol):
     """What a console needs of a task to let a person teach it (see the module docs).
 
     Every method is about the env's current task; none changes the episode
-    (a dry run simulates on a copy of the scene).
+    (a dry run simulates on a copy of the scene). A task without a view of
+    its own is taught through :class:`~ilrl.web.view.GenericView`, built
+    from the task contract. Optional, used when present: ``previews(env)``,
+    whether :meth:`render_episode` can draw (``False``: the console offers
+    no preview and says why).
     """
 
     def describe(self, env: Any) -> str:

@@ -1,6 +1,7 @@
 """Helpers of the teaching console's tests: a real ``ilrl run --teacher web`` and a real browser.
 
-Each test starts ``ilrl run single-box --teacher web --port 0`` as a child
+Each test starts ``ilrl run single-box --teacher web --port 0`` (or another
+experiment: the Panda shelf, the sorting example) as a child
 process, reads the URL it prints, and drives the page with Playwright in
 headless Chromium (Debian's ``chromium``, which ``make install`` installs where
 missing: Playwright's own browser download is not reachable).
@@ -26,18 +27,28 @@ pytest.importorskip("uvicorn", exc_type=ModuleNotFoundError)
 pytest.importorskip("imageio", exc_type=ModuleNotFoundError)
 pytest.importorskip("playwright", exc_type=ModuleNotFoundError)
 
-SRC = Path(__file__).resolve().parents[2] / "src"
+ROOT = Path(__file__).resolve().parents[2]
+SRC = ROOT / "src"
+#: The sorting example's source, for a checkout where it is not installed.
+SORTING_SRC = ROOT / "examples" / "ilrl-sorting" / "src"
 #: Where the tests put their screenshots for the docs, when set.
 SHOTS = os.environ.get("ILRL_CONSOLE_SCREENSHOTS")
 
 
 class WebRun:
-    """A child ``ilrl run ... --teacher web --port 0`` and the URL it printed."""
+    """A child ``ilrl run EXPERIMENT --teacher web --port 0`` and the URL it printed."""
 
-    def __init__(self, out: Path, episodes: int, *extra: str, quiet: bool = True) -> None:
-        paths = [str(SRC), *filter(None, [os.environ.get("PYTHONPATH")])]
+    def __init__(
+        self,
+        out: Path,
+        episodes: int,
+        *extra: str,
+        quiet: bool = True,
+        experiment: str = "single-box",
+    ) -> None:
+        paths = [str(SRC), str(SORTING_SRC), *filter(None, [os.environ.get("PYTHONPATH")])]
         env = {**os.environ, "PYTHONPATH": os.pathsep.join(paths), "PYTHONUNBUFFERED": "1"}
-        argv = [sys.executable, "-m", "ilrl.cli", "run", "single-box", "--teacher", "web"]
+        argv = [sys.executable, "-m", "ilrl.cli", "run", experiment, "--teacher", "web"]
         argv += ["--port", "0", "--episodes", str(episodes), "--seed", "0", "--out", str(out)]
         argv += ["--no-figures", *(["--quiet"] if quiet else []), *extra]
         self.proc = subprocess.Popen(
@@ -82,8 +93,14 @@ class WebRun:
 def web_run(tmp_path: Path) -> Iterator:
     runs: list[WebRun] = []
 
-    def start(episodes: int, *extra: str, out: Path | None = None, quiet: bool = True) -> WebRun:
-        run = WebRun(out or tmp_path / "run", episodes, *extra, quiet=quiet)
+    def start(
+        episodes: int,
+        *extra: str,
+        out: Path | None = None,
+        quiet: bool = True,
+        experiment: str = "single-box",
+    ) -> WebRun:
+        run = WebRun(out or tmp_path / "run", episodes, *extra, quiet=quiet, experiment=experiment)
         runs.append(run)
         return run
 

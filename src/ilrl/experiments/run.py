@@ -225,9 +225,10 @@ def make_teacher(
     from ilrl.tasks.base import TeacherRequest
 
     task = task_of(config if config is not None else default_config("stack"))
-    if kind not in task.teachers:
+    if kind not in task.teacher_kinds:
         raise RunError(
-            f"task {task.name!r} has no {kind!r} teacher; choose one of {', '.join(task.teachers)}"
+            f"task {task.name!r} has no {kind!r} teacher; "
+            f"choose one of {', '.join(task.teacher_kinds)}"
         )
     request = TeacherRequest(
         kind,
@@ -240,13 +241,59 @@ def make_teacher(
         history=tuple(history),
     )
     try:
+        if kind not in task.teachers:  # web, for a task that builds no console of its own
+            return _web_teacher(task, request)
         return task.make_teacher(request)
     except ValueError as exc:
         raise RunError(str(exc)) from None
 
 
+def _web_teacher(task: Any, request: Any) -> Any:
+    """The console of a task that lists no ``web`` teacher: its ``view``, or the generic one.
+
+    Raises:
+        ValueError: For options other than ``host`` and ``port``, or a
+            console that cannot listen where asked.
+    """
+    from ilrl.web import WebTeacher
+    from ilrl.web.view import GenericView
+
+    options = dict(request.options)
+    unknown = sorted(set(options) - {"host", "port"})
+    if unknown:
+        raise ValueError(f"the web teacher takes host and port, not {', '.join(unknown)}")
+    if task.view is not None:
+        view = task.view(request.segmenter, request.seed)
+    else:
+        view = GenericView(request.segmenter, request.seed)
+    return WebTeacher(view, request.env, output=request.output, history=request.history, **options)
+
+
+def _make_run_env(config: ExperimentConfig, teacher: str, gui: bool) -> Any:
+    """The run's env; one that a person watches renders images where the task can.
+
+    The terminal teacher and a console built from the task contract show
+    ``env.render()``, so they ask for ``render_mode="rgb_array"``; an env
+    that refuses it (a task that draws nothing) is built without.
+    """
+    task = task_of(config)
+    options: dict[str, Any] = {"gui": True} if gui else {}
+    wants_pictures = teacher == "terminal" or (teacher == "web" and task.view is None)
+    try:
+        if wants_pictures:
+            try:
+                return make_env(config, render_mode="rgb_array", **options)
+            except (TypeError, ValueError):
+                pass  # it draws nothing: the console shows the state's table instead
+        return make_env(config, **options)
+    except TypeError as exc:
+        if gui:
+            raise RunError(f"the {task.name!r} task's env has no GUI (--gui): {exc}") from None
+        raise
+
+
 def _check_teacher(config: ExperimentConfig, teacher: str) -> None:
-    kinds = task_of(config).teachers
+    kinds = task_of(config).teacher_kinds
     if teacher not in kinds:
         raise RunError(f"unknown teacher {teacher!r}; choose one of {', '.join(kinds)}")
     if teacher != "scripted" and not config.teacher.perfect:
@@ -846,15 +893,7 @@ def _run_locked(
         t0 = time.perf_counter()
         task = task_of(config)
         library = task.make_segmenter()
-        env_options: dict[str, Any] = {"render_mode": "rgb_array"} if teacher == "terminal" else {}
-        if gui:
-            env_options["gui"] = True
-        try:
-            env = make_env(config, **env_options)
-        except TypeError as exc:
-            if gui:
-                raise RunError(f"the {task.name!r} task's env has no GUI (--gui): {exc}") from None
-            raise
+        env = _make_run_env(config, teacher, gui)
         from ilrl.tasks.contract import env_attribute
 
         layout = env_attribute(env, "state_layout")

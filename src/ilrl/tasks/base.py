@@ -97,7 +97,9 @@ class Task:
         make_teacher: Builds a teacher from a :class:`TeacherRequest`.
         make_segmenter: Builds the segmenter.
         teachers: The teacher kinds ``make_teacher`` knows; the first is
-            the default of ``ilrl run``.
+            the default of ``ilrl run``. Every task is also taught from the
+            browser (``web``, see :attr:`teacher_kinds`) without listing it
+            here: with its ``view``, or the generic one.
         figures: Returns the task's figure writers by file name (called when a
             run draws its figures, so that importing the plugin stays cheap):
             each takes the run's episodes and its ``[env]`` table and returns
@@ -112,7 +114,8 @@ class Task:
         view: Builds the task's :class:`~ilrl.teaching.TeachingView` (what a
             person teaching it sees: the scene, the vocabulary's meanings, dry
             runs) from the segmenter (``None``: the task's default) and a
-            seed; ``None``: the task has none.
+            seed; ``None``: the console uses
+            :class:`~ilrl.web.view.GenericView`, built from the task contract.
         policy_map: Draws what a run's learner would do over states of the
             task's choosing (``ilrl policy-map``; the tabletop's is the
             paper's Fig. 3), called as ``policy_map(env, env_table, episodes,
@@ -151,6 +154,11 @@ class Task:
         for part in ("make_env", "make_teacher", "make_segmenter"):
             if not callable(getattr(self, part)):
                 raise TypeError(f"task {self.name!r}: {part} must be callable")
+
+    @property
+    def teacher_kinds(self) -> tuple[str, ...]:
+        """Every teacher kind ``ilrl run --teacher`` takes: ``teachers``, and ``web`` always."""
+        return self.teachers if "web" in self.teachers else (*self.teachers, "web")
 
     def experiment(self, name: str) -> Experiment:
         """The experiment of that name.

@@ -76,8 +76,12 @@ def dry_run_warnings(dry: DryRun) -> list[str]:
 
     The robot stopping at a step (a collision), the task not being solved,
     and every step that does nothing; empty when the sequence is safe to
-    execute without asking.
+    execute without asking. A dry run that could not try the sequence
+    (``simulated`` false) knows of nothing that will go wrong: its outcome
+    says so, and it warns of nothing.
     """
+    if not dry.simulated:
+        return []
     out = []
     n = len(dry.steps)
     stop = _stop(dry)
@@ -102,6 +106,7 @@ def _dry(dry: DryRun) -> dict[str, Any]:
         "outcome": dry.outcome,
         "reward": dry.reward,
         "idle": len(dry.idle_steps),
+        "simulated": dry.simulated,
         "warnings": dry_run_warnings(dry),
     }
 
@@ -328,9 +333,14 @@ class WebTeacher:
         why = self._why
         qid = f"q{next(self._ids)}-{time.time_ns() % 10**9}"
         scene = self.view.scene(env)
-        self._keep(f"scene-{qid}.png", "image/png", _png(scene.image))
+        picture = None
+        h = w = 0
+        if scene.image is not None:
+            picture = f"scene-{qid}.png"
+            self._keep(picture, "image/png", _png(scene.image))
+            h, w = scene.image.shape[:2]
         vocabulary = self.view.vocabulary(env)
-        h, w = scene.image.shape[:2]
+        previews = getattr(self.view, "previews", None)
         question = {
             "id": qid,
             "episode": why.episode if why is not None else None,
@@ -342,7 +352,7 @@ class WebTeacher:
             "rejected": str(why.proposal) if why is not None and why.cause == "rejected" else None,
             "task": self.view.describe(env),
             "scene": {
-                "url": f"scene-{qid}.png",
+                "url": picture,
                 "alt": scene.alt,
                 "width": w,
                 "height": h,
@@ -350,7 +360,9 @@ class WebTeacher:
                     {"name": n, "x": p[0], "y": p[1], "meaning": vocabulary.references.get(n, "")}
                     for n, p in scene.points.items()
                 ],
+                "features": [{"name": n, "value": v} for n, v in scene.features.items()],
             },
+            "preview": bool(previews(env)) if callable(previews) else True,
             "asked_at": time.time(),
             **extra,
         }
@@ -459,7 +471,10 @@ class WebTeacher:
         def job() -> Any:
             q = self._pending(qid, ("propose", "demonstrate"))
             sequence = self._parse(text)
-            rendering = self.view.render_episode(self._env, sequence)
+            try:
+                rendering = self.view.render_episode(self._env, sequence)
+            except ValueError as error:  # the task draws no episodes: the view says so
+                raise Refused(str(error)) from None
             dry = self.view.dry_run(self._env, sequence)
             images = caption_frames(rendering, sequence, dry.outcome)
             name = f"preview-{q['id']}-{next(self._ids)}.gif"

@@ -39,6 +39,7 @@ from ilrl.tasks.panda.sim import PandaSim
 from ilrl.tasks.panda.task import STATE_LAYOUT, ShelfLayout, ShelfParams, ShelfTask
 from ilrl.tasks.panda.vocabulary import action_space
 from ilrl.tasks.spaces import SequenceSpace
+from ilrl.teaching import EpisodeFrames, Frame
 
 __all__ = ["PandaShelfEnv"]
 
@@ -346,6 +347,31 @@ class PandaShelfEnv(gym.Env):
             frames.append(self.render_view())
         self._world = "dirty"
         return frames
+
+    def render_episode(self, sequence: Any, n_frames: int = 24) -> EpisodeFrames:
+        """The frames of ``sequence`` simulated on the current task; the episode is unchanged.
+
+        Args:
+            sequence: Any accepted action form.
+            n_frames: About how many frames to draw, evenly over the run.
+
+        Returns:
+            The frames (each with its simulated time and the step being run)
+            and the run's ``info``.
+        """
+        if isinstance(n_frames, bool) or not isinstance(n_frames, int) or n_frames < 1:
+            raise ValueError(f"n_frames must be an integer >= 1, got {n_frames!r}")
+        info = self.simulate(sequence)
+        n = len(info["joints"])
+        every = max(1, -(-n // n_frames))
+        images = self.frames(info, every)
+        t = np.asarray(info["trajectory"].t)
+        ends = list(info["step_ends"])
+        frames = []
+        for image, k in zip(images, range(0, n, every), strict=False):
+            step = min(sum(k > e for e in ends), len(info["sequence"]))
+            frames.append(Frame(image, float(t[min(k, len(t) - 1)]), int(step)))
+        return EpisodeFrames(tuple(frames), info, fps=6.0)
 
     def _require_open(self) -> None:
         if self.sim.closed:
