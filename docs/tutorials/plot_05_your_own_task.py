@@ -186,7 +186,12 @@ print("approves the slide:", teacher.judge(env, env.action_sequence_space.parse(
 #    :end-at: sorting =
 #
 # ilrl builds an experiment's env, teacher and segmenter through the Task, as
-# here:
+# here. A person teaches the plugin from the browser with no more code
+# (``ilrl run sorting --teacher web``): its console is built from the task
+# contract (:class:`~ilrl.web.view.GenericView`: the action space, the state
+# by the layout's feature names, dry runs by ``simulate``); a plugin that
+# wants a richer one gives ``Task.view`` (see the page on teaching from the
+# browser).
 experiment = TASK.experiment("sorting")
 for e in TASK.experiments:
     print(f"{e.name}: {e.episodes} episodes, [env] {dict(e.env)} - {e.description}")
