@@ -54,11 +54,16 @@ class Planner:
         request = TeacherRequest("scripted", self.env, task.make_segmenter(), 0)
         self.teacher = task.make_teacher(request)
 
-    def plan(self, episode: int) -> tuple[str, np.ndarray]:
+    def state(self, episode: int) -> np.ndarray:
+        """Episode ``episode``'s state, as the run resets it."""
         from ilrl.seeding import int_seed
 
         state, _ = self.env.reset(seed=int_seed(0, episode, "env"))
-        return str(self.teacher.plan(self.env)), np.asarray(state, dtype=float).ravel()
+        return np.asarray(state, dtype=float).ravel()
+
+    def plan(self) -> str:
+        """The scripted teacher's plan for the state last reset to."""
+        return str(self.teacher.plan(self.env))
 
     def close(self) -> None:
         self.env.close()
@@ -98,7 +103,7 @@ def test_five_episodes_of_a_task_without_its_own_console(experiment, web_run, br
         if q is None:
             break
         previous, episode = q["id"], q["episode"]
-        plan, state = planner.plan(episode)
+        state = planner.state(episode)
         # The page's table is the episode's state, by the layout's feature names.
         expect(page.locator("#features")).to_be_visible()
         shown = features(page)
@@ -111,9 +116,11 @@ def test_five_episodes_of_a_task_without_its_own_console(experiment, web_run, br
                 scene.wait_for()
                 assert page.evaluate("document.getElementById('scene-img').naturalWidth") > 0
                 expect(page.get_by_role("button", name="Preview")).to_be_visible()
+                expect(page.locator("#no-preview")).to_be_hidden()
             else:  # no picture, no preview: the table says it all
                 assert scene.count() == 0 or not scene.is_visible()
                 expect(page.get_by_role("button", name="Preview")).to_be_hidden()
+                expect(page.locator("#no-preview")).to_contain_text("draws no episodes")
             assert q["kind"] == "demonstrate"
             # The vocabulary is the action space's; a typo is named with its step.
             field.fill("grasp:item jump:rest")
@@ -122,6 +129,7 @@ def test_five_episodes_of_a_task_without_its_own_console(experiment, web_run, br
                 "step 2 (jump:rest) has unknown primitive 'jump'", timeout=WAIT
             )
             # Check dry-runs the plan on the env's own simulate.
+            plan = planner.plan()
             field.fill(plan)
             page.get_by_role("button", name="Check").click()
             expect(page.locator("#dry-outcome")).to_contain_text("success", timeout=WAIT)
@@ -139,14 +147,19 @@ def test_five_episodes_of_a_task_without_its_own_console(experiment, web_run, br
                 approved[episode] = proposal
                 committed(page, episode)
                 continue
+        plan = planner.plan()
         field.fill(plan)
         submit.click()
         typed[episode] = plan
         committed(page, episode)
+        if experiment == "panda-shelf" and episode == 1:  # drawn by the env's render_episode
+            animation = page.get_by_role("img", name=re.compile("^Animation of episode 1"))
+            animation.wait_for(timeout=WAIT)
     assert run.wait(120) == 0, "".join(run.stderr)
     planner.close()
     page.close()
-    assert typed and (approved or rejected), (typed, approved, rejected)
+    # Seed 0 asks for all three in both tasks.
+    assert typed and approved and rejected, (typed, approved, rejected)
 
     with ExperienceStore.open(out / "experience.sqlite", read_only=True) as store:
         eps = {e.episode: e for e in store.episodes()}
