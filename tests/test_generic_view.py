@@ -180,6 +180,30 @@ def test_an_env_that_offers_nothing_extra_is_taught_and_the_view_invents_nothing
     assert not view.previews(env)
 
 
+class Stops(Bare):
+    """An env whose ``simulate`` stops after the first step without a collision."""
+
+    def simulate(self, sequence):
+        return {"success": False, "collision": False, "reward": 0.0, "steps_run": 1,
+                "reason": "out of reach in step 0"}  # fmt: skip
+
+
+def test_a_step_where_the_robot_stops_without_a_collision_is_named_with_the_reason():
+    env = Stops()
+    env.reset(seed=0)
+    dry = GenericView().dry_run(env, ActionSequence.parse("go:here go:there stop:there"))
+    assert [s.does for s in dry.steps] == [
+        "the robot stops during this step (out of reach in step 0)",
+        "not run: the robot stopped before it",
+        "not run: the robot stopped before it",
+    ]
+    assert dry.outcome == "failed: out of reach in step 0 (reward +0.000)"
+    assert dry_run_warnings(dry)[0] == (
+        "step 1 go:here the robot stops during this step (out of reach in step 0); "
+        "steps 2-3 will not run"
+    )
+
+
 class Panda:
     """The Panda shelf env, made as the console makes it (with pictures)."""
 

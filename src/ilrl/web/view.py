@@ -216,20 +216,28 @@ class GenericView:
         """The :class:`~ilrl.teaching.DryRun` of a ``simulate`` or ``step`` ``info``.
 
         A step after ``steps_run`` did not run; the step at ``collision_step``
-        is where the robot stopped; every other step ran (the contract says
-        no more of what each one did).
+        is where the robot stopped, and so is the last one run when later
+        ones did not (for another reason, which ``reason`` gives); every other
+        step ran (the contract says no more of what each one did).
         """
         n = len(sequence)
         steps_run = info.get("steps_run", n)
         steps_run = int(steps_run) if isinstance(steps_run, (int, np.integer)) else n
         k = info.get("collision_step")
         k = int(k) if isinstance(k, (int, np.integer)) and not isinstance(k, bool) else None
-        if k is None and info.get("collision") and steps_run < n:
+        collided = bool(info.get("collision"))
+        if k is None and 0 < steps_run < n:
             k = steps_run - 1
+        reason = info.get("reason")
         reports = []
         for i, step in enumerate(sequence):
             if k is not None and i == k:
-                reports.append(StepReport(str(step), "collides during this step; the robot stops"))
+                does = (
+                    "collides during this step; the robot stops"
+                    if collided
+                    else "the robot stops during this step" + (f" ({reason})" if reason else "")
+                )
+                reports.append(StepReport(str(step), does))
             elif i >= steps_run or (k is not None and i > k):
                 reports.append(
                     StepReport(str(step), "not run: the robot stopped before it", ran=False)
