@@ -48,7 +48,11 @@ def test_a_port_in_use_is_named(tmp_path: Path, capsys):
 
 def test_the_tasks_list_offers_the_web_teacher(capsys):
     assert main(["tasks"]) == 0
-    assert "teachers: scripted, terminal, web" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "teachers: scripted, terminal, web" in out  # the tabletop's own console
+    # The Panda builds none: it gets the one made from the task contract.
+    panda = out.split("panda: ", 1)[1].splitlines()[1]
+    assert panda.startswith("  teachers: scripted, web;"), panda
 
 
 @pytest.mark.slow
