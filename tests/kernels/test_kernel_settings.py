@@ -201,9 +201,9 @@ def test_a_bad_input_is_named(which):
             kernel.forward(bad, good)
         with pytest.raises(ValueError, match=r"^x2 must be"):
             kernel.forward(good, bad)
-        with pytest.raises(NotImplementedError, match="last_dim_is_batch"):
+        with pytest.raises(ValueError, match=r"last_dim_is_batch .* has no meaning"):
             kernel.forward(good, good, last_dim_is_batch=True)
-    with pytest.raises(NotImplementedError, match="last_dim_is_batch"):
+    with pytest.raises(ValueError, match=r"last_dim_is_batch .* has no meaning"):
         SubsequenceStringKernel().forward(good, good, last_dim_is_batch=True)
 
 

@@ -124,15 +124,18 @@ def test_a_decay_outside_0_1_is_refused(decay):
 
 
 def test_the_kernels_name_what_they_do_not_support():
-    msg = "last_dim_is_batch is not supported by string kernels"
+    msg = (
+        "string kernels compare whole sequences, so last_dim_is_batch (one kernel per "
+        "input dimension) has no meaning for them; call the kernel without it"
+    )
     x = t([[0.0, 1.0]])
-    with refused(NotImplementedError, msg):
+    with refused(ValueError, msg):
         SubsequenceStringKernel().forward(x, x, last_dim_is_batch=True)
     enc = t([[0.0, 1.0, 2.0, 3.0]])
-    with refused(NotImplementedError, msg):
+    with refused(ValueError, msg):
         SplitSequenceKernel(max_length=2).forward(enc, enc, last_dim_is_batch=True)
     sa = t([[0.5, 0.0, 1.0, 2.0, 3.0]])
-    with refused(NotImplementedError, msg):
+    with refused(ValueError, msg):
         StateActionKernel(1, 2).forward(sa, sa, last_dim_is_batch=True)
     with refused(ValueError, "use ard=True for one lengthscale per state feature"):
         StateActionKernel(2, 2, ard_num_dims=2)

@@ -18,6 +18,7 @@ from torch import Tensor
 from ilrl.kernels.subsequence import (
     SubsequenceStringKernel,
     collapse_copies,
+    refuse_last_dim_is_batch,
     restore_batch,
     sequence_covariance,
 )
@@ -147,8 +148,7 @@ class SplitSequenceKernel(Kernel):
         last_dim_is_batch: bool = False,
         **params: Any,
     ) -> Tensor:
-        if last_dim_is_batch:
-            raise NotImplementedError("last_dim_is_batch is not supported by string kernels")
+        refuse_last_dim_is_batch(last_dim_is_batch)
         x1, x2, full_batch = collapse_copies(x1, x2)
         self.check_input(x1, "x1")
         if x2 is not x1:

@@ -14,7 +14,7 @@ from gpytorch.kernels.rbf_kernel import postprocess_rbf
 from torch import Tensor
 
 from ilrl.kernels.split import SplitSequenceKernel
-from ilrl.kernels.subsequence import collapse_copies, restore_batch
+from ilrl.kernels.subsequence import collapse_copies, refuse_last_dim_is_batch, restore_batch
 
 __all__ = ["StateActionKernel"]
 
@@ -135,8 +135,7 @@ class StateActionKernel(Kernel):
         last_dim_is_batch: bool = False,
         **params: Any,
     ) -> Tensor:
-        if last_dim_is_batch:
-            raise NotImplementedError("last_dim_is_batch is not supported by string kernels")
+        refuse_last_dim_is_batch(last_dim_is_batch)
         self._check_width(x1, "x1")
         if x2 is not x1:
             self._check_width(x2, "x2")

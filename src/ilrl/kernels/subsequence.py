@@ -156,6 +156,19 @@ def _unique_rows(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return uniq, inv.reshape(-1)
 
 
+def refuse_last_dim_is_batch(last_dim_is_batch: bool) -> None:
+    """Refuse GPyTorch's ``last_dim_is_batch``: a string kernel compares whole sequences.
+
+    A sequence's encoding spans all its columns, so one kernel per input
+    dimension (what the flag asks for) compares nothing meaningful.
+    """
+    if last_dim_is_batch:
+        raise ValueError(
+            "string kernels compare whole sequences, so last_dim_is_batch (one kernel per "
+            "input dimension) has no meaning for them; call the kernel without it"
+        )
+
+
 def collapse_copies(x1: Tensor, x2: Tensor) -> tuple[Tensor, Tensor, torch.Size]:
     """Both inputs with their repeated batch dimensions collapsed (see
     :func:`_collapse_copies`), and the broadcast batch shape to restore with
@@ -533,8 +546,7 @@ class SubsequenceStringKernel(Kernel):
         last_dim_is_batch: bool = False,
         **params: Any,
     ) -> Tensor:
-        if last_dim_is_batch:
-            raise NotImplementedError("last_dim_is_batch is not supported by string kernels")
+        refuse_last_dim_is_batch(last_dim_is_batch)
         return sequence_covariance(
             x1, x2, self.decay.squeeze(-1), self.max_order, self.normalize, diag
         )

@@ -78,9 +78,17 @@ class SequenceSpace(spaces.MultiDiscrete):
         return self.sequences.decode(torch.as_tensor(array - 1, dtype=torch.float64))[0]
 
     def sample(self, mask: Any = None, probability: Any = None) -> np.ndarray:
-        """A uniformly random valid sequence as an array (masks are not supported)."""
+        """A uniformly random valid sequence as an array.
+
+        Gymnasium's ``mask`` and ``probability`` select entries independently,
+        which would let padding fall between steps; they are refused.
+        """
         if mask is not None or probability is not None:
-            raise NotImplementedError("SequenceSpace.sample takes no mask or probability")
+            raise ValueError(
+                "SequenceSpace.sample takes no mask or probability: masking its entries one "
+                "by one could put padding between steps; sample without them and keep the "
+                "sequences you want"
+            )
         L = self.sequences.max_length
         n = int(self.np_random.integers(1, L + 1))
         out = np.zeros(2 * L, dtype=self.dtype)

@@ -128,6 +128,9 @@ def test_action_forms_and_errors(env):
     assert list(array[:4]) == [1, 2, 4, 0] and array[12] == 1 and array[14] == 13
     for _ in range(50):
         assert isinstance(space.to_sequence(space.sample()), ActionSequence)
+    for kwargs in ({"mask": np.ones(space.shape, dtype=np.int8)}, {"probability": 0.5}):
+        with pytest.raises(ValueError, match="takes no mask or probability: masking"):
+            space.sample(**kwargs)
     env.reset(seed=1, options={"n_boxes": 1})
     by_array = env.simulate(array)
     assert data_equivalence(by_array, env.simulate(LIFT), exact=True)
