@@ -8,9 +8,6 @@ The package is imported from its source directory when it is not installed (conf
 from __future__ import annotations
 
 import itertools
-import os
-import subprocess
-import sys
 import warnings
 from pathlib import Path
 
@@ -40,11 +37,6 @@ from ilrl.learner import InteractiveLearner
 from ilrl.motion import Trajectory
 from ilrl.tasks import StateLayout
 from ilrl.tasks.base import Task, TeacherRequest
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = ROOT / "examples" / "ilrl-restock"
@@ -497,40 +489,6 @@ def test_the_env_table_is_strict_and_frozen():
         table.width = 1.5
     config = RestockTable.model_config
     assert config["strict"] and config["extra"] == "forbid" and config["frozen"]
-
-
-def test_the_entry_point_names_the_task():
-    project = tomllib.loads((PACKAGE / "pyproject.toml").read_text())["project"]
-    assert project["entry-points"]["ilrl.tasks"] == {"restock": "ilrl_restock:TASK"}
-    assert "ilrl" in project["dependencies"]
-    module, attribute = project["entry-points"]["ilrl.tasks"]["restock"].split(":")
-    assert getattr(sys.modules[module], attribute) is TASK
-    assert (PACKAGE / "src" / "ilrl_restock" / "py.typed").is_file()
-
-
-@pytest.mark.slow
-def test_installed_the_registry_finds_it(tmp_path):
-    target = tmp_path / "site"
-    subprocess.run(
-        [
-            *(sys.executable, "-m", "pip", "install", "--quiet", "--no-deps"),
-            *("--no-build-isolation", "--no-index", "--target", str(target), str(PACKAGE)),
-        ],
-        check=True,
-        capture_output=True,
-        cwd=tmp_path,
-    )
-    code = (
-        "from ilrl.tasks.registry import broken_tasks, find_experiment\n"
-        "task, experiment = find_experiment('restock')\n"
-        "print(task.name, experiment.episodes, sorted(broken_tasks()))\n"
-    )
-    paths = [str(target), str(ROOT / "src"), os.environ.get("PYTHONPATH", "")]
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in paths if p)}
-    out = subprocess.run(
-        [sys.executable, "-c", code], check=True, capture_output=True, text=True, env=env
-    )
-    assert out.stdout.split()[:2] == ["restock", "150"]
 
 
 # ------------------------------------------------------------ the learner

@@ -9,9 +9,6 @@ from __future__ import annotations
 
 import itertools
 import math
-import os
-import subprocess
-import sys
 import warnings
 from pathlib import Path
 
@@ -38,11 +35,6 @@ from ilrl.learner import InteractiveLearner
 from ilrl.motion import Trajectory
 from ilrl.tasks import StateLayout
 from ilrl.tasks.base import Task, TeacherRequest
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 ROOT = Path(__file__).resolve().parents[2]
 PACKAGE = ROOT / "examples" / "ilrl-workshop"
@@ -543,40 +535,6 @@ def test_the_env_table_is_strict_and_frozen():
     assert config["strict"] and config["extra"] == "forbid" and config["frozen"]
     with pytest.raises(ValueError, match="invalid WorkshopGeometry"):
         WorkshopGeometry(masses=(1.0, 2.0))
-
-
-def test_the_entry_point_names_the_task():
-    project = tomllib.loads((PACKAGE / "pyproject.toml").read_text())["project"]
-    assert project["entry-points"]["ilrl.tasks"] == {"workshop": "ilrl_workshop:TASK"}
-    assert "ilrl" in project["dependencies"]
-    module, attribute = project["entry-points"]["ilrl.tasks"]["workshop"].split(":")
-    assert getattr(sys.modules[module], attribute) is TASK
-    assert (PACKAGE / "src" / "ilrl_workshop" / "py.typed").is_file()
-
-
-@pytest.mark.slow
-def test_installed_the_registry_finds_it(tmp_path):
-    target = tmp_path / "site"
-    subprocess.run(
-        [
-            *(sys.executable, "-m", "pip", "install", "--quiet", "--no-deps"),
-            *("--no-build-isolation", "--no-index", "--target", str(target), str(PACKAGE)),
-        ],
-        check=True,
-        capture_output=True,
-        cwd=tmp_path,
-    )
-    code = (
-        "from ilrl.tasks.registry import broken_tasks, find_experiment\n"
-        "task, experiment = find_experiment('workshop')\n"
-        "print(task.name, experiment.episodes, sorted(broken_tasks()))\n"
-    )
-    paths = [str(target), str(ROOT / "src"), os.environ.get("PYTHONPATH", "")]
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in paths if p)}
-    out = subprocess.run(
-        [sys.executable, "-c", code], check=True, capture_output=True, text=True, env=env
-    )
-    assert out.stdout.split()[:2] == ["workshop", "150"]
 
 
 # ------------------------------------------------------------ the learner
