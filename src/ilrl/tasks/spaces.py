@@ -51,12 +51,21 @@ class SequenceSpace(spaces.MultiDiscrete):
         return (encoded.astype(np.int64) + 1).astype(self.dtype)
 
     def to_sequence(self, action: Any) -> ActionSequence:
-        """The sequence an array encodes.
+        """Any accepted action form as a validated sequence.
+
+        Args:
+            action: An :class:`~ilrl.actions.ActionSequence`, its text form, or
+                the array that :meth:`to_array` gives.
 
         Raises:
-            ValueError: For a wrong shape, non-integer or out-of-range ids, or
+            ValueError: For a sequence or text the action space refuses; for an
+                array of a wrong shape, non-integer or out-of-range ids, or
                 padding anywhere but after the last step.
         """
+        if isinstance(action, ActionSequence):
+            return self.sequences.validate(action)
+        if isinstance(action, str):
+            return self.sequences.parse(action)
         array = np.asarray(action)
         if array.shape != self.shape:
             raise ValueError(

@@ -125,6 +125,12 @@ def test_action_forms_and_errors(env):
     seq = ActionSequence.parse(LIFT)
     array = space.to_array(seq)
     assert space.contains(array) and space.to_sequence(array) == seq
+    # The space itself takes every action form the env does.
+    assert space.to_sequence(LIFT) == space.to_sequence(seq) == seq
+    with pytest.raises(ValueError, match="unknown primitive 'jump'"):
+        space.to_sequence(ActionSequence.parse("jump:rest"))
+    with pytest.raises(ValueError, match="malformed step"):
+        space.to_sequence("grasp")
     assert list(array[:4]) == [1, 2, 4, 0] and array[12] == 1 and array[14] == 13
     for _ in range(50):
         assert isinstance(space.to_sequence(space.sample()), ActionSequence)

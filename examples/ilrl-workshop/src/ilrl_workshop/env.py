@@ -470,10 +470,6 @@ class WorkshopEnv(gym.Env):
     # --------------------------------------------------------------- physics
     def to_sequence(self, action: Any) -> ActionSequence:
         """An action as a validated :class:`~ilrl.actions.ActionSequence`."""
-        if isinstance(action, str):
-            return self.action_sequence_space.parse(action)
-        if isinstance(action, ActionSequence):
-            return self.action_sequence_space.validate(action)
         return self.action_space.to_sequence(action)
 
     def reference_positions(self) -> dict[str, np.ndarray]:

@@ -483,10 +483,6 @@ class TabletopStackEnv(gym.Env):
     # --------------------------------------------------------------- access
     def to_sequence(self, action: Any) -> ActionSequence:
         """Any accepted action form as a validated ``ActionSequence``."""
-        if isinstance(action, ActionSequence):
-            return self.action_sequence_space.validate(action)
-        if isinstance(action, str):
-            return self.action_sequence_space.parse(action)
         return self.action_space.to_sequence(action)
 
     @property
