@@ -37,7 +37,14 @@ def next_question(page, previous: str | None) -> dict | None:
 
 
 def committed(page, episode: int) -> None:
-    page.get_by_text(re.compile(rf"^Episode {episode}: ")).wait_for(timeout=WAIT)
+    """Wait until the page shows episode ``episode`` or a later one as committed.
+
+    A fast task's autonomous episodes can follow an answer within one poll, so the
+    last-episode panel may already show a later episode than the one answered.
+    """
+    page.wait_for_function(
+        "(n) => state && state.last && state.last.episode >= n", arg=episode, timeout=WAIT
+    )
 
 
 class Planner:
