@@ -170,7 +170,9 @@ def test_a_learner_builds_its_model_and_parts_from_its_settings(env):
     assert [p.name for p in learner.parts] == ["evidence"]
     assert learner.parts[0].settings == settings.evidence
     # A part sees a view of the learner, not the learner itself.
-    view = PartView(learner.space, learner.layout, learner.state_dim, settings.q_max)
+    view = PartView(
+        learner.space, learner.layout, learner.state_dim, settings.q_max, learner.value_moments
+    )
     assert all(p.learner == view for p in learner.parts)
     model = learner.model
     assert model.num_train == 0 and learner.positives.shape == (0, 6 + 2 * 3)

@@ -379,7 +379,7 @@ class InteractiveLearner:
         self._empty = empty
         self.model = self.new_model()
         self.parts: list[LearnerPart] = list(parts) if parts is not None else s.parts()
-        view = PartView(self.space, self.layout, self.state_dim, s.q_max)
+        view = PartView(self.space, self.layout, self.state_dim, s.q_max, self.value_moments)
         for part in self.parts:
             part.attach(view)
 
@@ -485,6 +485,12 @@ class InteractiveLearner:
             self.next_episode += 1
         if demonstrations and isinstance(self.teacher, CountingTeacher):
             self.teacher.n_demonstrations += demonstrations
+
+    def value_moments(self, X: Tensor) -> tuple[Tensor, Tensor]:
+        """The value model's posterior mean and variance at inputs ``X`` (``k x d``), each ``k``."""
+        with torch.no_grad():
+            posterior = self.model.posterior(X.unsqueeze(-2))
+        return posterior.mean.reshape(-1), posterior.variance.reshape(-1)
 
     @property
     def positives(self) -> Tensor:

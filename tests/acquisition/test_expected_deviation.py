@@ -40,7 +40,7 @@ def untried_evidence(kappa, space, state_dim):
     """The evidence part with no outcomes yet: it admits on the value's bound alone."""
     part = Evidence(EvidenceSettings(confidence=kappa))
     layout = StateLayout(continuous=tuple(range(state_dim)))
-    part.attach(PartView(space, layout, state_dim, 1.0))
+    part.attach(PartView(space, layout, state_dim, 1.0, lambda X: (X[:, 0] * 0, X[:, 0] * 0 + 1)))
     return part
 
 

@@ -21,9 +21,14 @@ PUSH = ActionSequence.parse("grasp:item push:goal retract:rest")
 OTHER = ActionSequence.parse("grasp:item lift:rest retract:rest")
 
 
-def part(layout=LAYOUT, **settings):
+def no_value(X):
+    """A value model that knows nothing: the prior N(0, 1) everywhere."""
+    return torch.zeros(X.shape[0], dtype=X.dtype), torch.ones(X.shape[0], dtype=X.dtype)
+
+
+def part(layout=LAYOUT, value=no_value, **settings):
     evidence = Evidence(EvidenceSettings(**settings))
-    evidence.attach(PartView(SPACE, layout, 3, 1.0))
+    evidence.attach(PartView(SPACE, layout, 3, 1.0, value))
     return evidence
 
 
@@ -146,6 +151,60 @@ def test_the_proposal_is_the_tried_sequence_whose_approval_carries_furthest():
     assert e.proposal(s, PUSH) == LIFT
     # a class where nothing was tried keeps the learner's proposal
     assert e.proposal(state(0.2, 0.2, cls=1.0), PUSH) == PUSH
+
+
+def value_of(ratings):
+    """A value model whose mean at each input is the rating of its sequence (else -1)."""
+
+    def value(X):
+        mean = [ratings.get(seq, -1.0) for seq in SPACE.decode(X[:, 3:])]
+        return torch.tensor(mean, dtype=X.dtype), torch.full((X.shape[0],), 0.1, dtype=X.dtype)
+
+    return value
+
+
+NONSENSE = ActionSequence.parse("grasp:item grasp:goal retract:rest")
+
+
+def test_where_only_a_local_sequence_works_it_asks_about_a_way_that_worked_elsewhere():
+    # pushes work in class 0; a lift worked in class 1, to the rest point
+    ratings = {LIFT: 0.4, NONSENSE: 0.6, OTHER: 0.3}
+    e = part(value=value_of(ratings))
+    for n, (x, y) in enumerate(GRID, start=1):
+        e.record(episode(n, state(x, y), PUSH), state(x, y))
+    s = state(0.2, 0.2)
+    # nothing of grasp-lift-retract has worked anywhere yet: it asks about the push
+    assert e.proposal(s, PUSH) == PUSH
+    e.record(episode(50, state(0.3, 0.3, cls=1.0), OTHER), state(0.3, 0.3, cls=1.0))
+    # now it asks about the push done by a lift, the way that worked in class 1; never
+    # about grasp-grasp-retract, which nothing supports but the value model rates higher
+    assert e.proposal(s, PUSH) == LIFT
+    # not when the value model expects it to fail here (e.g. after its rejection)
+    e_low = part(value=value_of({LIFT: -0.2, NONSENSE: 0.6}))
+    for n, (x, y) in enumerate(GRID, start=1):
+        e_low.record(episode(n, state(x, y), PUSH), state(x, y))
+    e_low.record(episode(50, state(0.3, 0.3, cls=1.0), OTHER), state(0.3, 0.3, cls=1.0))
+    assert e_low.proposal(s, PUSH) == PUSH
+
+
+def test_a_sequence_without_local_steps_known_to_work_here_is_asked_about_first():
+    e = part(value=value_of({OTHER: 0.9}))
+    for n, (x, y) in enumerate(GRID, start=1):
+        e.record(episode(n, state(x, y), PUSH), state(x, y))
+        e.record(episode(n, state(x, y), LIFT), state(x, y))
+    assert e.proposal(state(0.2, 0.2), PUSH) == LIFT
+
+
+def test_the_alternatives_replace_or_drop_each_local_step_in_every_combination():
+    e = part()
+    two = ActionSequence.parse("grasp:item push:rest push:goal retract:rest")
+    found = {str(seq) for seq in e._without_local(two)}
+    # each push: left out, or grasp/lift/retract at its reference: 4 x 4 combinations
+    assert len(found) == 16
+    assert "grasp:item retract:rest" in found
+    assert "grasp:item lift:rest lift:goal retract:rest" in found
+    assert "grasp:item lift:goal retract:rest" in found
+    assert not any("push" in seq for seq in found)
 
 
 def test_the_explanation_gives_the_counts_and_how_sure_it_is():

@@ -5,7 +5,8 @@ The learner's loop is the paper's method (docs: the method, eqs. 4 and 5). A
 nothing by default:
 
 - :meth:`~LearnerPart.attach` is called once, with a :class:`PartView` of the
-  learner: what a part may know of it (the action space, the state layout);
+  learner: what a part may know of it (the action space, the state layout,
+  the value model's posterior);
 - :meth:`~LearnerPart.decision_weights` may reweigh eq. (4)'s state distance;
 - :meth:`~LearnerPart.candidates` may add sequences to the autonomous search
   (a *candidate source*);
@@ -23,6 +24,7 @@ Parts run in the order given, each seeing what the ones before it decided.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -47,12 +49,15 @@ class PartView:
         layout: The env's state layout (``None``: the env declares none).
         state_dim: ``d_s``, the number of leading state columns of an input.
         q_max: The best possible reward.
+        value: The value model's posterior mean and variance at inputs
+            ``k x d``, each a ``k`` tensor (the learner's current model).
     """
 
     space: ActionSpace
     layout: StateLayout | None
     state_dim: int
     q_max: float
+    value: Callable[[Tensor], tuple[Tensor, Tensor]]
 
     def inputs(self, state: Tensor, sequences: list[ActionSequence]) -> Tensor:
         """The model inputs of ``sequences`` at ``state`` (``d_s``), ``k x d``."""

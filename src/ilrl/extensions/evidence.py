@@ -19,7 +19,17 @@ whether the sequence works, whose lengthscale is fitted to the outcomes.
 - **What to ask**, whenever the learner asks: of the sequences tried in
   this class whose outcome mean here is above zero, the one whose approval
   carries furthest (the longest fitted lengthscale, then the highest mean);
-  else the learner's own proposal.
+  else the learner's own proposal. An approval of a sequence with a local
+  step carries the shortest lengthscale, so where only such a sequence is
+  known to work, the learner asks first about the same sequence with its
+  local steps done by another primitive at the same reference points (or
+  left out): of those whose primitives, in that order, have made a success
+  somewhere in the task, the one the value model rates best here, if it
+  rates it above zero. The value model alone cannot pick it (measured: on
+  the workshop it rates ``grasp:tool grasp:bin retract:rest``, which
+  nothing supports, above the lift that works; asking about the value
+  model's best alone left the workshop at 88 requests, with this
+  restriction 66; docs: the method page).
 
 A task's local primitives (:attr:`~ilrl.tasks.layout.StateLayout.local`)
 are the task author's word that a primitive's outcome changes within a few
@@ -36,6 +46,7 @@ method page).
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import TYPE_CHECKING
 
@@ -43,7 +54,7 @@ import torch
 from pydantic import Field
 from torch import Tensor
 
-from ilrl.actions import ActionSequence
+from ilrl.actions import ActionSequence, Step
 from ilrl.extensions.base import LearnerPart, PartView
 from ilrl.models.outcome import OutcomeModel
 from ilrl.tables import Table
@@ -52,6 +63,9 @@ if TYPE_CHECKING:
     from ilrl.records import Episode
 
 __all__ = ["Evidence", "EvidenceSettings"]
+
+#: The most alternatives without local steps considered for one proposal.
+_MAX_ALTERNATIVES = 1024
 
 
 def _normal_cdf(z: float) -> float:
@@ -116,6 +130,7 @@ class Evidence(LearnerPart):
         # How many of each (class, sequence)'s failures were collisions: words for the
         # teacher only; the outcome model counts every failure alike.
         self._collisions: dict[tuple, int] = {}
+        self._worked: set[tuple[str, ...]] = set()
         self._continuous = torch.zeros(learner.state_dim, dtype=torch.bool)
         self._continuous[list(layout.continuous)] = True
 
@@ -130,6 +145,8 @@ class Evidence(LearnerPart):
         """
         x = self.learner.inputs(state, [episode.executed])
         self.model.add(x, torch.tensor([1.0 if episode.success else -1.0], dtype=torch.float64))
+        if episode.success:
+            self._worked.add(episode.executed.primitives)
         if episode.collision:
             key = self.model.key(x[0])
             self._collisions[key] = self._collisions.get(key, 0) + 1
@@ -226,15 +243,58 @@ class Evidence(LearnerPart):
 
     def proposal(self, state: Tensor, proposal: ActionSequence) -> ActionSequence:
         """Of the sequences tried here with a positive outcome mean, the one whose
-        approval carries furthest (the longest fitted lengthscale; then the mean)."""
+        approval carries furthest (the longest fitted lengthscale; then the mean).
+
+        An approval of a sequence with a local step carries the shortest
+        lengthscale. When nothing else is known to work here, the learner asks
+        first about that sequence with its local steps done by another primitive
+        (or left out), the one the value model rates best, if it rates it above zero.
+        """
         tried = self._tried_here(state)
-        if not tried:
-            return proposal
-        X = self.learner.inputs(state, tried)
-        mean, _ = self.model.predict(X)
-        reach = self.model.lengthscales_of(X)
-        good = [i for i in range(len(tried)) if float(mean[i]) > 0]
-        if not good:
-            return proposal
-        best = max(good, key=lambda i: (float(reach[i]), float(mean[i]), -i))
-        return tried[best]
+        base = proposal
+        if tried:
+            X = self.learner.inputs(state, tried)
+            mean, _ = self.model.predict(X)
+            reach = self.model.lengthscales_of(X)
+            good = [i for i in range(len(tried)) if float(mean[i]) > 0]
+            if good:
+                best = max(good, key=lambda i: (float(reach[i]), float(mean[i]), -i))
+                base = tried[best]
+        if not self._local_ids or not self._is_local(base):
+            return base
+        known = set(tried)
+        options = [
+            seq
+            for seq in self._without_local(base)
+            if seq not in known and seq.primitives in self._worked
+        ]
+        if not options:
+            return base
+        value, _ = self.learner.value(self.learner.inputs(state, options))
+        best = int(value.argmax())
+        return options[best] if float(value[best]) > 0 else base
+
+    def _is_local(self, sequence: ActionSequence) -> bool:
+        return any(p in self.learner.layout.local for p in sequence.primitives)
+
+    def _without_local(self, sequence: ActionSequence) -> list[ActionSequence]:
+        """``sequence`` with each local step done by another primitive at its reference,
+        or left out, in every combination; the local primitives' names in the layout."""
+        local = set(self.learner.layout.local)
+        others = [p for p in self.learner.space.primitives if p not in local]
+        choices = []
+        for step in sequence.steps:
+            if step.primitive in local:
+                choices.append([None, *(Step(p, step.reference) for p in others)])
+            else:
+                choices.append([step])
+        if math.prod(len(c) for c in choices) > _MAX_ALTERNATIVES:
+            return []
+        out: list[ActionSequence] = []
+        for combo in itertools.product(*choices):
+            steps = [step for step in combo if step is not None]
+            if steps:
+                seq = ActionSequence(steps)
+                if seq not in out:
+                    out.append(seq)
+        return out
