@@ -179,6 +179,10 @@ def test_where_only_a_local_sequence_works_it_asks_about_a_way_that_worked_elsew
     # now it asks about the push done by a lift, the way that worked in class 1; never
     # about grasp-grasp-retract, which nothing supports but the value model rates higher
     assert e.proposal(s, PUSH) == LIFT
+    words, numbers = e.explain(s, LIFT)
+    assert words.startswith(f"it asks about {LIFT}, not yet run in this kind of task, rather ")
+    assert f"than {PUSH}, which has worked in it: a push step counts only close to" in words
+    assert "in place of grasp:item push:goal retract:rest, value model mean 0.40" in numbers
     # not when the value model expects it to fail here (e.g. after its rejection)
     e_low = part(value=value_of({LIFT: -0.2, NONSENSE: 0.6}))
     for n, (x, y) in enumerate(GRID, start=1):

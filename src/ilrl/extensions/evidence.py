@@ -131,6 +131,9 @@ class Evidence(LearnerPart):
         # teacher only; the outcome model counts every failure alike.
         self._collisions: dict[tuple, int] = {}
         self._worked: set[tuple[str, ...]] = set()
+        # The last alternative asked about, the sequence it stands in for, the state and
+        # its value: for the words of that question.
+        self._instead_of: tuple[ActionSequence, ActionSequence, Tensor, float] | None = None
         self._continuous = torch.zeros(learner.state_dim, dtype=torch.bool)
         self._continuous[list(layout.continuous)] = True
 
@@ -205,10 +208,21 @@ class Evidence(LearnerPart):
         kappa = self.settings.confidence
         need = f"it acts alone only when {100 * _normal_cdf(kappa):.1f} % sure"
         if group is None or group.fit is None:
-            return (
-                f"it has not run {sequence} in this kind of task yet ({need})",
-                f"outcome model of {sequence} in this class: no outcome, prior N(0, 1)",
-            )
+            words = f"it has not run {sequence} in this kind of task yet ({need})"
+            numbers = f"outcome model of {sequence} in this class: no outcome, prior N(0, 1)"
+            instead = self._instead_of
+            if instead is not None and instead[0] == sequence and torch.equal(instead[2], state):
+                local = ", ".join(
+                    sorted(set(instead[1].primitives) & set(self.learner.layout.local))
+                )
+                words = (
+                    f"it asks about {sequence}, not yet run in this kind of task, rather than "
+                    f"{instead[1]}, which has worked in it: a {local} step counts only close "
+                    f"to where it worked, and these primitives in this order have worked "
+                    f"elsewhere in the task ({need})"
+                )
+                numbers = f"{numbers}; in place of {instead[1]}, value model mean {instead[3]:.2f}"
+            return words, numbers
         n = group.y.shape[0]
         worked = int((group.y > 0).sum())
         collided = self._collisions.get(self.model.key(x[0]), 0)
@@ -250,6 +264,7 @@ class Evidence(LearnerPart):
         first about that sequence with its local steps done by another primitive
         (or left out), the one the value model rates best, if it rates it above zero.
         """
+        self._instead_of = None
         tried = self._tried_here(state)
         base = proposal
         if tried:
@@ -272,7 +287,10 @@ class Evidence(LearnerPart):
             return base
         value, _ = self.learner.value(self.learner.inputs(state, options))
         best = int(value.argmax())
-        return options[best] if float(value[best]) > 0 else base
+        if float(value[best]) <= 0:
+            return base
+        self._instead_of = (options[best], base, state.clone(), float(value[best]))
+        return options[best]
 
     def _is_local(self, sequence: ActionSequence) -> bool:
         return any(p in self.learner.layout.local for p in sequence.primitives)
