@@ -379,7 +379,12 @@ class TestEpisodeValidation:
             ({"state": "abc"}, TypeError, "sequence of floats"),
             ({"state": (0.1, float("inf"))}, ValueError, r"state\[1\] must be finite"),
             ({"proposal": PUSH}, ValueError, "only a proposal episode has a proposal"),
-            ({"approved": True}, ValueError, "only a proposal is approved or rejected"),
+            ({"approved": True}, ValueError, "'act' episode that was let run or stopped needs"),
+            ({"decision": "demonstrate", "approved": False}, ValueError, "only a proposal is"),
+            ({"approved": True, "proposal": PUSH}, ValueError, "let run is what is executed"),
+            ({"corrects": 1}, ValueError, "corrects must name an earlier episode"),
+            ({"episode": 3, "corrects": True}, TypeError, "corrects must be an int"),
+            ({"episode": 3, "corrects": 1}, ValueError, "'act' episode with approved=False"),
             ({"decision": "propose", "approved": True, "proposal": PUSH}, ValueError, "approved"),
             ({"decision": "propose", "approved": True}, ValueError, "needs its proposal"),
             ({"decision": "propose", "approved": None, "proposal": SEQ}, TypeError, "bool"),
@@ -442,6 +447,45 @@ def test_every_value_roundtrips_exactly(
         assert s.last_episode == ep
 
 
+def test_autonomous_episodes_let_run_stopped_and_corrected_round_trip(tmp_path: Path):
+    """Go, Stop and a correction of an episode marked wrong are stored and read back as given."""
+    path = tmp_path / "experience.sqlite"
+    with ExperienceStore.create(path, experiment="single-box", seed=0) as s:
+        s.append(episode(1))
+        s.append(episode(2, approved=True, proposal=SEQ))  # Go: let run
+        s.append(episode(3, approved=False, proposal=PUSH), demo_record())  # Stop, then shown
+        s.append(
+            episode(4, approved=False, proposal=SEQ, corrects=2, decision_score=None),
+            demo_record(),
+        )
+        s.export_csv(tmp_path / "episodes.csv")
+    with ExperienceStore.open(path, read_only=True) as s:
+        eps = list(s)
+        assert [e.outcome for e in eps] == [
+            "autonomous", "autonomous", "autonomous_stopped", "marked_wrong",
+        ]  # fmt: skip
+        assert [e.rejected_proposal for e in eps] == [None, None, PUSH, SEQ]
+        assert [e.demonstrated for e in eps] == [False, False, True, True]
+        assert [e.asked_teacher for e in eps] == [False, False, True, True]
+        assert eps[3].corrects == 2 and eps[2].corrects is None
+        assert [n for n, _ in s.demonstrations()] == [3, 4]
+    with (tmp_path / "episodes.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["approved"], r["corrects"]) for r in rows] == [
+        ("", ""), ("1", ""), ("0", ""), ("0", "2"),
+    ]  # fmt: skip
+
+
+def test_a_schema_4_store_is_refused_naming_both_versions(tmp_path: Path):
+    path = tmp_path / "experience.sqlite"
+    ExperienceStore.create(path, experiment="single-box", seed=0).close()
+    conn = sqlite3.connect(path)
+    conn.execute("PRAGMA user_version=4")
+    conn.close()
+    with pytest.raises(OlderSchemaError, match=r"store schema 4; this ilrl reads schema 5"):
+        ExperienceStore.open(path)
+
+
 class TestExport:
     def test_records_and_csv(self, store: ExperienceStore, tmp_path: Path):
         store.append(episode(1, "demonstration", decision_score=None), demo_record())
@@ -457,8 +501,8 @@ class TestExport:
         with out.open(newline="") as f:
             rows = list(csv.DictReader(f))
         assert list(rows[0]) == [
-            "episode", *names, "decision", "approved", "proposal", "executed", "reward",
-            "success", "collision", "work", "reason", "decision_score", "time_s",
+            "episode", *names, "decision", "approved", "proposal", "executed", "corrects",
+            "reward", "success", "collision", "work", "reason", "decision_score", "time_s",
         ]  # fmt: skip
         assert rows[0]["decision_score"] == "" and rows[0]["proposal"] == ""
         assert rows[1]["decision"] == "propose" and rows[1]["approved"] == "1"

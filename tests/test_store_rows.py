@@ -206,7 +206,7 @@ def test_an_episode_row_that_breaks_the_episode_rules(store: ExperienceStore, pa
     with pytest.raises(StoreError, match=exact(message)):
         store.episode(1)
     sql(path, "UPDATE episodes SET proposal = NULL, approved = 1")
-    with pytest.raises(StoreError, match=r"only a proposal is approved or rejected"):
+    with pytest.raises(StoreError, match=r"an 'act' episode that was let run or stopped needs"):
         store.last_episode  # noqa: B018
 
 
@@ -293,6 +293,7 @@ def test_one_episode_exports_its_own_columns(store: ExperienceStore, tmp_path: P
             "approved": None,
             "proposal": None,
             "executed": str(SEQ),
+            "corrects": None,
             "reward": 0.75,
             "success": True,
             "work": 1,
@@ -302,9 +303,9 @@ def test_one_episode_exports_its_own_columns(store: ExperienceStore, tmp_path: P
     ]
     out = store.export_csv(tmp_path / "one.csv", state_names=list("abcdef"))
     assert out.read_text(encoding="utf-8").splitlines() == [
-        "episode,a,b,c,d,e,f,decision,approved,proposal,executed,reward,success,work,"
+        "episode,a,b,c,d,e,f,decision,approved,proposal,executed,corrects,reward,success,work,"
         "decision_score,time_s",
-        f"1,0.1,0.2,0.3,0.4,0.0,0.0,act,,,{SEQ},0.75,1,1,0.25,2.5",
+        f"1,0.1,0.2,0.3,0.4,0.0,0.0,act,,,{SEQ},,0.75,1,1,0.25,2.5",
     ]
 
 

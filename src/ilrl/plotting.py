@@ -9,14 +9,21 @@ pyplot to display them (in a script, a notebook or the tutorials).
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from ilrl.files import atomic_output
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["DECISION_COLORS", "DECISION_LABELS", "new_figure", "save_figure", "show"]
+__all__ = [
+    "DECISION_COLORS",
+    "DECISION_LABELS",
+    "figure_outcome",
+    "new_figure",
+    "save_figure",
+    "show",
+]
 
 #: Colour per episode outcome (:attr:`ilrl.records.Episode.outcome`; Figs. 5 and 6).
 DECISION_COLORS = {
@@ -32,6 +39,17 @@ DECISION_LABELS = {
     "proposal_accepted": "proposal accepted",
     "autonomous": "autonomous",
 }
+
+
+def figure_outcome(episode: Any) -> str:
+    """The row of :data:`DECISION_COLORS` an episode is drawn in.
+
+    An autonomous sequence that a person stopped, or marked wrong after it
+    ran, is drawn with the rejected proposals: as there, the teacher said no
+    to the learner's sequence and demonstrated.
+    """
+    outcome = episode.outcome
+    return "proposal_rejected" if outcome in ("autonomous_stopped", "marked_wrong") else outcome
 
 
 def new_figure(figsize: tuple[float, float]) -> Figure:

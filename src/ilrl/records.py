@@ -116,9 +116,18 @@ class Episode:
             ``"propose"`` or ``"demonstrate"``.
         approved: For ``"propose"``, whether the teacher approved the proposal
             (approved, it was executed; rejected, the teacher demonstrated and
-            the learner also recorded ``(state, proposal, -1)``); ``None``
-            otherwise.
-        proposal: The sequence proposed (``"propose"`` only, else ``None``).
+            the learner also recorded ``(state, proposal, -1)``). For
+            ``"act"``, ``None`` where the sequence ran without asking anyone
+            (always, with a scripted teacher); ``True`` where a person who
+            steps through the autonomous episodes pressed Go (it was
+            executed); ``False`` where they pressed Stop, or where the
+            episode corrects one they marked wrong (``corrects``): the
+            learner recorded ``(state, proposal, -1)`` and the teacher
+            demonstrated, as for a rejected proposal. ``None`` for
+            ``"demonstrate"``.
+        proposal: The sequence proposed, or for ``"act"`` with ``approved``
+            set the autonomous sequence the person was shown (stopped, or
+            marked wrong); else ``None``.
         executed: The sequence that was executed (for a demonstration, the
             one segmentation recovered).
         reward: The reward of the executed sequence (paper eq. 7).
@@ -129,6 +138,11 @@ class Episode:
         metrics: The task's per-episode metrics (:func:`metrics_from_info`),
             e.g. the tabletop's ``collision``, ``collapsed``, ``work`` and
             ``reason``.
+        corrects: The earlier autonomous episode that the person marked
+            "that was wrong" and this episode corrects (``None``: none). Its
+            state is that episode's (the env reset with that episode's seed),
+            ``proposal`` that episode's executed sequence, ``approved`` is
+            ``False`` and ``executed`` the demonstration.
 
     Raises:
         TypeError, ValueError: Naming the field that is wrong.
@@ -145,6 +159,7 @@ class Episode:
     decision_score: float | None
     time_s: float
     metrics: dict[str, Any] = field(default_factory=dict)
+    corrects: int | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -191,6 +206,20 @@ class Episode:
                     f"episode {self.episode}: an approved proposal is what is executed, but "
                     f"proposal={_text(self.proposal)!r} and executed={str(self.executed)!r}"
                 )
+        elif self.decision is Decision.ACT and self.approved is not None:
+            # A person who steps through the autonomous episodes was shown the sequence.
+            set_(self, "approved", _flag("Episode.approved", self.approved))
+            if self.proposal is None:
+                raise ValueError(
+                    f"episode {self.episode}: an 'act' episode that was let run or stopped "
+                    f"needs the sequence shown as its proposal"
+                )
+            if self.approved and self.proposal != self.executed:
+                raise ValueError(
+                    f"episode {self.episode}: an autonomous sequence let run is what is "
+                    f"executed, but proposal={_text(self.proposal)!r} and "
+                    f"executed={str(self.executed)!r}"
+                )
         else:
             if self.approved is not None:
                 raise ValueError(
@@ -202,14 +231,34 @@ class Episode:
                     f"episode {self.episode}: only a proposal episode has a proposal, not "
                     f"an {self.decision.value!r} one; got proposal {str(self.proposal)!r}"
                 )
+        if self.corrects is not None:
+            if isinstance(self.corrects, bool) or not isinstance(self.corrects, (int, np.integer)):
+                raise TypeError(f"Episode.corrects must be an int or None, got {self.corrects!r}")
+            set_(self, "corrects", int(self.corrects))
+            if not FIRST_EPISODE <= self.corrects < self.episode:
+                raise ValueError(
+                    f"episode {self.episode}: corrects must name an earlier episode "
+                    f"({FIRST_EPISODE}..{self.episode - 1}), got {self.corrects}"
+                )
+            if self.decision is not Decision.ACT or self.approved is not False:
+                raise ValueError(
+                    f"episode {self.episode}: a correction of episode {self.corrects} is an "
+                    f"'act' episode with approved=False (its sequence marked wrong, then "
+                    f"demonstrated)"
+                )
 
     # Episodes hold a dict; equality is by value, hashing is not offered.
     __hash__ = None  # type: ignore[assignment]
 
     @property
     def asked_teacher(self) -> bool:
-        """Whether the teacher was involved (a proposal or a demonstration)."""
-        return self.decision is not Decision.ACT
+        """Whether the teacher was asked a question or to demonstrate.
+
+        An autonomous sequence that a person let run (Go) is not counted:
+        the learner did not ask; one they stopped or marked wrong is, since
+        they then demonstrated.
+        """
+        return self.decision is not Decision.ACT or self.approved is False
 
     @property
     def demonstrated(self) -> bool:
@@ -218,14 +267,22 @@ class Episode:
 
     @property
     def rejected_proposal(self) -> ActionSequence | None:
-        """The proposal the teacher rejected in this episode, if any."""
+        """The sequence the teacher rejected in this episode, if any: its ``-1`` experience.
+
+        A rejected proposal, an autonomous sequence stopped before it ran, or
+        one marked wrong after it ran (``corrects``).
+        """
         return self.proposal if self.approved is False else None
 
     @property
     def outcome(self) -> str:
-        """``autonomous``, ``proposal_accepted``, ``proposal_rejected`` or ``demonstration``."""
+        """``autonomous``, ``proposal_accepted``, ``proposal_rejected``, ``demonstration``,
+        ``autonomous_stopped`` (Stop, then a demonstration) or ``marked_wrong`` (a
+        correction of an earlier autonomous episode)."""
         if self.decision is Decision.ACT:
-            return "autonomous"
+            if self.corrects is not None:
+                return "marked_wrong"
+            return "autonomous_stopped" if self.approved is False else "autonomous"
         if self.decision is Decision.PROPOSE:
             return "proposal_accepted" if self.approved else "proposal_rejected"
         return "demonstration"

@@ -28,9 +28,11 @@ Episode numbers
     Episodes are numbered from 1, as in the paper ("demonstrations asked in
     episodes 1, 3 and 7"), and must be appended consecutively: 1, 2, 3, ...
 
-Schema (version 3)
-    A store of schema 2 holds learner settings of another method (``meta.config``),
-    and is refused.
+Schema (version 5)
+    A store of an older schema is refused, with a message naming both
+    versions: schema 2 holds learner settings of another method
+    (``meta.config``), and schema 4 has no ``corrects`` column, nor
+    autonomous episodes that a person let run, stopped or marked wrong.
 
     ``PRAGMA application_id`` is ``0x494C524C`` ("ILRL") and
     ``PRAGMA user_version`` the schema version; the ``meta`` table (``key``,
@@ -43,11 +45,14 @@ Schema (version 3)
     ``episodes``: one row per committed episode (:class:`~ilrl.records.Episode`):
     ``episode`` (integer primary key), ``state`` (JSON list of floats),
     ``decision`` (``act``, ``propose`` or ``demonstrate``), ``approved``
-    (0/1 for a proposal, else NULL), ``proposal`` and ``executed`` (the
+    (0/1 for a proposal, and for an autonomous sequence a person was shown:
+    Go, or Stop and marked wrong; else NULL), ``proposal`` and ``executed`` (the
     :class:`~ilrl.actions.ActionSequence` text form; ``proposal`` may be
     NULL), ``reward``, ``success`` (0/1), ``decision_score`` (NULL when
-    none), ``time_s``, and ``metrics``: the task's per-episode metrics, a JSON
-    object (for the tabletop ``collision``, ``collapsed``, ``work``, ...).
+    none), ``time_s``, ``metrics``: the task's per-episode metrics, a JSON
+    object (for the tabletop ``collision``, ``collapsed``, ``work``, ...),
+    and ``corrects``: the earlier autonomous episode a person marked wrong
+    and this one corrects, else NULL (:attr:`~ilrl.records.Episode.corrects`).
 
     ``demonstrations``: one row per demonstration, keyed by ``episode``
     (a foreign key into ``episodes``): ``intended`` and ``segmented``
@@ -112,7 +117,7 @@ __all__ = [
 ]
 
 #: The schema version this ilrl writes and the newest it reads.
-SCHEMA_VERSION = 4
+SCHEMA_VERSION = 5
 #: SQLite's application id for ilrl stores: the bytes "ILRL".
 APPLICATION_ID = 0x494C524C
 #: The ``application`` value of the ``meta`` table.
@@ -138,7 +143,8 @@ CREATE TABLE episodes (
     success        INTEGER NOT NULL CHECK (success IN (0, 1)),
     decision_score REAL,
     time_s         REAL    NOT NULL,
-    metrics        TEXT    NOT NULL
+    metrics        TEXT    NOT NULL,
+    corrects       INTEGER REFERENCES episodes (episode)
 );
 CREATE TABLE demonstrations (
     episode    INTEGER PRIMARY KEY REFERENCES episodes (episode),
@@ -769,6 +775,7 @@ class ExperienceStore:
                 decision_score=row[8],
                 time_s=row[9],
                 metrics=json.loads(row[10]),
+                corrects=row[11],
             )
         except (TypeError, ValueError) as exc:
             raise StoreError(
@@ -845,7 +852,8 @@ class ExperienceStore:
 
         Keys: ``episode``, one per state feature (``state_names``, default
         ``state_0`` ...), ``decision``, ``approved`` (bool or ``None``),
-        ``proposal`` (text or ``None``), ``executed`` (text), ``reward``,
+        ``proposal`` (text or ``None``), ``executed`` (text), ``corrects``
+        (the episode a correction corrects, or ``None``), ``reward``,
         ``success``, one per metric the task reported (``None`` where an
         episode lacks it), ``decision_score`` (float or ``None``), ``time_s``.
 
@@ -867,6 +875,7 @@ class ExperienceStore:
                 approved=ep.approved,
                 proposal=_text(ep.proposal),
                 executed=str(ep.executed),
+                corrects=ep.corrects,
                 reward=ep.reward,
                 success=ep.success,
             )
@@ -930,6 +939,7 @@ _EPISODE_FIELDS = (
     "decision_score",
     "time_s",
     "metrics",
+    "corrects",
 )
 _COLUMNS = ", ".join(_EPISODE_FIELDS)
 _MARKS = ", ".join("?" for _ in _EPISODE_FIELDS)
@@ -960,6 +970,7 @@ def _episode_row(ep: Episode) -> tuple[Any, ...]:
         ep.decision_score,
         ep.time_s,
         json.dumps(ep.metrics, sort_keys=True, allow_nan=False),
+        ep.corrects,
     )
 
 

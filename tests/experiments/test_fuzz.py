@@ -245,7 +245,7 @@ def test_any_typed_demonstration_is_taken_asked_again_or_quits(tmp_path_factory,
 
 # ---------------------------------------------------------- edited stores
 COLUMNS = ["episode", "state", "decision", "approved", "proposal", "executed", "reward",
-           "success", "decision_score", "time_s", "metrics"]  # fmt: skip
+           "success", "decision_score", "time_s", "metrics", "corrects"]  # fmt: skip
 cells = st.one_of(
     st.none(),
     st.integers(-(2**63), 2**63 - 1),

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ilrl.plotting import DECISION_COLORS, DECISION_LABELS, save_figure
+from ilrl.plotting import DECISION_COLORS, DECISION_LABELS, figure_outcome, save_figure
 from ilrl.plotting import new_figure as _figure
 from ilrl.records import Episode
 
@@ -59,7 +59,7 @@ def plot_decisions(episodes: Sequence[Episode]) -> Figure:
     top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=[1.1, 2])
     rows = list(DECISION_COLORS)
     for i, kind in enumerate(rows):
-        x = [e.episode for e in eps if e.outcome == kind]
+        x = [e.episode for e in eps if figure_outcome(e) == kind]
         y = len(rows) - 1 - i
         top.bar(x, 0.8, width=0.9, bottom=y - 0.4, color=DECISION_COLORS[kind], linewidth=0)
     fail = [e.episode for e in eps if not e.success and not e.collision]
@@ -129,7 +129,7 @@ def plot_rewards(episodes: Sequence[Episode], window: int = 50) -> Figure:
     fig = _figure((10, 3.8))
     ax = fig.add_subplot()
     for kind, color in DECISION_COLORS.items():
-        pts = [(e.episode, e.reward) for e in eps if e.outcome == kind]
+        pts = [(e.episode, e.reward) for e in eps if figure_outcome(e) == kind]
         if pts:
             x, y = zip(*pts, strict=True)
             ax.plot(x, y, "o", ms=3.5, color=color, label=DECISION_LABELS[kind], alpha=0.85)

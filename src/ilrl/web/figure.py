@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ilrl.plotting import DECISION_COLORS, DECISION_LABELS, new_figure
+from ilrl.plotting import DECISION_COLORS, DECISION_LABELS, figure_outcome, new_figure
 from ilrl.records import Episode
 
 if TYPE_CHECKING:
@@ -36,7 +36,7 @@ def decisions_figure(episodes: Sequence[Episode]) -> Figure:
     top, bottom = fig.subplots(2, 1, sharex=True, height_ratios=[1, 1.7])
     n = np.array([e.episode for e in eps], dtype=float)
     for kind, color in DECISION_COLORS.items():
-        x = [e.episode for e in eps if e.outcome == kind]
+        x = [e.episode for e in eps if figure_outcome(e) == kind]
         if x:
             top.bar(x, 1.0, width=0.9, color=color, linewidth=0, label=DECISION_LABELS[kind])
     bad = [e.episode for e in eps if not e.success]
