@@ -73,7 +73,7 @@ from ilrl.tasks.contract import (
     step_problem,
 )
 from ilrl.tasks.layout import StateLayout, state_layout_of
-from ilrl.teaching import CountingTeacher, Question, Segmenter, Teacher
+from ilrl.teaching import CountingTeacher, Permission, Question, Segmenter, Teacher
 
 __all__ = [
     "PRESETS",
@@ -382,6 +382,9 @@ class InteractiveLearner:
         view = PartView(self.space, self.layout, self.state_dim, s.q_max)
         for part in self.parts:
             part.attach(view)
+        # The autonomous episodes a person may still mark wrong, kept only for a
+        # teacher that can mark them (a scripted run keeps nothing).
+        self._markable: dict[int, Episode] = {}
 
     def _feature_map(self, space: Any) -> tuple[Tensor | None, tuple[float, ...]]:
         """The offset and per-feature factors from an observation to model features."""
@@ -481,6 +484,7 @@ class InteractiveLearner:
             self._add(state, ep.executed, ep.reward)
             for part in self.parts:
                 part.record(ep, state)
+            self._remember(ep)
             demonstrations += ep.demonstrated
             self.next_episode += 1
         if demonstrations and isinstance(self.teacher, CountingTeacher):
@@ -594,10 +598,65 @@ class InteractiveLearner:
         """What to do in an episode at ``state``: the planning policy's choice."""
         return self.policy.plan(self, state)
 
+    def _remember(self, ep: Episode) -> None:
+        """Keep an autonomous episode that the teacher may mark wrong later."""
+        if ep.corrects is not None:  # a replayed correction: its episode is corrected
+            self._markable.pop(ep.corrects, None)
+        if ep.outcome == "autonomous" and callable(getattr(self.teacher, "marked_wrong", None)):
+            self._markable[ep.episode] = ep
+
+    def _marked_wrong(self) -> Episode | None:
+        """The autonomous episode the teacher marked wrong and wants corrected now, if any."""
+        marked = getattr(self.teacher, "marked_wrong", None)
+        number = marked() if callable(marked) else None
+        if number is None:
+            return None
+        if number not in self._markable:
+            raise ValueError(
+                f"the teacher marked episode {number} wrong, but it is not an autonomous "
+                f"episode of this run that is still uncorrected"
+            )
+        return self._markable.pop(number)
+
+    def _permit(self, episode: int, plan: Plan) -> Permission:
+        """Whether the teacher lets the autonomous sequence run (``RUN``: it was not asked)."""
+        permit = getattr(self.teacher, "permit", None)
+        if not callable(permit):
+            return Permission.RUN
+        assert plan.sequence is not None
+        why = plan.reason or "it acts alone"
+        self._tell(
+            Question(
+                episode,
+                ACT,
+                why,
+                plan.cause or "policy",
+                plan.score,
+                plan.threshold,
+                plan.sequence,
+                details=plan.details,
+            )
+        )
+        t0 = time.perf_counter()
+        answer = Permission(permit(self.env, plan.sequence))
+        self.timings["teacher"] += time.perf_counter() - t0
+        return answer
+
     def run_episode(self) -> EpisodeOutcome:
-        """Run the next episode: observe, decide, act or ask, execute, record."""
+        """Run the next episode: observe, decide, act or ask, execute, record.
+
+        A teacher with the ``marked_wrong`` hook may have marked an earlier
+        autonomous episode wrong: this episode then corrects it instead
+        (:meth:`_correct`). A teacher with the ``permit`` hook is asked
+        before an autonomous sequence runs; stopped, it is a rejection: the
+        learner records ``(state, sequence, -1)`` and asks for a
+        demonstration, as for a rejected proposal.
+        """
         episode = self.next_episode
         t_start = time.perf_counter()
+        wrong = self._marked_wrong()
+        if wrong is not None:
+            return self._correct(episode, wrong, t_start)
         obs, _ = self.env.reset(seed=int_seed(self.seed, episode, "env"))
         state = self.features(obs)
         plan = self.plan(state)
@@ -607,6 +666,21 @@ class InteractiveLearner:
         if plan.kind is ACT:
             assert plan.sequence is not None
             executed = plan.sequence
+            permission = self._permit(episode, plan)
+            while permission is Permission.LATER:
+                # The person marked an earlier episode wrong while asked: that comes first.
+                wrong = self._marked_wrong()
+                if wrong is not None:
+                    return self._correct(episode, wrong, t_start)
+                permission = self._permit(episode, plan)
+            if permission is Permission.GO:
+                proposal, approved = executed, True
+            elif permission is Permission.STOP:
+                proposal, approved = executed, False
+                self.record(state, proposal, -1.0)
+                why = f"you stopped its sequence {proposal}: show how to do it"
+                self._tell(Question(episode, DEMONSTRATE, why, "stopped", proposal=proposal))
+                executed, demonstration = self._demonstration()
         elif plan.kind is DEMONSTRATE:
             self._tell(
                 Question(
@@ -660,8 +734,19 @@ class InteractiveLearner:
             time_s=time.perf_counter() - t_start,
             metrics=metrics_from_info(info),
         )
+        return self._commit(record, state, demonstration, info)
+
+    def _commit(
+        self,
+        record: Episode,
+        state: Tensor,
+        demonstration: DemonstrationRecord | None,
+        info: dict[str, Any],
+    ) -> EpisodeOutcome:
+        """Tell the parts, the store and the teacher of a finished episode."""
         for part in self.parts:
             part.record(record, state)
+        self._remember(record)
         outcome = EpisodeOutcome(record, demonstration, info)
         self.next_episode += 1
         if self.on_episode is not None:
@@ -670,6 +755,46 @@ class InteractiveLearner:
         if callable(listener):  # after the commit: what the teacher is shown is kept
             listener(outcome)
         return outcome
+
+    def _correct(self, episode: int, wrong: Episode, t_start: float) -> EpisodeOutcome:
+        """Episode ``episode`` corrects ``wrong``, an autonomous episode marked wrong.
+
+        In ``wrong``'s state (the env reset with its seed) the learner records
+        ``(state, sequence, -1)`` and asks for a demonstration, which is
+        executed: what a rejected proposal gets (the paper's rule).
+        """
+        obs, _ = self.env.reset(seed=int_seed(self.seed, wrong.episode, "env"))
+        drawn = tuple(float(v) for v in np.asarray(obs, dtype=np.float64).reshape(-1))
+        if drawn != wrong.state:
+            raise ContractError(
+                f"{env_name(self.env)}.reset(seed=...) drew another state for episode "
+                f"{wrong.episode} than it did in that episode; reset must depend on the seed alone"
+            )
+        state = self.features(obs)
+        self.record(state, wrong.executed, -1.0)
+        why = (
+            f"you marked episode {wrong.episode} wrong (it executed {wrong.executed}): show "
+            f"how to do it in that episode's situation"
+        )
+        self._tell(Question(episode, DEMONSTRATE, why, "marked_wrong", proposal=wrong.executed))
+        executed, demonstration = self._demonstration()
+        reward, info = self._execute(executed)
+        self.record(state, executed, reward)
+        record = Episode(
+            episode=episode,
+            state=drawn,
+            decision=ACT,
+            approved=False,
+            proposal=wrong.executed,
+            executed=executed,
+            reward=reward,
+            success=bool(info["success"]),
+            decision_score=None,
+            time_s=time.perf_counter() - t_start,
+            metrics=metrics_from_info(info),
+            corrects=wrong.episode,
+        )
+        return self._commit(record, state, demonstration, info)
 
     def run(self, episodes: int) -> Iterable[EpisodeOutcome]:
         """Run ``episodes`` more episodes, yielding each outcome as it completes."""

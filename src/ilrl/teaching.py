@@ -23,6 +23,23 @@ learner tells it when it defines these (both optional):
   episode once it is committed (what was executed, the reward, the env's
   ``info`` with its reason).
 
+A person may also have a say over the autonomous episodes; a teacher that
+lets them defines either hook (both optional; no scripted teacher has them,
+so a scripted run is the same without them):
+
+- ``permit(env, sequence) -> Permission``: right before an autonomous
+  sequence runs (after an ``on_question`` of kind ``act``):
+  :attr:`Permission.RUN` (not asked: it runs, as without the hook),
+  :attr:`Permission.GO` (the person let it run), :attr:`Permission.STOP`
+  (the person stopped it: the learner records ``(state, sequence, -1)`` and
+  asks for a demonstration, as for a rejected proposal), or
+  :attr:`Permission.LATER` (the person marked an earlier episode wrong
+  meanwhile: the learner corrects that one first);
+- ``marked_wrong() -> int | None``: at the start of each episode, an earlier
+  autonomous episode the person marked "that was wrong" (``None``: none).
+  The episode then corrects it: in that episode's state the learner
+  records ``(state, its sequence, -1)`` and asks for a demonstration.
+
 A task that a person teaches through a console (a terminal, the browser)
 supplies a :class:`TeachingView`: the task in words, its vocabulary with
 meanings, a picture of the scene with labelled reference points, a dry run
@@ -61,6 +78,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from enum import Enum
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -78,6 +96,7 @@ __all__ = [
     "Frame",
     "Mistake",
     "OwnPlan",
+    "Permission",
     "Question",
     "ScenePicture",
     "Segmenter",
@@ -134,6 +153,19 @@ class CountingTeacher(Protocol):
     n_demonstrations: int
 
 
+class Permission(str, Enum):
+    """A teacher's answer before an autonomous sequence runs (the ``permit`` hook)."""
+
+    #: Not asked: the sequence runs, as it does for a teacher without the hook.
+    RUN = "run"
+    #: The person let it run.
+    GO = "go"
+    #: The person stopped it: a rejection, then a demonstration.
+    STOP = "stop"
+    #: The person marked an earlier episode wrong meanwhile: correct that one first.
+    LATER = "later"
+
+
 @runtime_checkable
 class Segmenter(Protocol):
     """Turns a demonstrated trajectory into an action sequence."""
@@ -149,18 +181,25 @@ class Question:
 
     Attributes:
         episode: The episode (from 1).
-        kind: :attr:`~ilrl.decision.Decision.PROPOSE` (judge ``proposal``) or
-            :attr:`~ilrl.decision.Decision.DEMONSTRATE` (show how).
+        kind: :attr:`~ilrl.decision.Decision.PROPOSE` (judge ``proposal``),
+            :attr:`~ilrl.decision.Decision.DEMONSTRATE` (show how), or
+            :attr:`~ilrl.decision.Decision.ACT` (``proposal`` is about to run
+            alone; only for a teacher with the ``permit`` hook).
         reason: Why the learner asks, in words for the teacher.
         cause: The reason as a key: ``"score"`` (the eq. 4 score is not below
             ``theta``), ``"no_safe_candidate"`` (eq. 4 would act, but no
             candidate is sure enough to run alone), ``"new_task_class"`` (no success yet
             in the current task class), ``"no_success"`` (no success at all
             yet), ``"rejected"`` (the teacher rejected the proposal) or
-            ``"policy"`` (the learner always asks; a baseline).
+            ``"policy"`` (the learner always asks; a baseline); for a
+            demonstration also ``"stopped"`` (the person stopped the
+            autonomous sequence ``proposal``) or ``"marked_wrong"`` (the
+            person marked an earlier autonomous episode, which executed
+            ``proposal``, wrong).
         score: The eq. 4 score (``None`` without one).
         theta: The threshold it is compared with (``None``: not used).
-        proposal: The proposed sequence (for ``propose``), or the rejected one.
+        proposal: The proposed sequence (for ``propose``), the autonomous one
+            (for ``act``), or the rejected, stopped or marked one.
         details: The numbers behind ``reason``, in the method's terms (the
             eq. (4) score against ``theta``, what its models say of the
             proposal), for a teacher who asks for them.

@@ -3,7 +3,11 @@
 A run's ``episodes.csv`` (or any table with the columns ``episode``,
 ``decision``, ``approved``, ``proposal`` and ``executed``) says what a teacher
 answered in each episode: which proposals they approved or rejected and what
-they demonstrated. :func:`episodes_from_answers` re-simulates those answers
+they demonstrated, and, where a person had a say over the autonomous
+episodes, which of the robot's own sequences they let run (``act``,
+approved 1), stopped (``act``, approved 0) or marked wrong afterwards (the
+optional column ``corrects``: the episode that corrects it, in its state).
+:func:`episodes_from_answers` re-simulates those answers
 in the states the run's seed gives, and :func:`replay_answers` feeds them to a
 learner as its experience, exactly as ``--resume`` would, so that a person's
 session can be continued by a scripted teacher, or by another learner, and
@@ -73,7 +77,10 @@ def episodes_from_answers(env: Any, rows: Iterable[Mapping[str, str]], seed: int
 
     Each episode's state is the env's reset with the seed the learner uses
     (:func:`~ilrl.seeding.int_seed` of ``seed``, the episode and ``"env"``);
-    its executed sequence is stepped there for the reward and the metrics.
+    its executed sequence is stepped there for the reward and the metrics. A
+    correction (``corrects`` set) is in the state of the episode it corrects,
+    which must be an earlier autonomous one whose executed sequence is the
+    correction's ``proposal``.
 
     Args:
         env: The task's env (reset and stepped).
@@ -81,8 +88,9 @@ def episodes_from_answers(env: Any, rows: Iterable[Mapping[str, str]], seed: int
         seed: The run's seed.
 
     Raises:
-        AnswersError: For a gap in the episodes, an unknown decision, or a
-            proposal row whose approval does not match what was executed.
+        AnswersError: For a gap in the episodes, an unknown decision, a
+            proposal row whose approval does not match what was executed, or a
+            correction of an episode that was not autonomous.
     """
     space = action_space_of(env)
     episodes: list[Episode] = []
@@ -109,7 +117,8 @@ def episodes_from_answers(env: Any, rows: Iterable[Mapping[str, str]], seed: int
             proposed = space.validate(ActionSequence.parse(proposal)) if proposal else None
         except (TypeError, ValueError) as exc:
             raise AnswersError(f"episode {number}: {exc}") from None
-        obs, _ = env.reset(seed=int_seed(seed, number, "env"))
+        corrects = _corrects(row, number, episodes, proposed)
+        obs, _ = env.reset(seed=int_seed(seed, number if corrects is None else corrects, "env"))
         _, reward, _, _, info = env.step(executed)
         problem = step_problem(info, reward)
         if problem is not None:
@@ -128,11 +137,44 @@ def episodes_from_answers(env: Any, rows: Iterable[Mapping[str, str]], seed: int
                     decision_score=None,
                     time_s=0.0,
                     metrics=metrics_from_info(info),
+                    corrects=corrects,
                 )
             )
         except (TypeError, ValueError) as exc:
             raise AnswersError(str(exc)) from None
     return episodes
+
+
+def _corrects(
+    row: Mapping[str, str], number: int, earlier: list[Episode], proposal: ActionSequence | None
+) -> int | None:
+    """The earlier autonomous episode a row corrects (its ``corrects`` cell), if any."""
+    text = (row.get("corrects") or "").strip()
+    if not text:
+        return None
+    try:
+        corrects = int(text)
+    except ValueError:
+        raise AnswersError(
+            f"episode {number}: corrects must be an earlier episode's number or empty, got {text!r}"
+        ) from None
+    if not 1 <= corrects < number:
+        raise AnswersError(
+            f"episode {number}: corrects must name an earlier episode (1..{number - 1}), "
+            f"got {corrects}"
+        )
+    wrong = earlier[corrects - 1]
+    if wrong.outcome != "autonomous":
+        raise AnswersError(
+            f"episode {number} corrects episode {corrects}, which was "
+            f"{wrong.outcome.replace('_', ' ')}; only an autonomous episode is marked wrong"
+        )
+    if proposal != wrong.executed:
+        raise AnswersError(
+            f"episode {number} corrects episode {corrects}: its proposal must be what that "
+            f"episode executed, {wrong.executed}; got {proposal}"
+        )
+    return corrects
 
 
 def replay_answers(learner: Any, rows: Iterable[Mapping[str, str]]) -> list[Episode]:

@@ -2,11 +2,12 @@
 
 :func:`replay_episode` rebuilds the run's env from its stored settings, resets
 it with the episode's seed (every episode's randomness derives from
-``(seed, episode)`` alone), checks that it draws the stored state, and runs
-the stored executed sequence again, taking frames as it goes. The replay must
-give the stored outcome bit for bit (the reward and every stored metric);
-anything else is an error that names what differs, never a silent animation
-of another episode. The frames are written as a captioned GIF or MP4
+``(seed, episode)`` alone; a correction of an episode marked wrong takes that
+episode's seed, since it is in that episode's state), checks that it draws
+the stored state, and runs the stored executed sequence again, taking frames
+as it goes. The replay must give the stored outcome bit for bit (the reward
+and every stored metric); anything else is an error that names what differs,
+never a silent animation of another episode. The frames are written as a captioned GIF or MP4
 (:mod:`ilrl.animation`).
 """
 
@@ -102,7 +103,9 @@ def replay_episode(
         u = getattr(env, "unwrapped", env)
         if not callable(getattr(u, "render_episode", None)):
             raise ReplayError(f"the {task.name!r} task's env gives no frames (no render_episode)")
-        obs, _ = env.reset(seed=int_seed(seed, episode, "env"))
+        # A correction is in the state of the episode it corrects, drawn with that one's seed.
+        drawn = episode if stored.corrects is None else stored.corrects
+        obs, _ = env.reset(seed=int_seed(seed, drawn, "env"))
         state = tuple(float(v) for v in obs.reshape(-1))
         if state != stored.state:
             raise ReplayError(

@@ -181,7 +181,18 @@ class ConsoleServer:
 
             return handle
 
-        both = ("propose", "demonstrate")
+        def direct(answer: Any) -> Any:
+            # A setting or a mark that needs no env: answered here, never queued.
+            async def handle(request: Any) -> Any:
+                try:
+                    result = answer(await body(request))
+                except Refused as refusal:
+                    return refuse(str(refusal), refusal.status)
+                return JSONResponse(result, headers=_HEADERS)
+
+            return handle
+
+        both = ("propose", "act", "demonstrate")
         routes = [
             Route("/", page),
             Route("/api/state", state),
@@ -191,6 +202,21 @@ class ConsoleServer:
                 endpoint(
                     lambda d: teacher.job_judge(d.get("question"), d.get("approve")), ("propose",)
                 ),
+                methods=["POST"],
+            ),
+            Route(
+                "/api/permit",
+                endpoint(lambda d: teacher.job_permit(d.get("question"), d.get("go")), ("act",)),
+                methods=["POST"],
+            ),
+            Route(
+                "/api/mode",
+                direct(lambda d: teacher.set_step_through(d.get("step_through"))),
+                methods=["POST"],
+            ),
+            Route(
+                "/api/wrong",
+                direct(lambda d: teacher.mark_wrong(d.get("episode"))),
                 methods=["POST"],
             ),
             Route(

@@ -24,7 +24,17 @@ The rules the page relies on:
 - a trajectory file whose segmentation differs from what the teacher says it
   shows is not used until the teacher chooses which one is executed, and
   what will be executed is confirmed as a typed sequence is;
-- closing the browser changes nothing: the run waits for an answer.
+- closing the browser changes nothing: the run waits for an answer;
+- autonomous episodes run without asking unless the person steps through
+  them (a toggle on the page, off by default): then each autonomous sequence
+  is shown with its dry run and waits for Go or Stop. Stop is a rejection,
+  followed by a demonstration. After an autonomous episode the person may
+  mark it "that was wrong": the learner's next episode corrects it (the
+  rejection of its sequence in its state, then a demonstration there). A
+  mark is taken at the start of the next episode, or at once where an
+  autonomous sequence waits for Go or Stop; it is stored with the episode
+  that corrects it, so a mark given after the run's last episode is not
+  kept (the page offers none then, and ``close`` names any left).
 """
 
 from __future__ import annotations
@@ -46,7 +56,7 @@ from dataclasses import asdict
 from typing import IO, Any
 
 from ilrl.actions import ActionSequence
-from ilrl.teaching import DryRun, Question, TeachingView, Vocabulary
+from ilrl.teaching import DryRun, Permission, Question, TeachingView, Vocabulary
 from ilrl.web.refusal import MAX_UPLOAD_BYTES, Refused
 
 __all__ = ["MAX_UPLOAD_BYTES", "Refused", "WebTeacher", "check_steps", "dry_run_warnings"]
@@ -161,6 +171,9 @@ class WebTeacher:
         output: Where the URL is printed (default ``sys.stdout``).
         history: The run's committed episodes (a resumed run's), for the counts.
         title: The page's title.
+        step_through: Pause before each autonomous episode for Go or Stop
+            (the page's toggle; default off: the robot runs on, as a
+            scripted run does).
 
     Attributes:
         timings: Seconds each episode's animation took (``"animation"``) and
@@ -182,6 +195,7 @@ class WebTeacher:
         output: IO[str] | None = None,
         history: Sequence[Any] = (),
         title: str = "ilrl teaching console",
+        step_through: bool = False,
     ) -> None:
         from ilrl.web.server import ConsoleServer
 
@@ -204,6 +218,12 @@ class WebTeacher:
         self._env: Any = None
         self.env = env
         self.timings: dict[str, list[float]] = {"animation": [], "answer": []}
+        self.step_through = bool(step_through)
+        #: Episodes marked wrong that the learner has not taken yet, oldest first.
+        self.marks: list[int] = []
+        # Every episode marked wrong in this session, taken or not, and those a
+        # stored correction already corrects (a resumed run's).
+        self._marked: set[int] = {e.corrects for e in self.episodes if e.corrects is not None}
         self.server = ConsoleServer(self, host=host, port=port, token=token)
         self.server.start()
         self._say(f"Teach in the browser: {self.server.url}")
@@ -238,6 +258,9 @@ class WebTeacher:
                 "vocabulary": self.vocabulary,
                 "counts": self._counts(),
                 "figure": f"figure-{len(self.episodes)}.png",
+                "step_through": self.step_through,
+                "marks": list(self.marks),
+                "marked": sorted(self._marked),
             }
 
     def _counts(self) -> dict[str, Any]:
@@ -250,6 +273,8 @@ class WebTeacher:
             "accepted": sum(e.outcome == "proposal_accepted" for e in eps),
             "rejected": sum(e.outcome == "proposal_rejected" for e in eps),
             "autonomous": sum(e.outcome == "autonomous" for e in eps),
+            "stopped": sum(e.outcome == "autonomous_stopped" for e in eps),
+            "marked_wrong": sum(e.outcome == "marked_wrong" for e in eps),
             "failures": sum(not e.success for e in eps),
             "collisions": sum(e.collision for e in eps),
             "mean_reward": sum(rewards) / len(rewards) if rewards else None,
@@ -309,6 +334,8 @@ class WebTeacher:
                 "success": bool(ep.success),
                 "reward": float(ep.reward),
                 "animation": animation,
+                "markable": ep.outcome == "autonomous",
+                "corrects": ep.corrects,
             },
             status="working",
             working=f"Episode {ep.episode} is committed. The robot goes on.",
@@ -323,6 +350,95 @@ class WebTeacher:
     def demonstrate(self, env: Any) -> Any:
         """Ask the page for a demonstration; wait for a valid one."""
         return self._ask(env, "demonstrate", {})
+
+    def permit(self, env: Any, sequence: ActionSequence) -> Permission:
+        """Whether an autonomous sequence may run: asked only while the person steps through.
+
+        Not stepping through, it runs unasked (``RUN``). Stepping through, the
+        page shows the sequence with its dry run and waits for Go or Stop; a
+        mark of an earlier episode given meanwhile ends the wait (``LATER``).
+        """
+        with self._lock:
+            if not self.step_through:
+                return Permission.RUN
+            if self.marks:
+                return Permission.LATER
+        dry = self.view.dry_run(env, sequence)
+        return self._ask(env, "act", {"proposal": _dry(dry)})
+
+    def marked_wrong(self) -> int | None:
+        """The oldest episode the person marked wrong and the learner has not taken, if any."""
+        with self._lock:
+            if not self.marks:
+                return None
+            number = self.marks.pop(0)
+            self.version += 1
+            return number
+
+    def set_step_through(self, value: Any) -> dict[str, Any]:
+        """The page's toggle: pause before each autonomous episode (``True``) or let it run.
+
+        A sequence already waiting for Go or Stop still waits for its answer.
+        """
+        if not isinstance(value, bool):
+            raise Refused("step_through is true (pause before each autonomous episode) or false")
+        self._publish(step_through=value)
+        return {"ok": True, "step_through": value}
+
+    def mark_wrong(self, episode: Any) -> dict[str, Any]:
+        """Mark an autonomous episode of this run "that was wrong" (see the module docs).
+
+        Raises:
+            Refused: For an episode that is not an autonomous one of this run,
+                one already marked, or a run that has ended.
+        """
+        if isinstance(episode, bool) or not isinstance(episode, int):
+            raise Refused("name the episode to mark wrong by its number")
+        with self._lock:
+            if self.status in ("finished", "stopped"):
+                raise Refused(
+                    "the run has ended, so no demonstration can follow; continue it with "
+                    "ilrl run ... --resume --episodes N to mark an episode it runs then",
+                    409,
+                )
+            found = next((e for e in self.episodes if e.episode == episode), None)
+            if found is None or found.outcome != "autonomous":
+                what = (
+                    "is not an episode of this run"
+                    if found is None
+                    else (f"was {found.outcome.replace('_', ' ')}, not autonomous")
+                )
+                raise Refused(
+                    f"episode {episode} {what}; only an autonomous episode can be marked wrong",
+                    409,
+                )
+            if episode in self._marked:
+                raise Refused(
+                    f"episode {episode} is already marked wrong; nothing was changed", 409
+                )
+            self._marked.add(episode)
+            self.marks.append(episode)
+            self.version += 1
+            waiting = self.question is not None and self.question["kind"] == "act"
+        if waiting:
+            # The learner's thread ends the wait for Go or Stop to correct the mark first.
+            self.submit(self._job_later())
+        return {
+            "ok": True,
+            "summary": f"episode {episode} marked wrong: you will be asked to show how",
+        }
+
+    def _job_later(self) -> Callable[[], Any]:
+        def job() -> Any:
+            q = self.question
+            if q is None or q["kind"] != "act" or not self.marks:
+                return None  # answered meanwhile: the mark waits for the next episode
+            return _Answer(
+                Permission.LATER,
+                {"ok": True, "summary": f"put off: episode {self.marks[0]} was marked wrong first"},
+            )
+
+        return job
 
     def _ask(self, env: Any, kind: str, extra: dict[str, Any]) -> Any:
         from ilrl.animation import animation_bytes  # noqa: F401  (fail early without imageio)
@@ -350,7 +466,9 @@ class WebTeacher:
             "cause": why.cause if why is not None else "",
             "score": why.score if why is not None else None,
             "theta": why.theta if why is not None else None,
-            "rejected": str(why.proposal) if why is not None and why.cause == "rejected" else None,
+            "rejected": str(why.proposal)
+            if why is not None and why.cause in ("rejected", "stopped", "marked_wrong")
+            else None,
             "task": self.view.describe(env),
             "scene": {
                 "url": picture,
@@ -444,6 +562,21 @@ class WebTeacher:
 
         return job
 
+    def job_permit(self, qid: Any, go: Any) -> Callable[[], Any]:
+        """A job: let the pending autonomous sequence ``qid`` run (``True``, Go) or stop it."""
+
+        def job() -> Any:
+            q = self._pending(qid, ("act",))
+            if not isinstance(go, bool):
+                raise Refused("an answer is go (true) or stop (false)")
+            self.timings["answer"].append(time.time() - q["asked_at"])
+            sequence = q["proposal"]["sequence"]
+            if go:
+                return _Answer(Permission.GO, {"ok": True, "summary": f"let run {sequence}"})
+            return _Answer(Permission.STOP, {"ok": True, "summary": f"stopped {sequence}"})
+
+        return job
+
     def _parse(self, text: Any) -> ActionSequence:
         if not isinstance(text, str):
             raise Refused("give the demonstration as text, e.g. " + self._example())
@@ -460,7 +593,7 @@ class WebTeacher:
         """A job: the dry run of a typed sequence (nothing is committed)."""
 
         def job() -> Any:
-            self._pending(qid, ("propose", "demonstrate"))
+            self._pending(qid, ("propose", "act", "demonstrate"))
             return {"dry_run": _dry(self.view.dry_run(self._env, self._parse(text)))}
 
         return job
@@ -470,7 +603,7 @@ class WebTeacher:
         from ilrl.animation import animation_bytes, caption_frames
 
         def job() -> Any:
-            q = self._pending(qid, ("propose", "demonstrate"))
+            q = self._pending(qid, ("propose", "act", "demonstrate"))
             sequence = self._parse(text)
             try:
                 rendering = self.view.render_episode(self._env, sequence)
@@ -576,6 +709,14 @@ class WebTeacher:
         """Tell the page the run has ended and stop the server (idempotent)."""
         if self.server.stopped:
             return
+        with self._lock:
+            left = list(self.marks)
+        if left:
+            self._say(
+                f"Not kept: episode{'s' if len(left) > 1 else ''} {', '.join(map(str, left))} "
+                f"marked wrong after the run's last episode (continue it with --resume and "
+                f"mark again)"
+            )
         self._publish(status=status, question=None, working="")
         # Let the waiting pages fetch the last state before the server goes.
         time.sleep(0.6)
