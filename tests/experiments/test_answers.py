@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+from ilrl.actions import ActionSequence
 from ilrl.decision import Decision
 from ilrl.experiments import run as R
 from ilrl.experiments.answers import (
@@ -80,3 +81,55 @@ def test_bad_answers_get_one_line_naming_the_row(tmp_path, body, message):
 def test_a_table_without_the_columns_is_refused(tmp_path):
     with pytest.raises(AnswersError, match="approved, proposal missing"):
         read_answers(write(tmp_path, f"episode,decision,executed\n1,demonstrate,{DEMO}\n"))
+
+
+WITH_CORRECTS = "episode,decision,approved,proposal,executed,corrects\n"
+OTHER = "grasp:start_0 push:target_0 retract:rest"
+
+
+@pytest.mark.parametrize(
+    "body, message",
+    [
+        (
+            f"1,demonstrate,,,{DEMO},\n2,act,0,{DEMO},{DEMO},1\n",
+            "episode 2 corrects episode 1, which was demonstration; only an autonomous",
+        ),
+        (
+            f"1,act,,,{DEMO},\n2,act,0,{OTHER},{DEMO},1\n",
+            f"episode 2 corrects episode 1: its proposal must be what that episode executed, "
+            f"{DEMO}",
+        ),
+        (f"1,act,,,{DEMO},\n2,act,0,{DEMO},{DEMO},x\n", "episode 2: corrects must be an earlier"),
+        (f"1,act,,,{DEMO},\n2,act,0,{DEMO},{DEMO},5\n", r"earlier episode \(1..1\), got 5"),
+    ],
+)
+def test_bad_corrections_get_one_line_naming_the_row(tmp_path, body, message):
+    learner = single_box()
+    with pytest.raises(AnswersError, match=message) as info:
+        replay_answers(learner, read_answers(write(tmp_path, WITH_CORRECTS + body)))
+    assert "\n" not in str(info.value)
+
+
+def test_go_stop_and_a_correction_replay_as_the_person_answered(tmp_path):
+    """Let run, stopped, and marked wrong: each -1 where the person said no, in its state."""
+    rows = read_answers(
+        write(
+            tmp_path,
+            WITH_CORRECTS
+            + f"1,demonstrate,,,{DEMO},\n"
+            + f"2,act,1,{DEMO},{DEMO},\n"
+            + f"3,act,0,{OTHER},{DEMO},\n"
+            + f"4,act,0,{DEMO},{DEMO},2\n",
+        )
+    )
+    learner = single_box()
+    episodes = replay_answers(learner, rows)
+    assert [e.outcome for e in episodes] == [
+        "demonstration", "autonomous", "autonomous_stopped", "marked_wrong",
+    ]  # fmt: skip
+    assert episodes[3].state == episodes[1].state != episodes[2].state
+    assert episodes[3].corrects == 2 and learner.next_episode == 5
+    X, Y = learner.model.train_inputs[0], learner.model.train_targets.reshape(-1)
+    for ep, seq in ((episodes[2], OTHER), (episodes[3], DEMO)):
+        x = learner._input(learner.features(ep.state), ActionSequence.parse(seq))[0]
+        assert bool(((X == x).all(-1) & (Y == -1.0)).any()), ep.episode

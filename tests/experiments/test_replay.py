@@ -72,3 +72,39 @@ def test_the_command(runs, tmp_path, capsys):
         assert message in capsys.readouterr().err
     assert main(["replay", str(tmp_path / "nothing"), "--episode", "1", "--out", str(out)]) == 2
     assert "no experience store" in capsys.readouterr().err
+
+
+def test_a_correction_replays_in_the_state_of_the_episode_it_corrects(runs, tmp_path):
+    """An episode marked wrong is corrected in its own state: the replay resets with its seed."""
+    from ilrl.experiments.answers import episodes_from_answers, read_answers
+    from ilrl.experiments.run import make_env, stored_config
+
+    copy = tmp_path / "run"
+    copy.mkdir()
+    (copy / "experience.sqlite").write_bytes((runs["pure-rl"] / "experience.sqlite").read_bytes())
+    with ExperienceStore.open(copy / "experience.sqlite") as store:
+        store.export_csv(tmp_path / "episodes.csv")
+        config, _ = stored_config(store)
+        demo = store.demonstration(1)  # pure RL demonstrates once, then acts alone
+        marked = store.episode(4)
+        assert marked.outcome == "autonomous"
+        rows = read_answers(tmp_path / "episodes.csv")
+        rows.append(
+            {
+                "episode": "7",
+                "decision": "act",
+                "approved": "0",
+                "proposal": str(marked.executed),
+                "executed": str(demo.segmented),
+                "corrects": "4",
+            }
+        )
+        env = make_env(config)
+        try:
+            correction = episodes_from_answers(env, rows, seed=3)[-1]
+        finally:
+            env.close()
+        store.append(correction, demo)
+    assert correction.state == marked.state and correction.outcome == "marked_wrong"
+    result = replay_episode(copy, 7, tmp_path / "ep7.gif")
+    assert result.reward == correction.reward and result.executed == str(demo.segmented)
