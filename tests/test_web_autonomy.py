@@ -30,6 +30,7 @@ from ilrl.actions import ActionSequence
 from ilrl.experiments import run as R
 from ilrl.experiments.answers import episodes_from_answers, read_answers
 from ilrl.experiments.config import default_config
+from ilrl.experiments.summary import summarize
 from ilrl.store import ExperienceStore
 from ilrl.teaching import Permission
 from ilrl.web import WebTeacher
@@ -208,6 +209,9 @@ def test_stop_go_and_that_was_wrong_are_rejections_then_demonstrations(tmp_path)
     assert eps[3].corrects == 3 and eps[3].state == eps[2].state
     assert eps[3].proposal == eps[2].executed
     assert demos == [1, 2, 4]
+    summary = summarize(eps)
+    assert (summary["autonomous_stopped"], summary["marked_wrong"]) == (1, 1)
+    assert (summary["rejected_proposals"], summary["demonstrations"]) == (0, 3)
     # The paper's -1 for each state and sequence said no to, as for a rejected proposal.
     learner = s.learner
     assert has(learner, eps[1].state, eps[1].proposal, -1.0)

@@ -12,7 +12,12 @@ run went through in one go or was killed and resumed. Keys:
     among episodes 1-50.
 ``demonstrations``
     Episodes with a demonstration (asked directly, or after a rejected
-    proposal); ``rejected_proposals`` counts the latter.
+    proposal, a stopped autonomous sequence or an episode marked wrong);
+    ``rejected_proposals`` counts the rejected proposals.
+``autonomous_stopped``, ``marked_wrong``
+    Autonomous sequences a person stopped before they ran, and episodes
+    that corrected an autonomous episode a person marked wrong (both 0
+    without a person stepping through; see the browser console).
 ``accepted_proposals``
     Episodes whose proposal the teacher approved.
 ``autonomous``
@@ -83,7 +88,9 @@ def summarize(episodes: Iterable[Episode], *, after: int = AFTER, window: int = 
         "teacher_requests_first_50": sum(1 for n in teacher if n <= after),
         "demonstrations": len(demos),
         "accepted_proposals": sum(1 for e in eps if e.outcome == "proposal_accepted"),
-        "rejected_proposals": sum(1 for e in eps if e.rejected_proposal is not None),
+        "rejected_proposals": sum(1 for e in eps if e.outcome == "proposal_rejected"),
+        "autonomous_stopped": sum(1 for e in eps if e.outcome == "autonomous_stopped"),
+        "marked_wrong": sum(1 for e in eps if e.outcome == "marked_wrong"),
         "autonomous": sum(1 for e in eps if e.outcome == "autonomous"),
         "collisions": sum(1 for e in eps if e.collision),
         "autonomous_collisions": sum(1 for e in eps if e.collision and not e.asked_teacher),
