@@ -624,7 +624,7 @@ class InteractiveLearner:
         if not callable(permit):
             return Permission.RUN
         assert plan.sequence is not None
-        why = plan.reason or "it acts alone"
+        why = plan.reason or "its planning policy acts alone here"
         self._tell(
             Question(
                 episode,

@@ -52,7 +52,7 @@ class Planner:
         return str(self.teacher.plan(self.env))
 
 
-def test_step_through_stop_go_and_that_was_wrong(web_run, browser, tmp_path):
+def test_step_through_stop_go_and_that_was_wrong(web_run, browser, tmp_path, shoot):
     from playwright.sync_api import expect
 
     pytest.importorskip("ilrl_sorting")
@@ -81,6 +81,7 @@ def test_step_through_stop_go_and_that_was_wrong(web_run, browser, tmp_path):
     expect(page.locator("#proposal-seq")).to_have_text(stopped)
     expect(page.locator("#proposal-steps li")).to_have_count(len(stopped.split()))
     expect(page.get_by_role("button", name="Approve")).to_be_hidden()
+    shoot(page, "console-step-through")
     page.get_by_role("button", name="Stop").click()
     q = next_question(page, q["id"])
     assert (q["episode"], q["kind"], q["cause"]) == (2, "demonstrate", "stopped")

@@ -223,7 +223,9 @@ class WebTeacher:
         self.marks: list[int] = []
         # Every episode marked wrong in this session, taken or not, and those a
         # stored correction already corrects (a resumed run's).
-        self._marked: set[int] = {e.corrects for e in self.episodes if e.corrects is not None}
+        self._marked: set[int] = {
+            e.corrects for e in self.episodes if getattr(e, "corrects", None) is not None
+        }
         self.server = ConsoleServer(self, host=host, port=port, token=token)
         self.server.start()
         self._say(f"Teach in the browser: {self.server.url}")
