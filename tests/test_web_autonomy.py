@@ -13,8 +13,11 @@ replayed from its CSV as a person's answers.
 from __future__ import annotations
 
 import io
+import json
 import threading
 import time
+import urllib.error
+import urllib.request
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +41,18 @@ from ilrl.web.refusal import Refused
 from ilrl.web.view import GenericView
 
 WAIT = 60.0  # s
+
+
+def post(url: str, body: dict[str, Any], token: str | None) -> tuple[int, dict[str, Any]]:
+    headers = {"Content-Type": "application/json", **({"X-Token": token} if token else {})}
+    request = urllib.request.Request(
+        url, data=json.dumps(body).encode(), headers=headers, method="POST"
+    )
+    try:
+        with urllib.request.urlopen(request, timeout=20) as response:
+            return response.status, json.loads(response.read())
+    except urllib.error.HTTPError as error:
+        return error.code, json.loads(error.read() or b"{}")
 
 
 class Session:
@@ -274,6 +289,21 @@ def test_the_teacher_answers_run_unasked_and_refuses_bad_toggles(tmp_path):
         assert teacher.marked_wrong() is None
         with pytest.raises(Refused, match="step_through is true"):
             teacher.set_step_through("yes")
+        # Through the server: the token, then one line that says what is wrong.
+        base = teacher.url.partition("/?token=")[0]
+        token = teacher.server.token
+        assert post(f"{base}/api/mode", {"step_through": True}, None)[0] == 403
+        status, reply = post(f"{base}/api/mode", {"step_through": "yes"}, token)
+        assert status == 400 and "\n" not in reply["error"], reply
+        status, reply = post(f"{base}/api/wrong", {"episode": 1}, token)
+        assert status == 409 and "episode 1 is not an episode of this run" in reply["error"]
+        status, reply = post(f"{base}/api/permit", {"question": "q0", "go": True}, token)
+        assert status == 409 and "no longer pending" in reply["error"], reply
+        assert post(f"{base}/api/mode", {"step_through": True}, token) == (
+            200,
+            {"ok": True, "step_through": True},
+        )
+        assert teacher.snapshot()["step_through"] is True
     finally:
         teacher.close()
     with pytest.raises(Refused, match="the run has ended"):

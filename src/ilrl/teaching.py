@@ -40,6 +40,10 @@ so a scripted run is the same without them):
   The episode then corrects it: in that episode's state the learner
   records ``(state, its sequence, -1)`` and asks for a demonstration.
 
+The web console's teacher has both; a :class:`TeacherWrapper` passes
+neither on (the wrappers make a scripted teacher fallible, and a run refuses
+them around any other teacher).
+
 A task that a person teaches through a console (a terminal, the browser)
 supplies a :class:`TeachingView`: the task in words, its vocabulary with
 meanings, a picture of the scene with labelled reference points, a dry run
