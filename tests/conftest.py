@@ -88,3 +88,20 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo):
     if message is not None:
         _fail(report, message)
     return report
+
+
+@pytest.fixture(params=[1, 2], ids=lambda n: f"threads{n}")
+def torch_threads(request):
+    """Run the test with torch at 1 and at 2 threads, restoring the count after.
+
+    The thread count changes how BLAS blocks a product, so the summation order:
+    a comparison of two orders must hold at either, as on another machine.
+    """
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(request.param)
+    try:
+        yield request.param
+    finally:
+        torch.set_num_threads(before)

@@ -1,8 +1,12 @@
 from __future__ import annotations
 
+import functools
+
 import pytest
 import torch
 
+from _numerics import EPS64, mean_rounding
+from ilrl import decision as decision_module
 from ilrl.actions import ActionSpace
 from ilrl.decision import ACT, DEMONSTRATE, PROPOSE, decide, decision_scores
 from ilrl.models import MixtureQModel
@@ -95,8 +99,23 @@ def test_state_weights_scale_the_distance():
         decide(model, SPACE, state, X, state_weights=-w)
 
 
+def chunked(monkeypatch, chunk: int) -> None:
+    """Make ``decide`` score the pruned positives in chunks of ``chunk``."""
+    best = functools.partial(decision_module._best_score, chunk=chunk)
+    monkeypatch.setattr(decision_module, "_best_score", best)
+
+
+def score_tolerance(model, alpha: float) -> float:
+    """Two orders of eq. (4): ``alpha`` times the means' rounding, plus the distance's few ulps."""
+    return alpha * mean_rounding(model) + 8 * EPS64
+
+
+# The chunk and the thread count set the summation order of the pruned means:
+# both vary between machines and settings, and the argmin must not.
+@pytest.mark.parametrize("chunk", [5, 64])
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_pruned_argmin_equals_scoring_every_positive(seed):
+def test_pruned_argmin_equals_scoring_every_positive(seed, chunk, torch_threads, monkeypatch):
+    chunked(monkeypatch, chunk)
     g = torch.Generator().manual_seed(seed)
     seqs = [LIFT, PUSH, SPACE.parse("grasp:b lift:c"), SPACE.parse("push:a")]
     n = 120
@@ -109,15 +128,15 @@ def test_pruned_argmin_equals_scoring_every_positive(seed):
     )
     model = model_of(X, Y)
     positives = model.success_gp.train_X
+    tol = score_tolerance(model, 0.5)
     for _ in range(5):
         state = torch.rand(2, generator=g, dtype=torch.float64)
         pruned = decide(model, SPACE, state, positives, theta=0.25, alpha=0.5)
         scores = decision_scores(model, positives, state, state_dim=2, alpha=0.5)
         assert pruned.example_index == int(scores.argmin())
-        # The chunks' posterior means sum ~300 products K_i alpha_i in another order
-        # than the whole batch's (and threads change it): with |alpha| up to
-        # 1 / noise = 1e4, rounding reaches n * eps * 1e4 ~ 7e-10.
-        assert pruned.score == pytest.approx(float(scores.min()), abs=1e-9)
+        # The chunks' means sum the products K_i alpha_i in another order than the
+        # whole batch's (_numerics.mean_rounding); the index above is exact.
+        assert pruned.score == pytest.approx(float(scores.min()), abs=tol)
         full = decide(model, SPACE, state, positives.clone(), theta=0.25, alpha=0.5)
         assert full.example_index == pruned.example_index
 
@@ -160,18 +179,21 @@ def counting(model):
     return rows
 
 
+@pytest.mark.parametrize("chunk", [64, 23])
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_pruning_scores_exactly_the_chunks_that_can_win(seed):
-    """Scored in chunks of 64 in order of the bound, until no unscored one can win.
+def test_pruning_scores_exactly_the_chunks_that_can_win(seed, chunk, torch_threads, monkeypatch):
+    """Scored in chunks (64 by default) in order of the bound, until no unscored one can win.
 
     The reference: score every positive (brute force), then count the positives
     whose lower bound ``alpha (q_max - upper bound of mu) + distance`` is not above
     the best score: every chunk holding one must be scored, no other.
     """
+    chunked(monkeypatch, chunk)
     model, g = random_model(seed, 300)
     positives = model.success_gp.train_X
     n = positives.shape[0]
-    assert n > 3 * 64
+    assert n > 3 * chunk
+    tol = score_tolerance(model, 0.5)
     weights = torch.tensor([1.5, 0.5], dtype=torch.float64)
     kw = dict(alpha=0.5, q_max=1.5, state_weights=weights)
     bound = model.positive_mean_upper_bound()
@@ -184,15 +206,17 @@ def test_pruning_scores_exactly_the_chunks_that_can_win(seed):
         pruned = decide(model, SPACE, state, positives, theta=1e9, **kw)
         assert pruned.kind == ACT
         assert pruned.example_index == int(scores.argmin())
-        # The chunks' posterior means sum ~300 products K_i alpha_i in another order
-        # than the whole batch's (and threads change it): with |alpha| up to
-        # 1 / noise = 1e4, rounding reaches n * eps * 1e4 ~ 7e-10.
-        assert pruned.score == pytest.approx(float(scores.min()), abs=1e-9)
+        # The chunks' means sum the products K_i alpha_i in another order than the
+        # whole batch's (_numerics.mean_rounding); the index above is exact.
+        assert pruned.score == pytest.approx(float(scores.min()), abs=tol)
         assert torch.equal(pruned.example_state, positives[pruned.example_index, :2])
         distance = torch.linalg.vector_norm((positives[:, :2] - state) * weights, dim=-1)
         lower = 0.5 * (1.5 - bound) + distance - 1e-9
         must = int((lower <= float(scores.min())).sum())
-        assert sum(rows) == min(n, 64 * -(-must // 64)) < n
+        # A positive within rounding of the boundary could go either way: none is.
+        near = (lower - float(scores.min())).abs() <= tol
+        assert not near.any()
+        assert sum(rows) == min(n, chunk * -(-must // chunk)) < n
         # Not the success GP's own inputs: every positive is scored, once.
         rows.clear()
         full = decide(model, SPACE, state, positives.clone(), theta=1e9, **kw)
@@ -216,7 +240,8 @@ def test_defaults_and_the_threshold():
     d = decide(model, SPACE, state, X)
     # Defaults: alpha = 1, q_max = 1; theta = 0.25.
     reference = decision_scores(model, X, state, state_dim=2, alpha=1.0, q_max=1.0)
-    assert d.score == pytest.approx(float(reference[0]), abs=1e-12)
+    # One positive, not the GP's own tensor: decide scores it by the same call, so exactly.
+    assert d.score == float(reference[0])
     assert 0.25 < d.score < 1.25 and d.kind == PROPOSE
     # Act only *below* theta: at exactly the score it proposes.
     assert decide(model, SPACE, state, X, theta=d.score).kind == PROPOSE

@@ -12,6 +12,7 @@ import torch
 from botorch.models import SingleTaskGP
 from botorch.models.model import Model
 
+from _numerics import EPS64, mean_rounding
 from ilrl.actions import ActionSpace
 from ilrl.decision import _best_score, decide
 from ilrl.models import MixtureQModel
@@ -63,7 +64,9 @@ def test_any_botorch_model_is_scored_in_full(seed):
         reference = brute_force(gp, X, state, alpha=0.5, q_max=2.0)
         d = decide(gp, SPACE, state, X, theta=1e9, alpha=0.5, q_max=2.0)
         assert d.example_index == int(reference.argmin())
-        assert d.score == pytest.approx(float(reference.min()), abs=1e-10)
+        # decide scores every positive by one posterior call, as brute force does: the
+        # same order, so the few ulps allowed are those of the distance's arithmetic.
+        assert d.score == pytest.approx(float(reference.min()), abs=1e-12)
         # q_max moves every score by alpha * (its change): 0.5 * (2 - 1).
         d1 = decide(gp, SPACE, state, X, theta=1e9, alpha=0.5, q_max=1.0)
         assert d.score - d1.score == pytest.approx(0.5, abs=1e-10)
@@ -81,11 +84,13 @@ def test_a_model_with_a_success_gp_but_no_bound_is_scored_in_full():
 
 
 @pytest.mark.parametrize("chunk", [1, 2, 3, 7])
-def test_the_pruned_argmin_is_exact_for_any_chunk(chunk):
+def test_the_pruned_argmin_is_exact_for_any_chunk(chunk, torch_threads):
     """Chunks of any size, down to one positive, stop only when none can win."""
     X, Y, g = experience(3, 50)
     model = MixtureQModel(X, Y, state_dim=2, max_length=SPACE.max_length)
     positives = model.success_gp.train_X
+    # The chunks' means are summed in another order than brute force's batch.
+    tol = 0.5 * mean_rounding(model) + 8 * EPS64
     weights = torch.tensor([2.0, 0.5], dtype=torch.float64)
     for _ in range(4):
         state = torch.rand(2, generator=g, dtype=torch.float64)
@@ -101,4 +106,4 @@ def test_the_pruned_argmin_is_exact_for_any_chunk(chunk):
             chunk=chunk,
         )
         assert index == int(reference.argmin())
-        assert score == pytest.approx(float(reference.min()), abs=1e-10)
+        assert score == pytest.approx(float(reference.min()), abs=tol)

@@ -21,6 +21,8 @@ import numpy as np
 import pytest
 import torch
 
+from _numerics import EPS64, mean_rounding
+
 pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
 pytest.importorskip("hmmlearn", exc_type=ModuleNotFoundError)
 
@@ -172,6 +174,7 @@ def test_the_weights_of_two_parts_are_multiplied(env):
     positives = learner.positives
     with torch.no_grad():
         mu = learner.model.posterior(positives.unsqueeze(-2)).mean.reshape(-1)
+    tol = 1.0 * mean_rounding(learner.model) + 8 * EPS64
 
     def scores(state, weights):
         w = torch.tensor(weights, dtype=torch.float64)
@@ -183,7 +186,8 @@ def test_the_weights_of_two_parts_are_multiplied(env):
         state = learner.features(env.reset(seed=seed)[0])
         expected = scores(state, product)
         assessment = learner.decide(state)
-        assert assessment.score == pytest.approx(float(expected.min()), abs=1e-9)
+        # decide sums the means of its chunks in another order than the whole batch's.
+        assert assessment.score == pytest.approx(float(expected.min()), abs=tol)
         assert assessment.example_index == int(expected.argmin())
         # Neither part's weights alone, nor their ratio, give that score.
         for other in (b, [x / y for x, y in zip(a, b, strict=True)]):
@@ -201,6 +205,7 @@ def test_per_positive_weights_weigh_each_positive_and_multiply_with_the_others(e
     assert n >= 2  # the rows must differ
     with torch.no_grad():
         mu = learner.model.posterior(positives.unsqueeze(-2)).mean.reshape(-1)
+    tol = 1.0 * mean_rounding(learner.model) + 8 * EPS64
     scale = torch.arange(1, n + 1, dtype=torch.float64).unsqueeze(-1)
     w = scale * torch.tensor(a, dtype=torch.float64) * torch.tensor(b, dtype=torch.float64)
     for seed in (7, 8, 9):
@@ -209,7 +214,8 @@ def test_per_positive_weights_weigh_each_positive_and_multiply_with_the_others(e
             (positives[:, :d] - state) * w, dim=-1
         )
         assessment = learner.decide(state)
-        assert assessment.score == pytest.approx(float(expected.min()), abs=1e-9)
+        # decide sums the means of its chunks in another order than the whole batch's.
+        assert assessment.score == pytest.approx(float(expected.min()), abs=tol)
         assert assessment.example_index == int(expected.argmin())
     # Each part was given the positives, every time eq. (4) was asked.
     assert len(rows.seen) == len(flat.seen) == 3

@@ -10,6 +10,8 @@ from __future__ import annotations
 import pytest
 import torch
 
+from _numerics import EPS64, mean_rounding
+
 pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
 pytest.importorskip("gymnasium", exc_type=ModuleNotFoundError)
 
@@ -119,13 +121,15 @@ def test_eq4_uses_the_settings_alpha_q_max_and_the_parts_weights(env):
     assert not torch.equal(weights, torch.ones_like(weights))
     with torch.no_grad():
         mu = learner.model.posterior(positives.unsqueeze(-2)).mean.reshape(-1)
+    tol = 0.6 * mean_rounding(learner.model) + 8 * EPS64
     for seed in (7, 8, 9):
         obs, _ = env.reset(seed=seed)
         state = learner.features(obs)
         distance = torch.linalg.vector_norm((positives[:, :d] - state) * weights, dim=-1)
         scores = 0.6 * (1.5 - mu) + distance
         assessment = learner.decide(state)
-        assert assessment.score == pytest.approx(float(scores.min()), abs=1e-9)
+        # decide sums the means of its chunks in another order than the whole batch's.
+        assert assessment.score == pytest.approx(float(scores.min()), abs=tol)
         assert assessment.example_index == int(scores.argmin())
 
 

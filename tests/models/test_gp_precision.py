@@ -39,6 +39,8 @@ def test_float64_posterior_is_exact_to_float64():
     gp = ExactGPComponent(rbf(), X, Y, mean=0.3, noise=0.1)
     mu, var, _ = gp.predict(Xs)
     ref_mu, ref_var = closed_form(gp.covar_module, X, Y, Xs, 0.3, 0.1)
+    # Cholesky against LU, in any summation order: they differ by about
+    # cond(K) n eps |alpha|_1 ~ 30 * 10 * 2.2e-16 * 5 ~ 3e-13 here, under 1e-12.
     assert torch.allclose(mu, ref_mu, atol=1e-12, rtol=0)
     assert torch.allclose(var, ref_var, atol=1e-12, rtol=0)
     gp.append(Xs[:2], Y[:2])  # and after a rank-2 update
