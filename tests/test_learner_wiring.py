@@ -88,6 +88,8 @@ def test_the_value_model_is_built_with_the_learners_settings(env):
     with torch.no_grad():
         ours = model.posterior(queries.unsqueeze(-2))
         ref = reference.posterior(queries.unsqueeze(-2))
+    # The learner's factor grew by rank updates, the reference's is one Cholesky: they
+    # agree to ~cond(K) n eps |alpha|_1 ~ 130 * 5 * 2.2e-16 * 3.3 ~ 5e-13 (6 experiences).
     assert torch.allclose(ours.mean, ref.mean, atol=1e-10)
     assert torch.allclose(ours.variance, ref.variance, atol=1e-10)
     # Each setting matters here: the defaults give other predictions.

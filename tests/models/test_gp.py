@@ -9,6 +9,9 @@ from gpytorch.kernels import RBFKernel, ScaleKernel
 from ilrl.models.gp import ExactGPComponent
 
 DTYPES = [torch.float32, torch.float64]
+# Rank updates against one Cholesky, 40 points, noise 1e-3: float64 agrees to within
+# cond(K) n eps |alpha|_1 ~ 3e3 * 40 * 2.2e-16 * 17 ~ 5e-10 at worst (1e-15 seen, at 1 and 2
+# threads); float32's worst case is vacuous, 4e-6 is seen against 5 * 2e-4.
 TOL = {torch.float32: 2e-4, torch.float64: 1e-10}
 
 

@@ -5,6 +5,7 @@ import warnings
 import pytest
 import torch
 
+from _numerics import mean_rounding
 from ilrl.actions import ActionSpace
 from ilrl.models import MixturePosterior, MixtureQModel
 
@@ -328,8 +329,11 @@ def test_positive_mean_upper_bound_is_the_larger_component_mean(with_failures):
         mixture = model.posterior(positives.unsqueeze(-2)).mean.reshape(-1)
     bound = model.positive_mean_upper_bound()
     assert bound.shape == (positives.shape[0],)
-    assert torch.allclose(bound, means.max(-1).values, atol=1e-9)
-    assert (bound >= mixture - 1e-9).all()
+    # The bound takes y - noise * alpha for K alpha: they differ by the Cholesky solve's
+    # residual, ~3 n eps |K| |alpha|_1, within twice the summation bound.
+    tol = 2 * mean_rounding(model)
+    assert torch.allclose(bound, means.max(-1).values, rtol=0, atol=tol)
+    assert (bound >= mixture - tol).all()
 
 
 def test_rsample_shapes_and_moments_in_a_batch():

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
+from _numerics import mean_rounding
 from ilrl.actions import ActionSpace
 from ilrl.models import MixtureQModel
 
@@ -93,4 +94,5 @@ def test_positive_mean_upper_bound_sees_a_close_failure(n_success):
     assert float(mu_f[0]) < -0.5  # the failure is close: its GP speaks at the success
     bound = m.positive_mean_upper_bound()
     assert float(bound[0]) < 0.5  # neither component's mean there is the prior's
-    assert torch.allclose(bound, torch.maximum(mu_s, mu_f), atol=1e-9)
+    # y - noise * alpha against the GPs' K alpha: they differ by the solve's residual.
+    assert torch.allclose(bound, torch.maximum(mu_s, mu_f), rtol=0, atol=2 * mean_rounding(m))
