@@ -8,6 +8,10 @@ must allow, sized from the model itself rather than from one machine's luck.
 
 from __future__ import annotations
 
+import contextlib
+import sys
+from collections.abc import Iterator
+
 import torch
 
 EPS64 = torch.finfo(torch.float64).eps
@@ -31,3 +35,34 @@ def mean_rounding(model) -> float:
         2 * gp.num_train * EPS64 * float(gp.covar_module.outputscale) * float(gp._alpha.abs().sum())
         for gp in gps
     )
+
+
+def _numba():
+    """numba if it is imported and has a threading layer, else ``None``."""
+    numba = sys.modules.get("numba")
+    try:
+        if numba is not None:
+            numba.get_num_threads()
+    except Exception:  # no threading layer
+        return None
+    return numba
+
+
+@contextlib.contextmanager
+def threads(n: int) -> Iterator[None]:
+    """Torch (and numba, if loaded) at ``n`` threads inside; the counts before restored after.
+
+    A run compared bit for bit with another must use the same count: a sweep's
+    workers run at one thread (``ilrl.experiments.sweep._limit_threads``).
+    """
+    numba = _numba()
+    before = torch.get_num_threads(), numba.get_num_threads() if numba else None
+    torch.set_num_threads(n)
+    if numba:
+        numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before[0])
+        if numba:
+            numba.set_num_threads(before[1])

@@ -97,11 +97,32 @@ def torch_threads(request):
     The thread count changes how BLAS blocks a product, so the summation order:
     a comparison of two orders must hold at either, as on another machine.
     """
+    from _numerics import threads
+
+    with threads(request.param):
+        yield request.param
+
+
+@pytest.fixture(autouse=True)
+def _keep_thread_counts():
+    """Restore torch's and numba's thread counts after each test that changed them.
+
+    ``sweep.run_one`` limits its process to one thread; called in the test process,
+    it would leave every later test (in a random order) at one thread, and a run
+    compared with one in a subprocess at the default count.
+    """
+    import sys
+
     import torch
 
     before = torch.get_num_threads()
-    torch.set_num_threads(request.param)
+    numba = sys.modules.get("numba")
     try:
-        yield request.param
-    finally:
+        numba_before = numba.get_num_threads() if numba is not None else None
+    except Exception:  # no threading layer
+        numba, numba_before = None, None
+    yield
+    if torch.get_num_threads() != before:
         torch.set_num_threads(before)
+    if numba_before is not None and numba.get_num_threads() != numba_before:
+        numba.set_num_threads(numba_before)

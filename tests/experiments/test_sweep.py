@@ -13,6 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from _numerics import threads
+
 pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
 pytest.importorskip("hmmlearn", exc_type=ModuleNotFoundError)
 
@@ -230,7 +232,8 @@ def test_a_killed_worker_is_reported_and_its_run_resumed(tmp_path: Path):
     assert resumed["resumed_at_episode"] == EPISODES and resumed["complete"]
     reference = tmp_path / "reference"
     kw = dict(seed=1, episodes=EPISODES, learner="pure-rl", figures=False)
-    run_experiment(default_config("single-box"), reference, **kw)
+    with threads(1):  # as the sweep's workers: the same summation orders
+        run_experiment(default_config("single-box"), reference, **kw)
     assert without_time(out / "pure-rl" / "seed-1" / "episodes.csv") == without_time(
         reference / "episodes.csv"
     )
@@ -471,7 +474,8 @@ def test_the_ray_backend_gives_the_local_runs(tmp_path: Path):
     assert [r.status for r in result.runs] == ["done", "done"], [r.error for r in result.runs]
     for seed in (0, 1):
         reference = tmp_path / f"ref-{seed}"
-        run_experiment("single-box", reference, seed=seed, episodes=5, figures=False)
+        with threads(1):  # as the sweep's workers: the same summation orders
+            run_experiment("single-box", reference, seed=seed, episodes=5, figures=False)
         assert without_time(out / "ilrl" / f"seed-{seed}" / "episodes.csv") == without_time(
             reference / "episodes.csv"
         )
