@@ -1,7 +1,7 @@
 """``ilrl.experiments.policy_map``: what it hands the task, from a store of known episodes.
 
 The task's own map is replaced by a recorder (the tabletop's is tested in
-tests/tasks/tabletop/test_policy_map.py), and so are the env and the learner
+tests/tasks/tabletop/test_task_policy_map.py), and so are the env and the learner
 factory: what is checked is the generic part, the stages kept, the episodes
 and settings passed on, the options filtered and the refusals.
 """
