@@ -60,6 +60,20 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
         ],
     ),
     "extensions": (["src/ilrl/extensions/*"], ["tests/extensions", "tests/test_learner.py"]),
+    # What the reports count and which learners a policy map rebuilds (the figures'
+    # styling would give survivors by the hundred: their data are tested, not mutated).
+    "reports": (
+        [
+            "src/ilrl/experiments/summary.py",
+            "src/ilrl/experiments/policy_map.py",
+            "src/ilrl/tasks/tabletop/policy_map.py",
+        ],
+        [
+            "tests/experiments/test_summary.py",
+            "tests/experiments/test_policy_map.py",
+            "tests/tasks/tabletop/test_task_policy_map.py",
+        ],
+    ),
     "store": (
         ["src/ilrl/store.py"],
         [
