@@ -128,7 +128,7 @@ def test_the_grid_its_targets_and_the_states_asked(env):
     assert len(pm.targets) + len(pm.skipped) == grid * grid
     assert pm.start == start and pm.n_boxes == 2
     # One state per admissible target, in order: the fixed start, that target, the
-    # stack of n_boxes with the bottom box highlighted (SPEC section 1's layout).
+    # stack of n_boxes with the bottom box highlighted (the tabletop's state layout).
     (learner,) = log
     assert len(learner.states) == len(admissible)
     span = max(task.config.max_boxes - 1, 1)
