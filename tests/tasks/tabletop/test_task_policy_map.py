@@ -140,10 +140,15 @@ def test_the_grid_its_targets_and_the_states_asked(env):
 def test_the_start_and_the_options_are_checked(env):
     table = SimpleNamespace(max_boxes=3)
     new = lambda: Recording([])  # noqa: E731
-    with pytest.raises(ValueError, match="not admissible"):
+    # The map's own messages (the task's sampler would refuse these starts too, in its words).
+    with pytest.raises(ValueError, match=r"^the start \[0\.5, 0\.5\] is not admissible: it"):
         task_policy_map(env, table, EPISODES, new, [2], start=(0.5, 0.5))
-    with pytest.raises(ValueError, match=r"\[0, 1\]\^2"):
-        task_policy_map(env, table, EPISODES, new, [2], start=(1.2, 0.5))
+    for start in ((1.2, 0.5), (0.5, -0.1), (0.5,), (0.2, 0.5, 0.0)):
+        with pytest.raises(ValueError, match=r"^the start must be \(x, y\) in \[0, 1\]\^2, got"):
+            task_policy_map(env, table, EPISODES, new, [2], start=start)
+    # The closed square: its edges are starts (where the task admits them).
+    for start in ((0.0, 0.5), (1.0, 0.5)):
+        assert task_policy_map(env, table, EPISODES, new, [2], start=start).start == start
     for grid in (1, 2.5, True):
         with pytest.raises(ValueError, match="--grid must be an integer of at least 2"):
             task_policy_map(env, table, EPISODES, new, [2], grid=grid)
@@ -154,3 +159,20 @@ def test_the_start_and_the_options_are_checked(env):
     for grid, n_boxes in ((2, 1), (2, 3)):
         pm = task_policy_map(env, table, EPISODES, new, [2], grid=grid, n_boxes=n_boxes)
         assert pm.n_boxes == n_boxes and len(pm.targets) + len(pm.skipped) == grid * grid
+
+
+def test_the_defaults_are_a_12_by_12_grid_and_one_box(env):
+    pm = task_policy_map(env, SimpleNamespace(max_boxes=3), EPISODES, lambda: Recording([]), [2])
+    assert pm.start == DEFAULT_START and pm.n_boxes == 1
+    assert len(pm.targets) + len(pm.skipped) == 12 * 12
+
+
+def test_a_learner_asking_for_a_demonstration_proposes_nothing(env):
+    class Asking(Recording):
+        def plan(self, x):
+            return SimpleNamespace(kind="demonstrate", sequence=None)
+
+    pm = grid_policy_map(env, EPISODES, lambda: Asking([]), DEFAULT_START, 3, [4], 1)
+    m = len(pm.targets)
+    assert pm.strategies[4] == ["ask"] * m
+    assert pm.sequences[4] == pm.proposals[4] == [None] * m
