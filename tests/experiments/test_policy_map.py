@@ -62,11 +62,21 @@ def recorded(monkeypatch):
         return "the map"
 
     task = SimpleNamespace(policy_map=draw, make_segmenter=lambda: "segmenter")
-    monkeypatch.setattr(run_module, "task_of", lambda config: task)
-    monkeypatch.setattr(run_module, "make_env", lambda config: Env())
+
+    def task_of(config):
+        calls["task_of"] = config
+        return task
+
+    def make_env(config):
+        calls["make_env"] = config
+        return Env()
+
+    monkeypatch.setattr(run_module, "task_of", task_of)
+    monkeypatch.setattr(run_module, "make_env", make_env)
 
     def make_learner(env, teacher, segmenter, config, seed, *, learner):
         calls["learners"].append((env, segmenter, config, seed, learner))
+        calls["teacher"] = teacher
 
     monkeypatch.setattr(run_module, "make_learner", make_learner)
     calls["task"] = task
@@ -98,8 +108,29 @@ def test_the_learners_are_the_runs_own(tmp_path, recorded):
     policy_map(tmp_path / STORE_FILENAME, after=(2,))
     ((env, segmenter, config, seed, learner),) = recorded["learners"]
     assert segmenter == "segmenter" and seed == 7 and learner == "ilrl"
-    assert config == default_config("single-box")
+    assert config == recorded["task_of"] == recorded["make_env"] == default_config("single-box")
     assert env is recorded["env"]
+    # The rebuilt learner only decides: a teacher that refuses to be asked.
+    teacher = recorded["teacher"]
+    for ask in (lambda: teacher.judge(env, SEQ), lambda: teacher.demonstrate(env)):
+        with pytest.raises(RuntimeError, match="a policy map asks no teacher"):
+            ask()
+
+
+def test_the_store_is_opened_read_only_and_closed(tmp_path, recorded, monkeypatch):
+    make_store(tmp_path)
+    opened = []
+    open_store = ExperienceStore.open
+
+    def spy(path, *, read_only=False):
+        store = open_store(path, read_only=read_only)
+        opened.append((store, read_only))
+        return store
+
+    monkeypatch.setattr(ExperienceStore, "open", staticmethod(spy))
+    policy_map(tmp_path, after=(2,))
+    ((store, read_only),) = opened
+    assert read_only is True and store.closed
 
 
 def test_options_left_unset_are_not_passed(tmp_path, recorded):
