@@ -244,12 +244,16 @@ class ScenePicture:
         alt: A text description of the picture, starting with ``"Scene"``.
         features: The state's features by name, each value as text, shown
             as a table beside (or instead of) the picture; empty: none.
+        labels: The labels already drawn into ``image`` (with leader lines),
+            as :class:`ilrl.scene_labels.Label` (name, point and box in
+            pixels); a page draws no label of its own for these points.
     """
 
     image: np.ndarray | None
     points: Mapping[str, tuple[float, float]]
     alt: str
     features: Mapping[str, str] = field(default_factory=dict)
+    labels: tuple[Any, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -131,6 +131,7 @@ class BulletSim:
         visual: bool = True,
         friction: float | None = None,
         restitution: float | None = None,
+        visual_shape: int | None = None,
     ) -> int:
         """Create a box body and register it under ``name``.
 
@@ -144,6 +145,9 @@ class BulletSim:
             visual: Give the body a visual shape.
             friction: Lateral friction coefficient, if not PyBullet's default.
             restitution: Restitution coefficient, if not PyBullet's default.
+            visual_shape: A visual shape of the caller's (``createVisualShape``
+                or ``createVisualShapeArray``) to show instead of the box;
+                the box stays the body's collision shape and mass.
 
         Returns:
             The body's unique id.
@@ -153,11 +157,12 @@ class BulletSim:
         p = self.client
         half = [float(h) for h in half_extents]
         col = p.createCollisionShape(p.GEOM_BOX, halfExtents=half) if collision else -1
-        vis = (
-            p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=list(rgba))
-            if visual
-            else -1
-        )
+        if visual_shape is not None:
+            vis = int(visual_shape)
+        elif visual:
+            vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=list(rgba))
+        else:
+            vis = -1
         uid = p.createMultiBody(
             baseMass=float(mass),
             baseCollisionShapeIndex=col,
@@ -305,6 +310,82 @@ class BulletSim:
         # PyBullet's matrices are column-major lists of 16 numbers.
         camera = np.asarray(projection).reshape(4, 4).T @ np.asarray(view).reshape(4, 4).T
         return np.ascontiguousarray(image[:, :, :3]), camera
+
+    def render_look_at(
+        self,
+        eye: Sequence[float],
+        target: Sequence[float],
+        width: int,
+        height: int,
+        fov: float = 45.0,
+        segmentation: bool = False,
+        shadow: bool = True,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """An RGB image from ``eye`` towards ``target`` (world ``z`` up), and its camera matrix.
+
+        Lit from the front left and above, with shadows: a shadow on the
+        table tells a lifted box from one further back. Rendering changes
+        nothing in the world.
+
+        Args:
+            eye: The camera's position (m).
+            target: The point it looks at (m).
+            width: Image width in pixels.
+            height: Image height in pixels.
+            fov: Vertical field of view (degrees).
+            segmentation: Also return the segmentation mask and the depth buffer.
+            shadow: Cast shadows.
+
+        Returns:
+            A ``height x width x 3`` ``uint8`` image, the ``4 x 4`` camera
+            matrix (see :func:`project`) and, with ``segmentation``, the
+            ``height x width`` array of the body id seen at each pixel (-1
+            where none) and the depth buffer (OpenGL's, in [0, 1]: the clip
+            depth ``z / w`` mapped from [-1, 1]), else ``None`` twice.
+        """
+        view, projection = self.look_at_matrices(eye, target, width, height, fov)
+        p = self.client
+        _, _, rgba, depth, seg = p.getCameraImage(
+            width,
+            height,
+            view,
+            projection,
+            renderer=pybullet.ER_TINY_RENDERER,
+            shadow=int(bool(shadow)),
+            lightDirection=(0.25, -0.45, 1.0),
+            lightAmbientCoeff=0.55,
+            lightDiffuseCoeff=0.45,
+            lightSpecularCoeff=0.05,
+            flags=0 if segmentation else pybullet.ER_NO_SEGMENTATION_MASK,
+        )
+        image = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)
+        camera = np.asarray(projection).reshape(4, 4).T @ np.asarray(view).reshape(4, 4).T
+        if not segmentation:
+            return np.ascontiguousarray(image[:, :, :3]), camera, None, None
+        mask = np.asarray(seg, dtype=np.int64).reshape(height, width)
+        depth = np.asarray(depth, dtype=np.float64).reshape(height, width)
+        return np.ascontiguousarray(image[:, :, :3]), camera, mask, depth
+
+    def look_at_matrices(
+        self,
+        eye: Sequence[float],
+        target: Sequence[float],
+        width: int,
+        height: int,
+        fov: float = 45.0,
+    ) -> tuple[list[float], list[float]]:
+        """PyBullet's view and projection matrices (16 floats each) of :meth:`render_look_at`."""
+        p = self.client
+        view = p.computeViewMatrix(
+            cameraEyePosition=[float(c) for c in eye],
+            cameraTargetPosition=[float(c) for c in target],
+            cameraUpVector=[0.0, 0.0, 1.0],
+        )
+        far = float(np.linalg.norm(np.subtract(eye, target))) + 3.0
+        projection = p.computeProjectionMatrixFOV(
+            fov=float(fov), aspect=width / height, nearVal=0.05, farVal=far
+        )
+        return list(view), list(projection)
 
     # ------------------------------------------------------------------ close
     def close(self) -> None:

@@ -18,6 +18,7 @@ tabletop through this :class:`~ilrl.teaching.TeachingView`:
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Mapping
 from typing import Any
@@ -26,6 +27,7 @@ import numpy as np
 
 from ilrl.actions import ActionSequence
 from ilrl.demonstrations.trajectory import Demonstration, TrajectoryFileError, load_demonstration
+from ilrl.scene_labels import label_scene
 from ilrl.tasks.tabletop.vocabulary import PRIMITIVE_MEANINGS, reference_meaning
 from ilrl.teaching import DryRun, EpisodeFrames, ScenePicture, StepReport, Vocabulary
 
@@ -94,24 +96,32 @@ class TabletopView:
         )
 
     def scene(self, env: Any) -> ScenePicture:
-        """The task's initial scene from the front, with the reference points' image positions."""
+        """The task's initial scene from the front right, its reference points labelled in it.
+
+        The labels sit at the end of leader lines, placed so that none covers
+        the box to move, its target, the rest of the stack, the hand or
+        another label (:func:`ilrl.scene_labels.place_labels`).
+        """
         u = _unwrapped(env)
-        image, pixels = u.render_scene(self.scene_size)
-        h, w = image.shape[:2]
+        layers = u.render_scene_layers(self.scene_size)
+        h, w = layers.image.shape[:2]
         task = u.task
         points = {
             n: p
-            for n, p in pixels.items()
+            for n, p in layers.points.items()
             if 0 <= p[0] < w and 0 <= p[1] < h and self._shown(n, task)
         }
+        layers = dataclasses.replace(layers, points=points, texts={"rest": "rest (the hand)"})
+        image, labels = label_scene(layers)
         n = int(task.n_boxes)
         boxes = "one box" if n == 1 else f"a stack of {n} boxes"
         alt = (
-            f"Scene seen from the front: {boxes} at the start (the red one is to be moved), the "
-            f"grey obstacle in the middle, the green target square and the two yellow storage "
-            f"squares; labelled points: {', '.join(points)}"
+            f"Scene seen from the front right: {boxes} at the start (the red one, outlined in "
+            f"white, is to be moved), the grey obstacle in the middle, the target as a green "
+            f"square with a green wire cube where the box goes, the two yellow storage squares "
+            f"and the dark gripper at rest; labelled points: {', '.join(points)}"
         )
-        return ScenePicture(image, points, alt)
+        return ScenePicture(image, points, alt, labels=labels)
 
     @staticmethod
     def _shown(name: str, task: Any) -> bool:

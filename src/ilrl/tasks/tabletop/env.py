@@ -23,7 +23,11 @@ every ``step`` and ``simulate`` while it is set (``frame_rate`` per simulated
 second, of ``frame_size``). Taking frames changes nothing in the simulation:
 an episode run with frames is bit for bit the one without.
 :meth:`~TabletopStackEnv.render_scene` is one such frame of the task's
-initial scene with the image positions of the reference points.
+initial scene with the image positions of the reference points, and
+:meth:`~TabletopStackEnv.render_scene_layers` the same with the box to move
+outlined, a wire cube on its target and the masks that labels must keep
+clear of (:mod:`ilrl.scene_labels`). The camera looks from the front right
+and above, with shadows, so that heights read as heights.
 """
 
 from __future__ import annotations
@@ -45,6 +49,7 @@ except ImportError as error:  # pragma: no cover - depends on the installation
 
 from ilrl.actions import ActionSequence
 from ilrl.motion import MotionModel, Scene
+from ilrl.scene_labels import SceneLayers, draw_outline
 from ilrl.tasks.layout import StateLayout
 from ilrl.tasks.spaces import SequenceSpace
 from ilrl.tasks.tabletop.bullet import BulletSim, project
@@ -69,6 +74,30 @@ STATE_LAYOUT = StateLayout(
 
 _BOX_COLOR = (0.2, 0.4, 0.85, 1.0)
 _HIGHLIGHT_COLOR = (0.9, 0.15, 0.1, 1.0)
+# Drawn over the picture: the ring round the box to move and the target's wire cube.
+_OUTLINE_COLOR = (255, 255, 255)
+_TARGET_WIRE = (10, 160, 50)
+
+
+def _hull(points: np.ndarray) -> list[int]:
+    """Indices of the convex hull of 2-D ``points``, in order (Andrew's monotone chain)."""
+    order = sorted(range(len(points)), key=lambda i: (points[i][0], points[i][1]))
+
+    def cross(o: int, a: int, b: int) -> float:
+        (ox, oy), (ax, ay), (bx, by) = points[o], points[a], points[b]
+        return float((ax - ox) * (by - oy) - (ay - oy) * (bx - ox))
+
+    lower: list[int] = []
+    upper: list[int] = []
+    for i in order:
+        while len(lower) >= 2 and cross(lower[-2], lower[-1], i) <= 0:
+            lower.pop()
+        lower.append(i)
+    for i in reversed(order):
+        while len(upper) >= 2 and cross(upper[-2], upper[-1], i) <= 0:
+            upper.pop()
+        upper.append(i)
+    return lower[:-1] + upper[:-1]
 
 
 class TabletopStackEnv(gym.Env):
@@ -523,14 +552,37 @@ class TabletopStackEnv(gym.Env):
         )
 
     # ------------------------------------------------------------ rendering
-    def _camera_image(self, size: tuple[int, int] | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """A perspective image of the world as it is, and its camera matrix."""
+    def camera(self, size: tuple[int, int] | None = None) -> dict[str, Any]:
+        """The scene's camera: ``eye``, ``target`` (m), ``fov`` (degrees), ``width`` and ``height``.
+
+        From the front right and above, about 40 degrees down: the table
+        recedes, so a lifted box rises on the picture *and* leaves its
+        shadow behind, where from the front a rise reads as a move to the back.
+        """
         c = self.config
-        center = (*c.to_world((0.5, 0.47)), c.table_height + 0.03)
+        center = np.asarray(c.to_world((0.5, 0.5)), dtype=np.float64)
+        s = c.workspace_size
         width, height = self.frame_size if size is None else size
-        # From the front (-y), looking down at 55 degrees: heights and stacks show.
-        return self.sim.render_perspective(
-            center, 0.9 * c.workspace_size / 0.8, 0.0, -55.0, width, height, fov=50.0
+        return {
+            "eye": (center[0] + 0.5 * s, center[1] - 1.0 * s, c.table_height + 1.3 * s),
+            "target": (center[0] + 0.03 * s, center[1] - 0.05 * s, c.table_height),
+            "fov": 40.0,
+            "width": int(width),
+            "height": int(height),
+        }
+
+    def _camera_image(
+        self, size: tuple[int, int] | None = None, segmentation: bool = False
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """A perspective image of the world as it is, its camera matrix, segmentation and depth."""
+        cam = self.camera(size)
+        return self.sim.render_look_at(
+            cam["eye"],
+            cam["target"],
+            cam["width"],
+            cam["height"],
+            fov=cam["fov"],
+            segmentation=segmentation,
         )
 
     def render_scene(
@@ -545,6 +597,26 @@ class TabletopStackEnv(gym.Env):
             A ``height x width x 3`` ``uint8`` image and, per reference point,
             its (column, row) in the image in pixels.
         """
+        layers = self.render_scene_layers(size)
+        return layers.image, dict(layers.points)
+
+    def render_scene_layers(self, size: tuple[int, int] | None = None) -> SceneLayers:
+        """The task's initial scene for labelling: picture, points and what labels must not hide.
+
+        The box to move is outlined and the place it goes is drawn as a green
+        wire cube over the picture (seen even behind the obstacle). Labels
+        must keep clear of the box to move and its outline, of the target's
+        marker and wire cube, of the other boxes of the stack and of the
+        hand; each of those masks comes from the renderer's segmentation
+        (or from what was drawn).
+
+        Args:
+            size: (width, height) in pixels (default ``frame_size``).
+
+        Returns:
+            :class:`~ilrl.scene_labels.SceneLayers` whose ``keep_clear`` has
+            ``"box to move"``, ``"target"``, ``"stack"`` and ``"hand"``.
+        """
         if size is not None and not (
             len(size) == 2 and all(isinstance(v, int) and 16 <= v <= 2048 for v in size)
         ):
@@ -555,17 +627,107 @@ class TabletopStackEnv(gym.Env):
         if self._world != "initial":
             snapshot = self._snapshot() if self._world == "stepped" else None
             self._setup_scene()
-            image, camera = self._camera_image(size)
+            image, camera, seg, depth = self._camera_image(size, segmentation=True)
             if snapshot is not None:
                 self._setup_scene()
                 self._restore(snapshot)
                 self._world = "stepped"
         else:
-            image, camera = self._camera_image(size)
+            image, camera, seg, depth = self._camera_image(size, segmentation=True)
+        assert seg is not None and depth is not None
+        task = self._task
         names = list(self._references)
         width, height = image.shape[1], image.shape[0]
         pixels = project(camera, np.array([self._references[n] for n in names]), width, height)
-        return image, {n: (float(p[0]), float(p[1])) for n, p in zip(names, pixels, strict=True)}
+        moved = seg == self.boxes[task.box_index]
+        image, ring = draw_outline(image, moved, _OUTLINE_COLOR, width=2)
+        image, wire = self._draw_target(image, camera, depth)
+        image = self._draw_drop(image, camera, self._references["rest"])
+        stack = np.isin(seg, self._active_boxes()) & ~moved
+        return SceneLayers(
+            image,
+            {n: (float(p[0]), float(p[1])) for n, p in zip(names, pixels, strict=True)},
+            {
+                "box to move": moved | ring,
+                "target": (seg == self.sim.body("marker_target")) | wire,
+                "stack": stack,
+                "hand": seg == self.executor.hand,
+            },
+        )
+
+    def _draw_drop(self, image: np.ndarray, camera: np.ndarray, point: np.ndarray) -> np.ndarray:
+        """A dashed line from ``point`` down to the table: how high the hand waits."""
+        from PIL import Image, ImageDraw
+
+        foot = np.array([point[0], point[1], self.config.table_height])
+        (x0, y0), (x1, y1) = project(
+            camera, np.array([point, foot]), image.shape[1], image.shape[0]
+        )[:, :2]
+        canvas = Image.fromarray(image)
+        draw = ImageDraw.Draw(canvas)
+        n = max(int(np.hypot(x1 - x0, y1 - y0) / 4), 1)
+        for k in range(0, n, 2):
+            a, b = k / n, min((k + 1) / n, 1.0)
+            draw.line(
+                [
+                    (x0 + a * (x1 - x0), y0 + a * (y1 - y0)),
+                    (x0 + b * (x1 - x0), y0 + b * (y1 - y0)),
+                ],
+                fill=(60, 60, 66),
+                width=1,
+            )
+        return np.asarray(canvas)
+
+    def _draw_target(
+        self, image: np.ndarray, camera: np.ndarray, depth: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """A green wire cube where the box to move goes, over ``image``, and the pixels it spans.
+
+        Its edges are solid where they are in view and dotted where something
+        stands in front of them (``depth`` is the picture's depth buffer), so
+        a target behind the obstacle reads as behind it. The pixels spanned
+        are the cube's whole outline, filled: what a label must not cover.
+        """
+        from PIL import Image, ImageDraw
+
+        c, task = self.config, self.task
+        height, width = depth.shape
+        half = 0.5 * c.box_size
+        x, y = task.target_world
+        corners = np.array(
+            [
+                (x + sx * half, y + sy * half, c.table_height + z * c.box_size)
+                for z in (0, 1)
+                for sx, sy in ((-1, -1), (1, -1), (1, 1), (-1, 1))
+            ]
+        )
+        edges = [(i, (i + 1) % 4) for i in range(4)]
+        edges += [(4 + i, 4 + (i + 1) % 4) for i in range(4)] + [(i, i + 4) for i in range(4)]
+        out = image.copy()
+        colour = np.asarray(_TARGET_WIRE, dtype=np.uint8)
+        for a, b in edges:
+            n = int(
+                np.linalg.norm(np.subtract(*project(camera, corners[[a, b]], width, height)[:, :2]))
+            )
+            t = np.linspace(0.0, 1.0, max(n, 2))[:, None]
+            samples = project(camera, corners[a] + t * (corners[b] - corners[a]), width, height)
+            clip = np.c_[corners[a] + t * (corners[b] - corners[a]), np.ones(len(t))] @ camera.T
+            z = 0.5 * clip[:, 2] / clip[:, 3] + 0.5
+            cols = np.clip(np.round(samples[:, 0]).astype(int), 0, width - 1)
+            rows = np.clip(np.round(samples[:, 1]).astype(int), 0, height - 1)
+            # In view where nothing in the depth buffer is nearer (the marker itself is 2 mm up).
+            seen = z <= depth[rows, cols] + 2e-4
+            dotted = (np.arange(len(t)) // 3) % 2 == 0
+            keep = seen | dotted
+            for dr, dc in ((0, 0), (0, 1), (1, 0), (1, 1)):
+                rr = np.clip(rows[keep] + dr, 0, height - 1)
+                cc = np.clip(cols[keep] + dc, 0, width - 1)
+                thick = seen[keep] | ((dr, dc) == (0, 0))
+                out[rr[thick], cc[thick]] = colour
+        uv = project(camera, corners, width, height)[:, :2]
+        mask = Image.new("1", (width, height), 0)
+        ImageDraw.Draw(mask).polygon([tuple(p) for p in uv[_hull(uv)]], fill=1, outline=1, width=2)
+        return out, np.asarray(mask, dtype=bool)
 
     def render_episode(self, sequence: Any) -> EpisodeFrames:
         """Simulate ``sequence`` on the current task and keep its frames (see :meth:`simulate`).

@@ -8,7 +8,8 @@ and makes the hand follow it physically:
   the world whose pivot is moved every physics step (``changeConstraint``,
   with a maximum force), so the hand is stopped by what it hits. The hand's
   collision filter lets it touch only the obstacle (it never pushes boxes
-  with its body: it holds them).
+  with its body: it holds them). It is drawn as a dark two-finger gripper
+  round that cube, a picture only: its collision shape is the cube.
 - The trajectory, sampled at whatever rate the model uses, is resampled at
   the physics rate by cubic Hermite (Catmull-Rom) interpolation, so the
   commanded velocity is continuous and a coarse model does not jolt the
@@ -174,11 +175,36 @@ class Executor:
             half_extents=(self.hand_half_size,) * 3,
             position=(0.0, 0.0, 1.0),
             mass=0.5,
-            rgba=(0.9, 0.9, 0.2, 1.0),
+            visual_shape=self._gripper_shape(),
         )
         set_filter(self.sim, self.hand, "hand")
         self._hand_cid: int | None = None
         self.reset_hand((0.0, 0.0, 1.0))
+
+    def _gripper_shape(self) -> int:
+        """A dark two-finger gripper around the hand's point, to show in place of its cube.
+
+        Only the picture changes: the hand's collision shape and mass stay
+        the small cube's. The fingers straddle a box whose centre is at the
+        hand's point (where a grasp holds it), the palm and the wrist sit above.
+        """
+        half = 0.5 * self.config.box_size
+        finger = (0.004, 0.008, 0.8 * half)
+        palm = (half + 2 * finger[0] + 0.003, 0.011, 0.006)
+        wrist = (0.008, 0.008, 0.018)
+        top = half + palm[2]
+        dark, grey = [0.13, 0.14, 0.17, 1.0], [0.3, 0.31, 0.35, 1.0]
+        return self.sim.client.createVisualShapeArray(
+            shapeTypes=[pybullet.GEOM_BOX] * 4,
+            halfExtents=[finger, finger, palm, wrist],
+            visualFramePositions=[
+                [-(half + finger[0] + 0.002), 0.0, -0.1 * half],
+                [half + finger[0] + 0.002, 0.0, -0.1 * half],
+                [0.0, 0.0, top],
+                [0.0, 0.0, top + palm[2] + wrist[2]],
+            ],
+            rgbaColors=[grey, grey, dark, dark],
+        )
 
     # ----------------------------------------------------------- the hand
     def hand_position(self) -> np.ndarray:
