@@ -594,29 +594,24 @@ class TabletopStackEnv(gym.Env):
             size: (width, height) in pixels (default ``frame_size``).
 
         Returns:
-            A ``height x width x 3`` ``uint8`` image and, per reference point,
-            its (column, row) in the image in pixels.
+            A ``height x width x 3`` ``uint8`` image (nothing drawn over it:
+            :meth:`render_scene_layers` adds the outline and the wire cube)
+            and, per reference point, its (column, row) in the image in pixels.
         """
-        layers = self.render_scene_layers(size)
-        return layers.image, dict(layers.points)
+        image, camera, _, _ = self._initial_image(size)
+        return image, self._pixels(camera, image.shape[1], image.shape[0])
 
-    def render_scene_layers(self, size: tuple[int, int] | None = None) -> SceneLayers:
-        """The task's initial scene for labelling: picture, points and what labels must not hide.
+    def _pixels(
+        self, camera: np.ndarray, width: int, height: int
+    ) -> dict[str, tuple[float, float]]:
+        names = list(self._references)
+        pixels = project(camera, np.array([self._references[n] for n in names]), width, height)
+        return {n: (float(p[0]), float(p[1])) for n, p in zip(names, pixels, strict=True)}
 
-        The box to move is outlined and the place it goes is drawn as a green
-        wire cube over the picture (seen even behind the obstacle). Labels
-        must keep clear of the box to move and its outline, of the target's
-        marker and wire cube, of the other boxes of the stack and of the
-        hand; each of those masks comes from the renderer's segmentation
-        (or from what was drawn).
-
-        Args:
-            size: (width, height) in pixels (default ``frame_size``).
-
-        Returns:
-            :class:`~ilrl.scene_labels.SceneLayers` whose ``keep_clear`` has
-            ``"box to move"``, ``"target"``, ``"stack"`` and ``"hand"``.
-        """
+    def _initial_image(
+        self, size: tuple[int, int] | None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The task's initial scene rendered with its buffers; the world is as it was after."""
         if size is not None and not (
             len(size) == 2 and all(isinstance(v, int) and 16 <= v <= 2048 for v in size)
         ):
@@ -635,10 +630,27 @@ class TabletopStackEnv(gym.Env):
         else:
             image, camera, seg, depth = self._camera_image(size, segmentation=True)
         assert seg is not None and depth is not None
-        task = self._task
-        names = list(self._references)
-        width, height = image.shape[1], image.shape[0]
-        pixels = project(camera, np.array([self._references[n] for n in names]), width, height)
+        return image, camera, seg, depth
+
+    def render_scene_layers(self, size: tuple[int, int] | None = None) -> SceneLayers:
+        """The task's initial scene for labelling: picture, points and what labels must not hide.
+
+        The box to move is outlined and the place it goes is drawn as a green
+        wire cube over the picture (dotted where hidden). Labels must keep
+        clear of the box to move and its outline, of the target's marker and
+        wire cube, of the other boxes of the stack and of the hand; each of
+        those masks comes from the renderer's segmentation (or from what was
+        drawn). Drawing needs Pillow (the ``web`` or ``plot`` extra).
+
+        Args:
+            size: (width, height) in pixels (default ``frame_size``).
+
+        Returns:
+            :class:`~ilrl.scene_labels.SceneLayers` whose ``keep_clear`` has
+            ``"box to move"``, ``"target"``, ``"stack"`` and ``"hand"``.
+        """
+        image, camera, seg, depth = self._initial_image(size)
+        task = self.task
         moved = seg == self.boxes[task.box_index]
         image, ring = draw_outline(image, moved, _OUTLINE_COLOR, width=2)
         image, wire = self._draw_target(image, camera, depth)
@@ -646,7 +658,7 @@ class TabletopStackEnv(gym.Env):
         stack = np.isin(seg, self._active_boxes()) & ~moved
         return SceneLayers(
             image,
-            {n: (float(p[0]), float(p[1])) for n, p in zip(names, pixels, strict=True)},
+            self._pixels(camera, image.shape[1], image.shape[0]),
             {
                 "box to move": moved | ring,
                 "target": (seg == self.sim.body("marker_target")) | wire,
