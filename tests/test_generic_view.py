@@ -222,9 +222,12 @@ def test_panda_its_own_picture_its_state_and_a_dry_run_by_simulate():
     try:
         view = GenericView()
         scene = view.scene(env)
-        assert scene.image.shape == (240, 320, 3) and scene.image.dtype == np.uint8
+        # The Panda's own labelled picture, at the view's size, every reference point labelled.
+        assert scene.image.shape == (384, 512, 3) and scene.image.dtype == np.uint8
         assert scene.image.std() > 5  # a picture, not a blank
         assert scene.alt.startswith("Scene as PandaShelfEnv renders it")
+        names = set(env.unwrapped.reference_positions())
+        assert {label.name for label in scene.labels} == set(scene.points) == names
         assert set(scene.features) == {"fragile", "distance", "bearing"}
         assert view.features(env)["distance"] == "0.500"
         assert "Task class: fragile = 0." in view.describe(env)

@@ -11,10 +11,13 @@ env's own optional methods give, and says on the page what it cannot know:
 - **the task in words**: the env's ``state`` by the feature names of its
   ``state_layout`` (``state_0``, ... without names), with the task class
   (the context features) named apart;
-- **the scene**: ``env.render()`` where the env was made with
-  ``render_mode="rgb_array"``, and always a table of the state's named
-  features (reference points are not marked on the picture: the contract
-  gives no projection into it);
+- **the scene**: where the env renders (``render_mode="rgb_array"``) and
+  has ``render_scene_layers(size)`` (a
+  :class:`~ilrl.scene_labels.SceneLayers`: its picture, the reference
+  points' pixels and masks of what labels must not hide, as the Panda's
+  does), the picture with every reference point labelled beside it on a
+  leader line; else ``env.render()``, unlabelled (the contract gives no projection
+  into it); and always a table of the state's named features;
 - **a dry run**: ``env.simulate(sequence)`` where the env has it (a run on
   the current task that leaves the episode unchanged, as the Panda's and the
   sorting example's do), read through the contract's ``info`` keys
@@ -35,6 +38,7 @@ hands its view to ilrl as ``Task.view``.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Mapping
 from typing import Any
@@ -44,6 +48,7 @@ import numpy as np
 from ilrl.actions import ActionSequence
 from ilrl.demonstrations.trajectory import Demonstration, TrajectoryFileError, load_demonstration
 from ilrl.motion import Trajectory
+from ilrl.scene_labels import SceneLayers, label_scene
 from ilrl.tasks.contract import action_space_of, env_attribute, env_name
 from ilrl.teaching import DryRun, EpisodeFrames, ScenePicture, StepReport, Vocabulary
 
@@ -69,11 +74,15 @@ class GenericView:
         segmenter: The task's segmenter, which reads trajectory files
             (``None``: files are refused with a message saying so).
         seed: Kept in typed demonstrations' metadata (this view draws nothing).
+        scene_size: (width, height) asked of an env's ``render_scene_layers``.
     """
 
-    def __init__(self, segmenter: Any = None, seed: int = 0) -> None:
+    def __init__(
+        self, segmenter: Any = None, seed: int = 0, scene_size: tuple[int, int] = (512, 384)
+    ) -> None:
         self.segmenter = segmenter
         self.seed = int(seed)
+        self.scene_size = (int(scene_size[0]), int(scene_size[1]))
 
     # ----------------------------------------------------------- the task
     def features(self, env: Any) -> dict[str, str]:
@@ -152,14 +161,34 @@ class GenericView:
         return {str(k): tuple(float(c) for c in np.asarray(v).ravel()) for k, v in found.items()}
 
     def scene(self, env: Any) -> ScenePicture:
-        """The env's own picture of the scene where it renders one, and the state's table."""
+        """The env's own picture of the scene, labelled where it can be, and the state's table.
+
+        An env made with ``render_mode="rgb_array"`` that has
+        ``render_scene_layers(size)`` (returning
+        :class:`~ilrl.scene_labels.SceneLayers`) gets its reference points
+        labelled in the picture with leader lines, placed clear of what the
+        env says must stay visible; otherwise ``env.render()`` is shown as it is.
+        """
         features = self.features(env)
+        table = ", ".join(f"{n} {v}" for n, v in features.items())
+        layers = self._layers(env)
+        if layers is not None:
+            h, w = layers.image.shape[:2]
+            points = {n: p for n, p in layers.points.items() if 0 <= p[0] < w and 0 <= p[1] < h}
+            image, labels = label_scene(dataclasses.replace(layers, points=points))
+            clear = ", ".join(layers.keep_clear)
+            alt = (
+                f"Scene as {env_name(env)} renders it at the start of the episode, "
+                + (f"with {clear} outlined, " if clear else "")
+                + f"its reference points labelled: {', '.join(points)}"
+                + (f"; the state: {table}" if table else "")
+            )
+            return ScenePicture(image, points, alt, features, labels)
         image = None
         if getattr(env, "render_mode", None) == "rgb_array":
             frame = env.render()
             if isinstance(frame, np.ndarray) and frame.ndim == 3 and frame.shape[2] >= 3:
                 image = np.ascontiguousarray(frame[..., :3], dtype=np.uint8)
-        table = ", ".join(f"{n} {v}" for n, v in features.items())
         if image is not None:
             alt = (
                 f"Scene as {env_name(env)} renders it at the start of the episode; its reference "
@@ -171,6 +200,19 @@ class GenericView:
                 f"state's features are shown as a table" + (f": {table}" if table else "")
             )
         return ScenePicture(image, {}, alt, features)
+
+    def _layers(self, env: Any) -> SceneLayers | None:
+        # An env made to draw no picture shows none, labelled or not.
+        if env is None or getattr(env, "render_mode", None) != "rgb_array":
+            return None
+        render = getattr(_unwrapped(env), "render_scene_layers", None)
+        if not callable(render):
+            return None
+        try:
+            layers = render(self.scene_size)
+        except (RuntimeError, ValueError):  # no task yet, or a size the env refuses
+            return None
+        return layers if isinstance(layers, SceneLayers) else None
 
     # ---------------------------------------------------------- sequences
     def parse(self, env: Any, text: str) -> ActionSequence:

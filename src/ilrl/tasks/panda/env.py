@@ -33,12 +33,14 @@ except ImportError as error:  # pragma: no cover - depends on the installation
     ) from error
 
 from ilrl.actions import ActionSequence
+from ilrl.scene_labels import SceneLayers, draw_outline
 from ilrl.tasks.panda.executor import ExecutionResult, Executor
 from ilrl.tasks.panda.robot import FINGER_OPEN, REST_JOINTS, Panda
 from ilrl.tasks.panda.sim import PandaSim
 from ilrl.tasks.panda.task import STATE_LAYOUT, ShelfLayout, ShelfParams, ShelfTask
 from ilrl.tasks.panda.vocabulary import action_space
 from ilrl.tasks.spaces import SequenceSpace
+from ilrl.tasks.tabletop.bullet import project
 from ilrl.teaching import EpisodeFrames, Frame
 
 __all__ = ["PandaShelfEnv"]
@@ -46,6 +48,10 @@ __all__ = ["PandaShelfEnv"]
 _STURDY = (0.2, 0.45, 0.85, 1.0)
 _FRAGILE = (0.9, 0.3, 0.55, 1.0)
 _FURNITURE = (0.55, 0.45, 0.35, 1.0)
+_BIN_WALLS = ("bin_north", "bin_south", "bin_east", "bin_west")
+# The camera: from the front right and above the table, looking at the arm's workspace.
+_CAMERA = ((1.45, -1.05, 1.05), (0.3, 0.0, 0.12))
+_FOV = 45.0
 
 
 class PandaShelfEnv(gym.Env):
@@ -321,7 +327,71 @@ class PandaShelfEnv(gym.Env):
     def render_view(self) -> np.ndarray:
         """The current scene from the env's camera, whatever ``render_mode`` says."""
         width, height = self.render_size
-        return self.sim.render((1.45, -1.05, 1.05), (0.3, 0.0, 0.12), width, height, fov=45.0)
+        return self.sim.render(*_CAMERA, width, height, fov=_FOV)
+
+    def goal_bodies(self) -> tuple[int, ...]:
+        """The bodies of the place the item goes: the bin's walls, or the shelf and its wall."""
+        names = ("shelf", "shelf_wall") if self.task.goal == "shelf" else _BIN_WALLS
+        return tuple(self.obstacles[n] for n in names)
+
+    def render_scene_layers(self, size: tuple[int, int] | None = None) -> SceneLayers:
+        """The task's initial scene for labelling: picture, points, what labels must not hide.
+
+        The item is outlined in white and the place it goes in green. Labels
+        keep clear of the item and its outline (``"item"``) and of the goal,
+        the bin's walls and floor or the shelf, with its outline (``"goal"``),
+        all read off the renderer's segmentation and the bin's footprint.
+
+        Args:
+            size: (width, height) in pixels (default ``render_size``).
+
+        Returns:
+            :class:`~ilrl.scene_labels.SceneLayers`; ``points`` are the
+            reference points' pixels (:meth:`reference_positions`).
+        """
+        if size is not None and not (
+            len(size) == 2 and all(isinstance(v, int) and 16 <= v <= 2048 for v in size)
+        ):
+            raise ValueError(f"size must be (width, height) in 16..2048 pixels, got {size!r}")
+        self._require_open()
+        if self._task is None:
+            raise RuntimeError("call reset() first: there is no task yet")
+        if self._world != "initial":
+            self._setup_scene()
+        width, height = size if size is not None else self.render_size
+        image, camera, seg = self.sim.render_with_mask(*_CAMERA, width, height, fov=_FOV)
+        assert seg is not None
+        item = seg == self._item
+        goal = np.isin(seg, self.goal_bodies())
+        if self.task.goal == "bin":
+            goal |= self._footprint(camera, width, height)
+        image, ring = draw_outline(image, item, (255, 255, 255), width=2)
+        image, band = draw_outline(image, goal, (20, 170, 60), width=2)
+        names = list(self._references)
+        pixels = project(camera, np.array([self._references[n] for n in names]), width, height)
+        return SceneLayers(
+            image,
+            {n: (float(p[0]), float(p[1])) for n, p in zip(names, pixels, strict=True)},
+            {"item": item | ring, "goal": goal | band},
+        )
+
+    def _footprint(self, camera: np.ndarray, width: int, height: int) -> np.ndarray:
+        """The pixels of the bin's floor, inside its walls (the table's there, not the bin's)."""
+        from PIL import Image, ImageDraw
+
+        (bx, by), (ix, iy) = self.layout.bin_center, self.layout.bin_inner
+        corners = np.array(
+            [
+                (bx - ix, by - iy, 0.0),
+                (bx + ix, by - iy, 0.0),
+                (bx + ix, by + iy, 0.0),
+                (bx - ix, by + iy, 0.0),
+            ]
+        )
+        uv = project(camera, corners, width, height)[:, :2]
+        mask = Image.new("1", (width, height), 0)
+        ImageDraw.Draw(mask).polygon([tuple(p) for p in uv], fill=1)
+        return np.asarray(mask, dtype=bool)
 
     def frames(self, info: dict[str, Any], every: int = 1) -> list[np.ndarray]:
         """Images of an executed sequence: the arm and the item at every ``every``-th sample.

@@ -108,6 +108,24 @@ class PandaSim(BulletSim):
         fov: float = 50.0,
     ) -> np.ndarray:
         """A perspective RGB image from ``eye`` towards ``target``, ``height x width x 3`` uint8."""
+        return self.render_with_mask(eye, target, width, height, fov, segmentation=False)[0]
+
+    def render_with_mask(
+        self,
+        eye: Sequence[float],
+        target: Sequence[float],
+        width: int,
+        height: int,
+        fov: float = 50.0,
+        segmentation: bool = True,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """:meth:`render`'s image, its ``4 x 4`` camera matrix and the body id at each pixel.
+
+        The camera matrix maps world points to clip coordinates
+        (:func:`ilrl.tasks.tabletop.bullet.project`); the segmentation is
+        ``height x width`` (-1 where no body is seen), or ``None`` without
+        ``segmentation``.
+        """
         p = self.client
         view = p.computeViewMatrix(
             cameraEyePosition=list(eye), cameraTargetPosition=list(target), cameraUpVector=[0, 0, 1]
@@ -115,7 +133,7 @@ class PandaSim(BulletSim):
         projection = p.computeProjectionMatrixFOV(
             fov=fov, aspect=width / height, nearVal=0.05, farVal=6.0
         )
-        _, _, rgba, _, _ = p.getCameraImage(
+        _, _, rgba, _, seg = p.getCameraImage(
             width,
             height,
             view,
@@ -123,6 +141,10 @@ class PandaSim(BulletSim):
             lightDirection=[1.0, -0.6, 2.0],
             shadow=1,
             renderer=pybullet.ER_TINY_RENDERER,
+            flags=0 if segmentation else pybullet.ER_NO_SEGMENTATION_MASK,
         )
         image = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)
-        return np.ascontiguousarray(image[:, :, :3])
+        camera = np.asarray(projection).reshape(4, 4).T @ np.asarray(view).reshape(4, 4).T
+        # Without links' indices in it, the segmentation holds each pixel's body id.
+        mask = np.asarray(seg, dtype=np.int64).reshape(height, width) if segmentation else None
+        return np.ascontiguousarray(image[:, :, :3]), camera, mask
