@@ -358,7 +358,14 @@ class WebTeacher:
                 "width": w,
                 "height": h,
                 "points": [
-                    {"name": n, "x": p[0], "y": p[1], "meaning": vocabulary.references.get(n, "")}
+                    {
+                        "name": n,
+                        "x": p[0],
+                        "y": p[1],
+                        "meaning": vocabulary.references.get(n, ""),
+                        # Where the picture has this point's label drawn in, the page draws none.
+                        "box": next((list(lb.box) for lb in scene.labels if lb.name == n), None),
+                    }
                     for n, p in scene.points.items()
                 ],
                 "features": [{"name": n, "value": v} for n, v in scene.features.items()],
