@@ -189,11 +189,11 @@ class Executor:
         hand's point (where a grasp holds it), the palm and the wrist sit above.
         """
         half = 0.5 * self.config.box_size
-        finger = (0.004, 0.008, 0.8 * half)
-        palm = (half + 2 * finger[0] + 0.003, 0.011, 0.006)
-        wrist = (0.008, 0.008, 0.018)
+        finger = (0.004, 0.007, 0.9 * half)
+        palm = (half + 2 * finger[0] + 0.003, 0.009, 0.005)
+        wrist = (0.007, 0.007, 0.04)
         top = half + palm[2]
-        dark, grey = [0.13, 0.14, 0.17, 1.0], [0.3, 0.31, 0.35, 1.0]
+        dark, grey = [0.12, 0.13, 0.16, 1.0], [0.38, 0.4, 0.45, 1.0]
         return self.sim.client.createVisualShapeArray(
             shapeTypes=[pybullet.GEOM_BOX] * 4,
             halfExtents=[finger, finger, palm, wrist],
