@@ -13,6 +13,11 @@ Renders the PyBullet tabletop in perspective with the CPU TinyRenderer
   the paper's Fig. 4 strategy: one frame before the first step and one after
   each step.
 - ``episode.gif``: the whole episode as an animation.
+- ``console_scene.png`` and ``console_scene_panda.png``: the scene's
+  picture as the teaching console shows it, for the same tabletop task and
+  for a Panda task: the env's own camera, the box (item) to move outlined,
+  its target marked, and every reference point labelled on a leader line
+  clear of both (:mod:`ilrl.scene_labels`).
 
 ::
 
@@ -39,8 +44,6 @@ ROOT = Path(__file__).resolve().parents[1]
 # the straight path passes in front of it, so the base can be pushed once the
 # top two are stored (normalised coordinates).
 TASK = {"start": (0.18, 0.24), "target": (0.82, 0.28), "n_boxes": 3, "box_index": 0}
-# The hand is drawn dark, unlike the yellow storage markers.
-HAND_COLOR = (0.18, 0.18, 0.2, 1.0)
 PLACES = ("start", "target", "store_a", "store_b")
 
 
@@ -93,8 +96,6 @@ def make_env():
 
     env = TabletopStackEnv(max_boxes=3)
     env.reset(seed=0, options=TASK)
-    # After reset the world stands until the episode's step, so the colour holds.
-    env.sim.set_color("hand", HAND_COLOR)
     return env
 
 
@@ -246,6 +247,24 @@ def write_gif(frames: list[np.ndarray], path: Path, fps: float, hold_last: float
     )
 
 
+def draw_console_scenes(out: Path) -> list[str]:
+    """The console's labelled pictures: the tabletop's view of ``TASK`` and the Panda's."""
+    from PIL import Image
+
+    from ilrl.tasks.panda import PandaShelfEnv
+    from ilrl.tasks.tabletop.console import TabletopView
+    from ilrl.web.view import GenericView
+
+    env = make_env()
+    Image.fromarray(TabletopView().scene(env).image).save(out / "console_scene.png")
+    env.close()
+    panda = PandaShelfEnv(render_mode="rgb_array")
+    panda.reset(seed=0, options={"fragile": True, "distance": 0.6, "bearing": -0.2})
+    Image.fromarray(GenericView().scene(panda).image).save(out / "console_scene_panda.png")
+    panda.close()
+    return ["console_scene.png", "console_scene_panda.png"]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=ROOT / "docs" / "_static")
@@ -264,11 +283,12 @@ def main() -> None:
     if not info["success"]:
         raise SystemExit(f"the planned sequence {sequence} failed: {info['reason']}")
     draw_strip(keys, args.out / "episode_strip.png")
+    written = ["scene.png", "episode_strip.png", "episode.gif", *draw_console_scenes(args.out)]
     # The physics runs at 240 Hz; play the episode at twice its real speed.
     write_gif(frames, args.out / "episode.gif", fps=2 * 240 / args.every)
     print(f"sequence: {sequence}")
     print(f"reward {info['reward']:.3f}, work {info['work']:.3f} J, {len(frames)} GIF frames")
-    for name in ("scene.png", "episode_strip.png", "episode.gif"):
+    for name in written:
         size = (args.out / name).stat().st_size
         print(f"wrote {args.out / name} ({size / 1024:.0f} KiB)")
     print(f"in {time.perf_counter() - started:.1f} s")
