@@ -229,6 +229,13 @@ def place_labels(
         if 0 <= p[0] < width and 0 <= p[1] < height
     }
     reach = MARKER + MARGIN
+    markers = np.zeros((height, width), dtype=bool)
+    for qx, qy in shown.values():
+        markers[
+            max(int(qy) - reach, 0) : int(qy) + reach + 1,
+            max(int(qx) - reach, 0) : int(qx) + reach + 1,
+        ] = True
+    marker_table = _summed(markers)
 
     def candidates(name: str) -> list[tuple[float, tuple[int, int, int, int]]]:
         px, py = shown[name]
@@ -245,10 +252,7 @@ def place_labels(
                 box = (x0, y0, x0 + w, y0 + h)
                 if box[0] < 1 or box[1] < 1 or box[2] > width - 1 or box[3] > height - 1:
                     continue
-                if any(
-                    _boxes_meet(box, (qx - reach, qy - reach, qx + reach + 1, qy + reach + 1), 0)
-                    for qx, qy in ((int(q[0]), int(q[1])) for q in shown.values())
-                ):
+                if _count(marker_table, *box):
                     continue
                 # Leaders that run mostly sideways read as belonging to their point.
                 out.append((radius * (1.0 + 0.35 * abs(dy)), box))

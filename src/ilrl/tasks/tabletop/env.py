@@ -27,7 +27,7 @@ initial scene with the image positions of the reference points, and
 :meth:`~TabletopStackEnv.render_scene_layers` the same with the box to move
 outlined, a wire cube on its target and the masks that labels must keep
 clear of (:mod:`ilrl.scene_labels`). The camera looks from the front right
-and above, with shadows, so that heights read as heights.
+and above (the scene's picture with shadows), so that heights read as heights.
 """
 
 from __future__ import annotations
@@ -574,7 +574,12 @@ class TabletopStackEnv(gym.Env):
     def _camera_image(
         self, size: tuple[int, int] | None = None, segmentation: bool = False
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
-        """A perspective image of the world as it is, its camera matrix, segmentation and depth."""
+        """A perspective image of the world as it is, its camera matrix, segmentation and depth.
+
+        Shadows only with ``segmentation`` (the scene's picture, one per
+        question): they cost about 60 % more per image, too much for the
+        dozens of frames of a preview, where the motion shows the heights.
+        """
         cam = self.camera(size)
         return self.sim.render_look_at(
             cam["eye"],
@@ -583,6 +588,7 @@ class TabletopStackEnv(gym.Env):
             cam["height"],
             fov=cam["fov"],
             segmentation=segmentation,
+            shadow=segmentation,
         )
 
     def render_scene(
