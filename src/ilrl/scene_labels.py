@@ -199,10 +199,11 @@ def place_labels(
 
     Points are placed most constrained first (the one with the fewest free
     candidate positions), each at its cheapest free candidate: the leader's
-    length, plus a penalty where the leader crosses another leader, runs
-    through a placed label or across kept-clear pixels. A point with no free
-    candidate gets the one that covers the fewest pixels (none here would be
-    a picture too crowded to label, and a test says so).
+    length (sideways leaders cheaper than steep ones), plus a penalty where
+    the leader crosses another leader or runs through a placed label, or a
+    placed leader runs through the new box. Candidates lie up to about 145
+    pixels from their point. A point with no free candidate gets the one
+    that covers the fewest pixels, so its overlap is there to be measured.
 
     Args:
         points: Name to (column, row) in pixels; points outside the picture get no label.
