@@ -323,9 +323,9 @@ class BulletSim:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
         """An RGB image from ``eye`` towards ``target`` (world ``z`` up), and its camera matrix.
 
-        Lit from the front left and above, with shadows: a shadow on the
-        table tells a lifted box from one further back. Rendering changes
-        nothing in the world.
+        Lit from the front left and above, the faces of a box shaded apart;
+        ``shadow`` adds cast shadows, at about 60 % more time per image.
+        Rendering changes nothing in the world.
 
         Args:
             eye: The camera's position (m).

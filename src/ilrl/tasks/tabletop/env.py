@@ -27,7 +27,7 @@ initial scene with the image positions of the reference points, and
 :meth:`~TabletopStackEnv.render_scene_layers` the same with the box to move
 outlined, a wire cube on its target and the masks that labels must keep
 clear of (:mod:`ilrl.scene_labels`). The camera looks from the front right
-and above (the scene's picture with shadows), so that heights read as heights.
+and above, so that heights read as heights.
 """
 
 from __future__ import annotations
@@ -555,9 +555,9 @@ class TabletopStackEnv(gym.Env):
     def camera(self, size: tuple[int, int] | None = None) -> dict[str, Any]:
         """The scene's camera: ``eye``, ``target`` (m), ``fov`` (degrees), ``width`` and ``height``.
 
-        From the front right and above, about 40 degrees down: the table
-        recedes, so a lifted box rises on the picture *and* leaves its
-        shadow behind, where from the front a rise reads as a move to the back.
+        From the front right and above, about 50 degrees down: the table
+        recedes along a diagonal, so a lifted box rises across the picture,
+        where from straight in front a rise reads as a move to the back.
         """
         c = self.config
         center = np.asarray(c.to_world((0.5, 0.5)), dtype=np.float64)
@@ -576,9 +576,10 @@ class TabletopStackEnv(gym.Env):
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray | None]:
         """A perspective image of the world as it is, its camera matrix, segmentation and depth.
 
-        Shadows only with ``segmentation`` (the scene's picture, one per
-        question): they cost about 60 % more per image, too much for the
-        dozens of frames of a preview, where the motion shows the heights.
+        Without shadows: they cost about 60 % more per image, and what they
+        would tell is told otherwise: in the scene every box stands on the
+        table and a dashed line drops from the hand to it; in a preview the
+        motion shows the heights.
         """
         cam = self.camera(size)
         return self.sim.render_look_at(
@@ -588,7 +589,7 @@ class TabletopStackEnv(gym.Env):
             cam["height"],
             fov=cam["fov"],
             segmentation=segmentation,
-            shadow=segmentation,
+            shadow=False,
         )
 
     def render_scene(
