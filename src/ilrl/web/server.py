@@ -55,6 +55,59 @@ _FORBIDDEN = (
 )
 #: The longest a state request waits for a change (s); the page asks again.
 _LONG_POLL = 15.0
+#: The longest an answer waits for the learner's thread (s). It takes jobs
+#: only while a question is pending and runs one in seconds (a dry run, a
+#: preview's frames, a demonstration); past this the request gets a 503
+#: rather than hanging.
+ANSWER_WAIT = 120.0
+#: The deepest nesting of a request's JSON: the page sends flat objects.
+MAX_DEPTH = 8
+
+
+def parse_body(raw: bytes) -> dict[str, Any]:
+    """A request's JSON object, or a :class:`Refused` that says in one line what is wrong.
+
+    Beyond what :func:`json.loads` refuses, it refuses what would otherwise
+    end in a 500 later: ``NaN`` and ``Infinity`` (no answer of the page, and
+    no JSON a reply can carry), nesting deeper than :data:`MAX_DEPTH` (the
+    parser's recursion), and text with a lone surrogate (``"\\ud800"``: no
+    Unicode, so neither a sequence nor a message that names it can be
+    encoded).
+    """
+
+    deep = f"the request is nested deeper than {MAX_DEPTH} levels; reload the page"
+
+    def constant(name: str) -> Any:
+        raise Refused(f"the request holds {name}, which is no number of the page; reload it")
+
+    try:
+        data = json.loads(raw or b"{}", parse_constant=constant)
+    except RecursionError:
+        raise Refused(deep) from None
+    except (ValueError, UnicodeDecodeError):
+        raise Refused("the request is not JSON; reload the page") from None
+    if not isinstance(data, dict):
+        raise Refused("the request is not a JSON object; reload the page")
+    # Iteratively: the check must not recurse as deep as the request does.
+    todo: list[tuple[Any, int]] = [(data, 1)]
+    while todo:
+        value, depth = todo.pop()
+        if isinstance(value, str):
+            try:
+                value.encode("utf-8")
+            except UnicodeEncodeError:
+                raise Refused(
+                    "the request has text that is not valid Unicode (a lone surrogate such as "
+                    "\\ud800); type it again or choose the file again"
+                ) from None
+        elif isinstance(value, dict | list):
+            if depth > MAX_DEPTH:
+                raise Refused(deep)
+            items = value.items() if isinstance(value, dict) else enumerate(value)
+            for key, item in items:
+                todo.append((key, depth + 1))
+                todo.append((item, depth + 1))
+    return data
 
 
 def _page() -> str:
@@ -131,7 +184,7 @@ class ConsoleServer:
                 since = -1
             # Long polling without a thread per waiting page: look every 40 ms.
             deadline = time.monotonic() + _LONG_POLL
-            while teacher.version == since and time.monotonic() < deadline:
+            while teacher.version == since and time.monotonic() < deadline and not self.stopped:
                 await asyncio.sleep(0.04)
             return JSONResponse(teacher.snapshot(), headers=_HEADERS)
 
@@ -148,21 +201,20 @@ class ConsoleServer:
         async def body(request: Any) -> dict[str, Any]:
             length = request.headers.get("content-length")
             limit = MAX_UPLOAD_BYTES * 4 // 3 + 4096
+            too_large = Refused(
+                f"the request is larger than {MAX_UPLOAD_BYTES // 2**20} MiB (a trajectory "
+                f"file takes well under 1 MiB)",
+                413,
+            )
             if length is not None and length.isdigit() and int(length) > limit:
-                raise Refused(f"the request is larger than {MAX_UPLOAD_BYTES // 2**20} MiB")
+                raise too_large
             chunks, size = [], 0
             async for chunk in request.stream():
                 size += len(chunk)
                 if size > limit:
-                    raise Refused(f"the request is larger than {MAX_UPLOAD_BYTES // 2**20} MiB")
+                    raise too_large
                 chunks.append(chunk)
-            try:
-                data = json.loads(b"".join(chunks) or b"{}")
-            except (ValueError, UnicodeDecodeError):
-                raise Refused("the request is not JSON; reload the page") from None
-            if not isinstance(data, dict):
-                raise Refused("the request is not a JSON object; reload the page")
-            return data
+            return parse_body(b"".join(chunks))
 
         def endpoint(make_job: Any, kinds: tuple[str, ...]) -> Any:
             async def handle(request: Any) -> Any:
@@ -172,11 +224,15 @@ class ConsoleServer:
                     # Refuse at once what the learner's thread would refuse anyway.
                     teacher._pending(qid, kinds)
                     future = teacher.submit(make_job(data))
-                    result = await asyncio.wait_for(asyncio.wrap_future(future), 600)
+                    result = await asyncio.wait_for(asyncio.wrap_future(future), ANSWER_WAIT)
                 except Refused as refusal:
                     return refuse(str(refusal), refusal.status)
                 except TimeoutError:
-                    return refuse("the robot did not answer in time; reload the page", 503)
+                    return refuse(
+                        "the robot did not take the answer in time; the page shows whether "
+                        "it was taken: look before answering again",
+                        503,
+                    )
                 return JSONResponse(result, headers=_HEADERS)
 
             return handle
@@ -270,7 +326,14 @@ class ConsoleServer:
         """Serve in a daemon thread; returns once the server accepts connections."""
         import uvicorn
 
-        config = uvicorn.Config(self.app(), log_level="warning", access_log=False, lifespan="off")
+        # A bounded shutdown: a page's open long poll must not hold the run's exit.
+        config = uvicorn.Config(
+            self.app(),
+            log_level="warning",
+            access_log=False,
+            lifespan="off",
+            timeout_graceful_shutdown=2,
+        )
         self._server = uvicorn.Server(config)
         self._thread = threading.Thread(
             target=self._server.run,

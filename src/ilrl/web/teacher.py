@@ -46,8 +46,9 @@ from dataclasses import asdict
 from typing import IO, Any
 
 from ilrl.actions import ActionSequence
-from ilrl.teaching import DryRun, Question, TeachingView, Vocabulary
+from ilrl.teaching import DryRun, Question, TeacherQuit, TeachingView, Vocabulary
 from ilrl.web.refusal import MAX_UPLOAD_BYTES, Refused
+from ilrl.web.upload import check_npz
 
 __all__ = ["MAX_UPLOAD_BYTES", "Refused", "WebTeacher", "check_steps", "dry_run_warnings"]
 
@@ -190,6 +191,11 @@ class WebTeacher:
         self.title = title
         self._lock = threading.Lock()
         self._jobs: queue.Queue[tuple[Callable[[], Any], concurrent.futures.Future]] = queue.Queue()
+        # Whether the learner's thread is waiting for an answer and takes jobs; a
+        # job submitted when it is not would wait for a question that may never
+        # come (the run's last one is answered), so it is refused at once.
+        self._serving = False
+        self._closed = ""
         self._ids = itertools.count(1)
         self.version = 0
         self.status = "starting"
@@ -372,12 +378,16 @@ class WebTeacher:
             "references": [{"name": k, "meaning": v} for k, v in vocabulary.references.items()],
             "example": vocabulary.example,
         }
+        with self._lock:
+            self._serving = True
         self._publish(status="question", question=question, vocabulary=voc, working="")
         try:
             while True:
                 try:
                     job, future = self._jobs.get(timeout=0.25)
                 except queue.Empty:
+                    if self.server.stopped:  # closed while asking: nobody can answer now
+                        raise TeacherQuit("the teaching console was closed") from None
                     continue
                 try:
                     result = job()
@@ -391,6 +401,7 @@ class WebTeacher:
                     self.answered[qid] = result.reply["summary"]
                     while len(self.answered) > 50:
                         self.answered.popitem(last=False)
+                    self._stop_serving(_answered(result.reply["summary"]))
                     self._publish(
                         status="working",
                         question=None,
@@ -400,13 +411,31 @@ class WebTeacher:
                     return result.value
                 future.set_result(result)
         finally:
+            self._stop_serving(Refused(_NOT_PENDING, 409))
             self._env = None
+
+    def _stop_serving(self, refusal: Refused) -> None:
+        """Take no more jobs, and refuse those queued: nobody would run them."""
+        with self._lock:
+            self._serving = False
+        while True:
+            try:
+                _, future = self._jobs.get_nowait()
+            except queue.Empty:
+                return
+            if not future.done():
+                future.set_exception(refusal)
 
     # -------------------------------------------------- server's requests
     def submit(self, job: Callable[[], Any]) -> concurrent.futures.Future:
         """Queue ``job`` for the learner's thread; its future gets the result or a refusal."""
         future: concurrent.futures.Future = concurrent.futures.Future()
-        self._jobs.put((job, future))
+        with self._lock:
+            if self._serving:
+                self._jobs.put((job, future))
+                return future
+            closed = self._closed
+        future.set_exception(Refused(closed or _NOT_PENDING, 409))
         return future
 
     def _pending(self, qid: Any, kinds: tuple[str, ...]) -> dict[str, Any]:
@@ -415,29 +444,30 @@ class WebTeacher:
             raise Refused("the request names no question; reload the page")
         done = self.answered.get(qid)
         if done is not None:
-            raise Refused(
-                f"This question was already answered (from another tab or window): {done}. "
-                f"Nothing was changed; the page now shows the current state.",
-                409,
-            )
+            raise _answered(done)
         q = self.question
         if q is None or q["id"] != qid:
-            raise Refused(
-                "This question is no longer pending; nothing was changed. The page now shows "
-                "the current state.",
-                409,
-            )
+            raise Refused(self._closed or _NOT_PENDING, 409)
         if q["kind"] not in kinds:
             raise Refused(f"this question asks for {q['kind']!r}, not this answer", 409)
         return q
 
     def job_judge(self, qid: Any, approve: Any) -> Callable[[], Any]:
-        """A job: approve (``True``) or reject the pending proposal ``qid``."""
+        """A job: approve (``True``) or reject the pending proposal ``qid``.
+
+        Raises:
+            Refused: At once, for an answer that is not JSON ``true`` or
+                ``false``: ``"no"``, ``"False"``, ``0`` or ``2`` are no answer
+                of a person, and ``bool()`` of them would approve all but ``0``.
+        """
+        if not isinstance(approve, bool):
+            raise Refused(
+                f"an answer to a proposal is approve (true) or reject (false), not "
+                f"{_shown(approve)}; reload the page"
+            )
 
         def job() -> Any:
             q = self._pending(qid, ("propose",))
-            if not isinstance(approve, bool):
-                raise Refused("an answer is approve or reject")
             self.timings["answer"].append(time.time() - q["asked_at"])
             what = "approved" if approve else "rejected"
             return _Answer(approve, {"ok": True, "summary": f"{what} {q['proposal']['sequence']}"})
@@ -533,6 +563,8 @@ class WebTeacher:
                 raw = base64.b64decode(data, validate=True)
             except (binascii.Error, ValueError):
                 raise Refused(f"{label}: the upload is damaged; choose the file again") from None
+            # Before numpy allocates anything: a small file may declare huge arrays.
+            check_npz(raw, label)
             with tempfile.TemporaryDirectory(prefix="ilrl-upload-") as tmp:
                 path = os.path.join(tmp, "upload.npz")
                 with open(path, "wb") as handle:
@@ -576,10 +608,33 @@ class WebTeacher:
         """Tell the page the run has ended and stop the server (idempotent)."""
         if self.server.stopped:
             return
+        closed = f"The run has {status}; nothing was changed."
+        with self._lock:
+            self._closed = closed
+        self._stop_serving(Refused(closed, 409))
         self._publish(status=status, question=None, working="")
         # Let the waiting pages fetch the last state before the server goes.
         time.sleep(0.6)
         self.server.stop()
+
+
+_NOT_PENDING = (
+    "This question is no longer pending; nothing was changed. The page now shows the current state."
+)
+
+
+def _answered(summary: str) -> Refused:
+    return Refused(
+        f"This question was already answered (from another tab or window): {summary}. "
+        f"Nothing was changed; the page now shows the current state.",
+        409,
+    )
+
+
+def _shown(value: Any) -> str:
+    """A request's value in a message: short, and of its JSON type."""
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def _png(image: Any) -> bytes:
