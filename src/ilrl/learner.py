@@ -73,7 +73,7 @@ from ilrl.tasks.contract import (
     step_problem,
 )
 from ilrl.tasks.layout import StateLayout, state_layout_of
-from ilrl.teaching import CountingTeacher, Question, Segmenter, Teacher
+from ilrl.teaching import CountingTeacher, Question, Segmenter, Teacher, judgement
 
 __all__ = [
     "PRESETS",
@@ -636,7 +636,7 @@ class InteractiveLearner:
                 )
             )
             t0 = time.perf_counter()
-            approved = bool(self.teacher.judge(self.env, proposal))
+            approved = judgement(self.teacher, self.teacher.judge(self.env, proposal))
             self.timings["teacher"] += time.perf_counter() - t0
             if approved:
                 executed = proposal

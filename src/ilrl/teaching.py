@@ -87,6 +87,7 @@ __all__ = [
     "TeacherWrapper",
     "TeachingView",
     "Vocabulary",
+    "judgement",
 ]
 
 
@@ -355,6 +356,27 @@ class TeachingView(Protocol):
         ...
 
 
+def judgement(teacher: Any, answer: Any) -> bool:
+    """``teacher``'s answer to ``judge`` as a bool, checked rather than coerced.
+
+    ``bool()`` of ``"no"``, ``"False"`` or ``2`` is ``True``, and of ``nan``
+    too: a teacher that answers so would approve what it meant to reject,
+    without a word. Only ``True``, ``False`` and NumPy's booleans (what a
+    comparison of arrays gives) are answers.
+
+    Raises:
+        TypeError: For any other answer; the message names the teacher.
+    """
+    if isinstance(answer, bool | np.bool_):
+        return bool(answer)
+    shown = repr(answer)
+    shown = shown if len(shown) <= 40 else shown[:37] + "..."
+    raise TypeError(
+        f"{type(teacher).__name__}.judge() answered {shown} ({type(answer).__name__}); a "
+        f"judgement is True (approve) or False (reject): return a bool"
+    )
+
+
 # ------------------------------------------------------ imperfect teachers
 #: The kinds of mistake :class:`Fallible` makes: a flipped judgement, a
 #: preferred other sequence that works, a careless sequence that does not.
@@ -430,7 +452,7 @@ class TeacherWrapper:
 
     def judge(self, env: Any, sequence: ActionSequence) -> bool:
         """The wrapped teacher's judgement."""
-        return bool(self.teacher.judge(env, sequence))
+        return judgement(self.teacher, self.teacher.judge(env, sequence))
 
     def plan(self, env: Any) -> ActionSequence:
         """The wrapped teacher's plan."""
@@ -619,7 +641,7 @@ class Fallible(TeacherWrapper):
     def judge(self, env: Any, sequence: ActionSequence) -> bool:
         """The wrapped teacher's judgement, flipped with probability ε (with ``"flip"``)."""
         rng, episode, call = self._draw("judge")
-        approved = bool(self.teacher.judge(env, sequence))
+        approved = judgement(self.teacher, self.teacher.judge(env, sequence))
         if "flip" in self.kinds and rng.random() < self.mistakes:
             self.log.append(Mistake(episode, call, "judge", "flip", sequence))
             return not approved
@@ -650,7 +672,7 @@ class Fallible(TeacherWrapper):
         plan = self.teacher.plan(env)
         judge = self.unwrapped.judge
         others = [a for a in dict.fromkeys(self.teacher.alternatives(env)) if a != plan]
-        works = [bool(judge(env, a)) for a in others]
+        works = [judgement(self.unwrapped, judge(env, a)) for a in others]
         return {
             "prefer": [a for a, ok in zip(others, works, strict=True) if ok],
             "careless": [a for a, ok in zip(others, works, strict=True) if not ok],
