@@ -230,6 +230,26 @@ def _with_teacher(config: Any, args: argparse.Namespace, mistakes: bool = True) 
     return base.replace(teacher=changes)
 
 
+def _wildcard(host: str) -> bool:
+    return host.strip("[]") in ("", "0.0.0.0", "::")
+
+
+def _loopback(host: str) -> bool:
+    """Whether ``host`` is this machine only (``localhost``, ``127.x.x.x``, ``::1``).
+
+    A host name other than ``localhost`` counts as reachable from elsewhere:
+    what it resolves to is the network's business, not the flag's.
+    """
+    import ipaddress
+
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
 def _fail(prog: str, message: str) -> int:
     print(f"{prog}: error: {message}", file=sys.stderr)
     return 2
@@ -302,8 +322,23 @@ def _run(args: argparse.Namespace) -> int:
         options["host"] = args.host
     if args.port is not None:
         options["port"] = args.port
-    if options and args.teacher != "web":
-        return _fail(prog, "--host and --port are for --teacher web")
+    if (options or args.public) and args.teacher != "web":
+        named = "--host and --port are" if options else "--public is"
+        return _fail(prog, f"{named} for --teacher web")
+    if args.host is not None and not _loopback(args.host):
+        where = "every network interface" if _wildcard(args.host) else f"{args.host!r}"
+        if not args.public:
+            return _fail(
+                prog,
+                f"--host {args.host!r} makes the teaching console reachable on {where}: "
+                f"whoever gets its URL can teach the run, over plain HTTP; add --public if "
+                f"you mean it, or leave --host out (127.0.0.1) and tunnel with ssh -L",
+            )
+        print(
+            f"{prog}: warning: --public: the teaching console listens on {where}; whoever "
+            f"gets its URL can teach this run, and its traffic is plain HTTP (unencrypted)",
+            file=sys.stderr,
+        )
     if args.gui and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
         return _fail(
             prog,
@@ -354,6 +389,8 @@ def _resume_command(args: argparse.Namespace, out: Path, total: Any) -> str:
     for option in ("host", "port"):
         if getattr(args, option, None) is not None:
             words += [f"--{option}", str(getattr(args, option))]
+    if getattr(args, "public", False):
+        words.append("--public")
     if args.learner != "ilrl":
         words += ["--learner", args.learner]
     return shlex.join(words)
@@ -628,7 +665,13 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="ADDR",
         help="--teacher web: the address the console listens on (default 127.0.0.1: this "
-        "machine only)",
+        "machine only; any other needs --public)",
+    )
+    run.add_argument(
+        "--public",
+        action="store_true",
+        help="--teacher web: allow a --host that other machines reach (0.0.0.0, '', an "
+        "interface's address); the URL's token is then all that guards the run",
     )
     run.add_argument(
         "--port",

@@ -20,7 +20,8 @@ Security model (as Jupyter's):
   into other sites' logs), ``DENY`` framing and a same-origin content policy.
 
 Anyone who has the URL can teach the run: share it like a password. Over a
-network (``--host 0.0.0.0``) the traffic is plain HTTP; tunnel it (``ssh -L``)
+network (``--host 0.0.0.0 --public``: ``ilrl run`` refuses such a host
+without ``--public``) the traffic is plain HTTP; tunnel it (``ssh -L``)
 instead.
 """
 
@@ -153,6 +154,10 @@ class ConsoleServer:
         self._socket.listen(64)
         self.port = int(self._socket.getsockname()[1])
         shown = f"[{host}]" if family == socket.AF_INET6 else host
+        if host.strip("[]") in ("", "0.0.0.0", "::"):
+            # Every interface: a URL of no address ("http://:8000") opens nothing;
+            # this machine's name is how another one reaches it.
+            shown = socket.gethostname() or "localhost"
         self.url = f"http://{shown}:{self.port}/?token={self.token}"
         self._server: Any = None
         self._thread: threading.Thread | None = None
