@@ -20,6 +20,7 @@ import concurrent.futures
 import contextlib
 import io
 import json
+import socket
 import threading
 import time
 import zipfile
@@ -343,6 +344,34 @@ def test_an_answer_after_the_run_has_ended_is_refused_at_once(console):
     # The server is stopped: its app is still callable, and refuses.
     status, reply = c.post("/api/judge", {"question": q["id"], "approve": True})
     assert status == 409 and "The run has finished" in reply["error"], reply
+
+
+# -------------------------------------------------------------- resume
+def test_a_resumed_console_keeps_its_address_so_an_open_page_reconnects(tmp_path: Path):
+    address = tmp_path / "console.json"
+    env = sorting.SortingEnv()
+    view = GenericView(sorting.SortingSegmenter())
+    first = WebTeacher(view, env, port=0, output=io.StringIO(), address=address)
+    url = first.url
+    first.close()
+    assert address.stat().st_mode & 0o077 == 0  # the token is a password
+    again = WebTeacher(view, env, port=0, output=io.StringIO(), address=address)
+    assert again.url == url
+    again.close()
+    # Its port taken since: a new port, the same token; the printed URL is the new one.
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", again.server.port))
+        taken.listen(1)
+        moved = WebTeacher(view, env, port=0, output=io.StringIO(), address=address)
+        assert moved.server.port != again.server.port
+        assert moved.server.token == again.server.token
+        moved.close()
+    # A damaged file is no reason to stop: a new address.
+    address.write_text("{not json")
+    fresh = WebTeacher(view, env, port=0, output=io.StringIO(), address=address)
+    assert fresh.server.token != again.server.token
+    fresh.close()
+    env.close()
 
 
 # ------------------------------------------------------------------ fuzz

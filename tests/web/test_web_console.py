@@ -6,7 +6,8 @@ demonstration, a proposal previewed and approved, one rejected and followed
 by a typed demonstration with a step that does nothing (confirmed), a
 second tab's answer to an answered question refused, and a reload in the
 middle. The store is then checked against what was clicked. A second test
-kills the server while a question is pending and resumes it. A third types
+kills the server while a question is pending and resumes it at the same URL,
+where the page left open reconnects by itself. A third types
 demonstrations that collide, fail or have an idle step, on a 1366x768 window:
 each gets a confirmation next to Submit that names what will happen, nothing
 is stored until it is confirmed, and typos get their message next to the
@@ -297,9 +298,11 @@ def test_a_killed_console_resumes_with_the_pending_question(web_run, browser, tm
     run.kill()  # SIGKILL: nothing runs after it
     assert stored_count(out) == 1
 
-    resumed = web_run(2, "--resume", out=out)
-    page.goto(resumed.url)
-    again = next_question(page, None)
+    resumed = web_run(2, "--resume", out=out)  # --port 0, as the first run
+    # The same URL (the port and token kept in the run's console.json), so the
+    # page left open reconnects by itself: no reload, no new address to copy.
+    assert resumed.url == run.url
+    again = next_question(page, pending["id"])
     assert again["episode"] == pending["episode"] == 2
     assert again["kind"] == pending["kind"]
     assert again.get("proposal") == pending.get("proposal")

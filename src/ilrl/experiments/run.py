@@ -98,6 +98,8 @@ __all__ = [
 CSV_FILENAME = "episodes.csv"
 SUMMARY_FILENAME = "summary.json"
 CONFIG_FILENAME = "config.toml"
+#: The web console's port and token, kept so that a resumed run's console reconnects.
+CONSOLE_FILENAME = "console.json"
 #: The key of the learner's name in a run's stored configuration (``learner`` is
 #: the table of its settings there; ``summary.json`` calls the name ``learner``).
 LEARNER_KEY = "learner_name"
@@ -205,6 +207,7 @@ def make_teacher(
     output: IO[str] | None = None,
     options: Mapping[str, Any] | None = None,
     history: Sequence[Any] = (),
+    address: Path | None = None,
 ) -> Any:
     """A teacher of the configuration's task (the tabletop's by default).
 
@@ -218,6 +221,8 @@ def make_teacher(
         output: Where a person is shown the questions.
         options: The teacher kind's own settings (the web teacher's ``host`` and ``port``).
         history: The run's committed episodes.
+        address: Where a web console keeps its port and token (see
+            :class:`~ilrl.tasks.base.TeacherRequest`).
 
     Raises:
         RunError: For a kind the task does not have, or options it refuses.
@@ -239,6 +244,7 @@ def make_teacher(
         output=output,
         options=dict(options or {}),
         history=tuple(history),
+        address=address,
     )
     try:
         if kind not in task.teachers:  # web, for a task that builds no console of its own
@@ -266,7 +272,14 @@ def _web_teacher(task: Any, request: Any) -> Any:
         view = task.view(request.segmenter, request.seed)
     else:
         view = GenericView(request.segmenter, request.seed)
-    return WebTeacher(view, request.env, output=request.output, history=request.history, **options)
+    return WebTeacher(
+        view,
+        request.env,
+        output=request.output,
+        history=request.history,
+        address=request.address,
+        **options,
+    )
 
 
 def _make_run_env(config: ExperimentConfig, teacher: str, gui: bool) -> Any:
@@ -899,6 +912,11 @@ def _run_locked(
         layout = env_attribute(env, "state_layout")
         state_names = None if layout is None else layout.feature_names
         teacher_obj: Any = None
+        # A resumed run's console comes back at the URL of the one before (its
+        # port and token), so the page left open reconnects; a new run gets a new one.
+        address = out / CONSOLE_FILENAME
+        if not resume:
+            address.unlink(missing_ok=True)
         try:
             check_stored(store, done, env)
             teacher_obj = make_teacher(
@@ -911,6 +929,7 @@ def _run_locked(
                 output=teacher_output,
                 options=teacher_options,
                 history=done,
+                address=address if teacher == "web" else None,
             )
             if teacher == "scripted":
                 teacher_obj = wrap_teacher(teacher_obj, config, seed)

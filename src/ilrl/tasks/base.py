@@ -68,6 +68,9 @@ class TeacherRequest:
             web teacher's ``host`` and ``port``).
         history: The run's episodes committed so far (a resumed run's), for
             a teacher that shows them.
+        address: Where a web teacher keeps its console's port and token (the
+            run's ``console.json``; ``None``: nowhere), so that a resumed run's
+            console is at the URL of the one before and its open page reconnects.
     """
 
     kind: str
@@ -78,6 +81,7 @@ class TeacherRequest:
     output: IO[str] | None = None
     options: Mapping[str, Any] = field(default_factory=dict)
     history: tuple[Any, ...] = ()
+    address: Any = None
 
 
 @dataclass(frozen=True)

@@ -36,6 +36,7 @@ import contextlib
 import itertools
 import os
 import queue
+import re
 import sys
 import tempfile
 import threading
@@ -162,6 +163,11 @@ class WebTeacher:
         output: Where the URL is printed (default ``sys.stdout``).
         history: The run's committed episodes (a resumed run's), for the counts.
         title: The page's title.
+        address: A file where the console keeps its port and token (the run's
+            ``console.json``). When it holds them, the console takes that token
+            and, for ``port=0``, that port while it is free, so a page left open
+            by the run before (a resumed run's) reconnects by itself; a taken
+            port gets a new one, and the printed URL is the one to open.
 
     Attributes:
         timings: Seconds each episode's animation took (``"animation"``) and
@@ -183,6 +189,7 @@ class WebTeacher:
         output: IO[str] | None = None,
         history: Sequence[Any] = (),
         title: str = "ilrl teaching console",
+        address: str | os.PathLike[str] | None = None,
     ) -> None:
         from ilrl.web.server import ConsoleServer
 
@@ -210,8 +217,18 @@ class WebTeacher:
         self._env: Any = None
         self.env = env
         self.timings: dict[str, list[float]] = {"animation": [], "answer": []}
-        self.server = ConsoleServer(self, host=host, port=port, token=token)
+        kept = _read_address(address)
+        if token is None and kept is not None:
+            token = kept["token"]
+        self.server = None
+        if port == 0 and kept is not None:
+            with contextlib.suppress(ValueError):  # taken since: a free port, printed below
+                self.server = ConsoleServer(self, host=host, port=kept["port"], token=token)
+        if self.server is None:
+            self.server = ConsoleServer(self, host=host, port=port, token=token)
         self.server.start()
+        if address is not None:
+            _write_address(address, self.server.port, self.server.token)
         self._say(f"Teach in the browser: {self.server.url}")
 
     # ------------------------------------------------------------ output
@@ -635,6 +652,44 @@ def _shown(value: Any) -> str:
     """A request's value in a message: short, and of its JSON type."""
     text = repr(value)
     return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _read_address(path: str | os.PathLike[str] | None) -> dict[str, Any] | None:
+    """The port and token a console kept in ``path``; ``None`` if it kept none that is usable.
+
+    A damaged or foreign file is no reason to stop a run: its console just
+    gets a new address, which it prints.
+    """
+    import json
+
+    if path is None:
+        return None
+    try:
+        with open(path, encoding="utf-8") as handle:
+            data = json.load(handle)
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict):
+        return None
+    port, token = data.get("port"), data.get("token")
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 < port <= 65535:
+        return None
+    if not isinstance(token, str) or re.fullmatch(r"[A-Za-z0-9_-]{16,128}", token) is None:
+        return None
+    return {"port": port, "token": token}
+
+
+def _write_address(path: str | os.PathLike[str], port: int, token: str) -> None:
+    """Keep the console's port and token, readable by this user only (the token is a password)."""
+    import json
+
+    from ilrl.files import atomic_write_text
+
+    try:
+        atomic_write_text(path, json.dumps({"port": port, "token": token}) + "\n")
+        os.chmod(path, 0o600)
+    except OSError:
+        pass  # a resumed run then gets a new address, which it prints
 
 
 def _png(image: Any) -> bytes:

@@ -146,6 +146,7 @@ def make_teacher(request: TeacherRequest) -> Any:
             request.env,
             output=request.output,
             history=request.history,
+            address=getattr(request, "address", None),
             **options,
         )
     if options:
