@@ -335,6 +335,21 @@ def test_concurrent_answers_to_the_last_question_get_one_taken_and_the_rest_409_
     assert len(c.answers) == 1
 
 
+def test_a_job_submitted_when_no_question_is_pending_is_refused_not_queued(console):
+    # The race the drain cannot see: a request checked while its question was
+    # pending, submitted just after the learner took another answer to it.
+    from ilrl.web.refusal import Refused
+
+    c = console(once=True)
+    q = c.question()
+    assert c.post("/api/judge", {"question": q["id"], "approve": True})[0] == 200
+    c.thread.join(BOUND)
+    future = c.teacher.submit(lambda: {"ok": True})
+    with pytest.raises(Refused, match="no longer pending") as refusal:
+        future.result(timeout=0)
+    assert refusal.value.status == 409
+
+
 def test_an_answer_after_the_run_has_ended_is_refused_at_once(console):
     c = console(once=True)
     q = c.question()
