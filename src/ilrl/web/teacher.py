@@ -14,6 +14,13 @@ The rules the page relies on:
 - one question is answered once: each has an id; an answer to a question that
   is not the pending one, or that has been answered (from another tab), is
   refused with a message that says what the answer was;
+- jobs are taken only while a question is pending: once an answer is taken
+  (or the run ends) the jobs still queued are refused with that answer, and
+  later ones at once, so no request waits on a question nobody will ask;
+- an answer to a proposal is a JSON bool: ``"no"`` or ``2`` is refused, not
+  taken for ``bool("no")``, an approval;
+- an uploaded file's arrays are judged by their ``.npy`` headers
+  (:mod:`ilrl.web.upload`) before numpy allocates them;
 - bad input (an unknown primitive or reference point, an empty sequence, a
   file that is no trajectory) is refused with the task view's message and
   changes nothing: the question stays pending;
