@@ -489,3 +489,19 @@ def test_fuzz_nesting(fuzzed, depth, opener, route):
     inner = '"x"' if opener == "[" else "1"
     raw = ('{"question": ' + opener * depth + inner + closer * depth + "}").encode()
     check(fuzzed, route, raw)
+
+
+@FUZZ
+@given(
+    name=st.text(max_size=30),
+    since=st.text(max_size=12).filter(lambda t: not t.strip().lstrip("+-").isdigit()),
+)
+def test_fuzz_the_get_routes(fuzzed, name, since):
+    from urllib.parse import quote
+
+    fuzzed.question()
+    for path in (f"/img/{quote(name, safe='')}", f"/api/state?since={quote(since)}"):
+        t0 = time.monotonic()
+        response = fuzzed.client.get(path)
+        assert time.monotonic() - t0 < BOUND  # a since that is no version: no long poll
+        assert response.status_code in (200, 404), (path, response.status_code)
