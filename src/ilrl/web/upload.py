@@ -29,7 +29,8 @@ __all__ = ["MAX_ARRAY_BYTES", "MAX_MEMBERS", "MAX_SAMPLES", "check_npz"]
 #: A recorded 3-step single-box demonstration declares about 50 kB.
 MAX_ARRAY_BYTES = 64 * 1024 * 1024
 #: The most samples (rows of the longest member) a file may declare: a
-#: 3-step demonstration has about 1,400; segmenting 100,000 takes seconds.
+#: 3-step demonstration has about 1,400; segmenting 100,000 takes under 1 s (0.75 s at
+#: a load of 4.5 on the 2-core development machine), so the learner is not held long.
 MAX_SAMPLES = 100_000
 #: The most members one file may have (a demonstration file has 9).
 MAX_MEMBERS = 64
