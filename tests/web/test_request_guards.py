@@ -361,6 +361,24 @@ def test_an_answer_after_the_run_has_ended_is_refused_at_once(console):
     assert status == 409 and "The run has finished" in reply["error"], reply
 
 
+def test_an_answer_the_robot_does_not_take_in_time_gets_a_503_not_a_hang(console, monkeypatch):
+    import ilrl.web.server as server
+
+    c = console("demonstrate")
+    q = c.question()
+    slow = c.teacher.view.dry_run
+
+    def dry_run(env, sequence):
+        time.sleep(1.0)  # a dry run stuck longer than the wait
+        return slow(env, sequence)
+
+    monkeypatch.setattr(server, "ANSWER_WAIT", 0.2)
+    monkeypatch.setattr(c.teacher.view, "dry_run", dry_run)
+    status, reply = c.post("/api/check", {"question": q["id"], "sequence": SLIDE})
+    assert status == 503 and "did not take the answer in time" in reply["error"]
+    assert "look before answering again" in reply["error"]
+
+
 # -------------------------------------------------------------- resume
 def test_a_resumed_console_keeps_its_address_so_an_open_page_reconnects(tmp_path: Path):
     address = tmp_path / "console.json"
