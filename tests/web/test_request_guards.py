@@ -377,6 +377,20 @@ def test_an_answer_the_robot_does_not_take_in_time_gets_a_503_not_a_hang(console
     status, reply = c.post("/api/check", {"question": q["id"], "sequence": SLIDE})
     assert status == 503 and "did not take the answer in time" in reply["error"]
     assert "look before answering again" in reply["error"]
+    # A job the request gave up on before it ran is not run, and the learner's
+    # thread goes on: the next answer is taken.
+    for _ in range(2):
+        assert c.post("/api/check", {"question": q["id"], "sequence": SLIDE})[0] == 503
+    monkeypatch.setattr(server, "ANSWER_WAIT", 60)
+    plan = str(sorting.SortingTeacher().plan(c.env))
+    status, reply = c.post("/api/demonstrate", {"question": q["id"], "sequence": plan})
+    assert status == 200 and reply.get("ok"), reply
+    c.thread.join(0.1)
+    assert c.thread.is_alive()
+    deadline = time.monotonic() + BOUND
+    while not c.answers and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert len(c.answers) == 1
 
 
 # -------------------------------------------------------------- resume

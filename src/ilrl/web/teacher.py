@@ -413,6 +413,11 @@ class WebTeacher:
                     if self.server.stopped:  # closed while asking: nobody can answer now
                         raise TeacherQuit("the teaching console was closed") from None
                     continue
+                # A request that gave up waiting (its 503 said so) cancelled its job:
+                # it is not run, and setting a cancelled future's result would raise
+                # here, in the learner's thread, and end the run.
+                if not future.set_running_or_notify_cancel():
+                    continue
                 try:
                     result = job()
                 except Refused as refusal:
