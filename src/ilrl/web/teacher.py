@@ -14,6 +14,13 @@ The rules the page relies on:
 - one question is answered once: each has an id; an answer to a question that
   is not the pending one, or that has been answered (from another tab), is
   refused with a message that says what the answer was;
+- jobs are taken only while a question is pending: once an answer is taken
+  (or the run ends) the jobs still queued are refused with that answer, and
+  later ones at once, so no request waits on a question nobody will ask;
+- an answer to a proposal is a JSON bool: ``"no"`` or ``2`` is refused, not
+  taken for ``bool("no")``, an approval;
+- an uploaded file's arrays are judged by their ``.npy`` headers
+  (:mod:`ilrl.web.upload`) before numpy allocates them;
 - bad input (an unknown primitive or reference point, an empty sequence, a
   file that is no trajectory) is refused with the task view's message and
   changes nothing: the question stays pending;
@@ -46,6 +53,7 @@ import contextlib
 import itertools
 import os
 import queue
+import re
 import sys
 import tempfile
 import threading
@@ -56,8 +64,9 @@ from dataclasses import asdict
 from typing import IO, Any
 
 from ilrl.actions import ActionSequence
-from ilrl.teaching import DryRun, Permission, Question, TeachingView, Vocabulary
+from ilrl.teaching import DryRun, Permission, Question, TeacherQuit, TeachingView, Vocabulary
 from ilrl.web.refusal import MAX_UPLOAD_BYTES, Refused
+from ilrl.web.upload import check_npz
 
 __all__ = ["MAX_UPLOAD_BYTES", "Refused", "WebTeacher", "check_steps", "dry_run_warnings"]
 
@@ -174,6 +183,11 @@ class WebTeacher:
         step_through: Pause before each autonomous episode for Go or Stop
             (the page's toggle; default off: the robot runs on, as a
             scripted run does).
+        address: A file where the console keeps its port and token (the run's
+            ``console.json``). When it holds them, the console takes that token
+            and, for ``port=0``, that port while it is free, so a page left open
+            by the run before (a resumed run's) reconnects by itself; a taken
+            port gets a new one, and the printed URL is the one to open.
 
     Attributes:
         timings: Seconds each episode's animation took (``"animation"``) and
@@ -196,6 +210,7 @@ class WebTeacher:
         history: Sequence[Any] = (),
         title: str = "ilrl teaching console",
         step_through: bool = False,
+        address: str | os.PathLike[str] | None = None,
     ) -> None:
         from ilrl.web.server import ConsoleServer
 
@@ -204,6 +219,11 @@ class WebTeacher:
         self.title = title
         self._lock = threading.Lock()
         self._jobs: queue.Queue[tuple[Callable[[], Any], concurrent.futures.Future]] = queue.Queue()
+        # Whether the learner's thread is waiting for an answer and takes jobs; a
+        # job submitted when it is not would wait for a question that may never
+        # come (the run's last one is answered), so it is refused at once.
+        self._serving = False
+        self._closed = ""
         self._ids = itertools.count(1)
         self.version = 0
         self.status = "starting"
@@ -226,8 +246,18 @@ class WebTeacher:
         self._marked: set[int] = {
             e.corrects for e in self.episodes if getattr(e, "corrects", None) is not None
         }
-        self.server = ConsoleServer(self, host=host, port=port, token=token)
+        kept = _read_address(address)
+        if token is None and kept is not None:
+            token = kept["token"]
+        self.server = None
+        if port == 0 and kept is not None:
+            with contextlib.suppress(ValueError):  # taken since: a free port, printed below
+                self.server = ConsoleServer(self, host=host, port=kept["port"], token=token)
+        if self.server is None:
+            self.server = ConsoleServer(self, host=host, port=port, token=token)
         self.server.start()
+        if address is not None:
+            _write_address(address, self.server.port, self.server.token)
         self._say(f"Teach in the browser: {self.server.url}")
 
     # ------------------------------------------------------------ output
@@ -499,12 +529,21 @@ class WebTeacher:
             "references": [{"name": k, "meaning": v} for k, v in vocabulary.references.items()],
             "example": vocabulary.example,
         }
+        with self._lock:
+            self._serving = True
         self._publish(status="question", question=question, vocabulary=voc, working="")
         try:
             while True:
                 try:
                     job, future = self._jobs.get(timeout=0.25)
                 except queue.Empty:
+                    if self.server.stopped:  # closed while asking: nobody can answer now
+                        raise TeacherQuit("the teaching console was closed") from None
+                    continue
+                # A request that gave up waiting (its 503 said so) cancelled its job:
+                # it is not run, and setting a cancelled future's result would raise
+                # here, in the learner's thread, and end the run.
+                if not future.set_running_or_notify_cancel():
                     continue
                 try:
                     result = job()
@@ -518,6 +557,7 @@ class WebTeacher:
                     self.answered[qid] = result.reply["summary"]
                     while len(self.answered) > 50:
                         self.answered.popitem(last=False)
+                    self._stop_serving(_answered(result.reply["summary"]))
                     self._publish(
                         status="working",
                         question=None,
@@ -527,13 +567,31 @@ class WebTeacher:
                     return result.value
                 future.set_result(result)
         finally:
+            self._stop_serving(Refused(_NOT_PENDING, 409))
             self._env = None
+
+    def _stop_serving(self, refusal: Refused) -> None:
+        """Take no more jobs, and refuse those queued: nobody would run them."""
+        with self._lock:
+            self._serving = False
+        while True:
+            try:
+                _, future = self._jobs.get_nowait()
+            except queue.Empty:
+                return
+            if not future.done():
+                future.set_exception(refusal)
 
     # -------------------------------------------------- server's requests
     def submit(self, job: Callable[[], Any]) -> concurrent.futures.Future:
         """Queue ``job`` for the learner's thread; its future gets the result or a refusal."""
         future: concurrent.futures.Future = concurrent.futures.Future()
-        self._jobs.put((job, future))
+        with self._lock:
+            if self._serving:
+                self._jobs.put((job, future))
+                return future
+            closed = self._closed
+        future.set_exception(Refused(closed or _NOT_PENDING, 409))
         return future
 
     def _pending(self, qid: Any, kinds: tuple[str, ...]) -> dict[str, Any]:
@@ -542,29 +600,30 @@ class WebTeacher:
             raise Refused("the request names no question; reload the page")
         done = self.answered.get(qid)
         if done is not None:
-            raise Refused(
-                f"This question was already answered (from another tab or window): {done}. "
-                f"Nothing was changed; the page now shows the current state.",
-                409,
-            )
+            raise _answered(done)
         q = self.question
         if q is None or q["id"] != qid:
-            raise Refused(
-                "This question is no longer pending; nothing was changed. The page now shows "
-                "the current state.",
-                409,
-            )
+            raise Refused(self._closed or _NOT_PENDING, 409)
         if q["kind"] not in kinds:
             raise Refused(f"this question asks for {q['kind']!r}, not this answer", 409)
         return q
 
     def job_judge(self, qid: Any, approve: Any) -> Callable[[], Any]:
-        """A job: approve (``True``) or reject the pending proposal ``qid``."""
+        """A job: approve (``True``) or reject the pending proposal ``qid``.
+
+        Raises:
+            Refused: At once, for an answer that is not JSON ``true`` or
+                ``false``: ``"no"``, ``"False"``, ``0`` or ``2`` are no answer
+                of a person, and ``bool()`` of them would approve all but ``0``.
+        """
+        if not isinstance(approve, bool):
+            raise Refused(
+                f"an answer to a proposal is approve (true) or reject (false), not "
+                f"{_shown(approve)}; reload the page"
+            )
 
         def job() -> Any:
             q = self._pending(qid, ("propose",))
-            if not isinstance(approve, bool):
-                raise Refused("an answer is approve or reject")
             self.timings["answer"].append(time.time() - q["asked_at"])
             what = "approved" if approve else "rejected"
             return _Answer(approve, {"ok": True, "summary": f"{what} {q['proposal']['sequence']}"})
@@ -675,6 +734,8 @@ class WebTeacher:
                 raw = base64.b64decode(data, validate=True)
             except (binascii.Error, ValueError):
                 raise Refused(f"{label}: the upload is damaged; choose the file again") from None
+            # Before numpy allocates anything: a small file may declare huge arrays.
+            check_npz(raw, label)
             with tempfile.TemporaryDirectory(prefix="ilrl-upload-") as tmp:
                 path = os.path.join(tmp, "upload.npz")
                 with open(path, "wb") as handle:
@@ -726,10 +787,71 @@ class WebTeacher:
                 f"marked wrong after the run's last episode (continue it with --resume and "
                 f"mark again)"
             )
+        closed = f"The run has {status}; nothing was changed."
+        with self._lock:
+            self._closed = closed
+        self._stop_serving(Refused(closed, 409))
         self._publish(status=status, question=None, working="")
         # Let the waiting pages fetch the last state before the server goes.
         time.sleep(0.6)
         self.server.stop()
+
+
+_NOT_PENDING = (
+    "This question is no longer pending; nothing was changed. The page now shows the current state."
+)
+
+
+def _answered(summary: str) -> Refused:
+    return Refused(
+        f"This question was already answered (from another tab or window): {summary}. "
+        f"Nothing was changed; the page now shows the current state.",
+        409,
+    )
+
+
+def _shown(value: Any) -> str:
+    """A request's value in a message: short, and of its JSON type."""
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."
+
+
+def _read_address(path: str | os.PathLike[str] | None) -> dict[str, Any] | None:
+    """The port and token a console kept in ``path``; ``None`` if it kept none that is usable.
+
+    A damaged or foreign file is no reason to stop a run: its console just
+    gets a new address, which it prints.
+    """
+    import json
+
+    if path is None:
+        return None
+    try:
+        with open(path, encoding="utf-8") as handle:
+            data = json.load(handle)
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict):
+        return None
+    port, token = data.get("port"), data.get("token")
+    if isinstance(port, bool) or not isinstance(port, int) or not 0 < port <= 65535:
+        return None
+    if not isinstance(token, str) or re.fullmatch(r"[A-Za-z0-9_-]{16,128}", token) is None:
+        return None
+    return {"port": port, "token": token}
+
+
+def _write_address(path: str | os.PathLike[str], port: int, token: str) -> None:
+    """Keep the console's port and token, readable by this user only (the token is a password)."""
+    import json
+
+    from ilrl.files import atomic_write_text
+
+    try:
+        atomic_write_text(path, json.dumps({"port": port, "token": token}) + "\n")
+        os.chmod(path, 0o600)
+    except OSError:
+        pass  # a resumed run then gets a new address, which it prints
 
 
 def _png(image: Any) -> bytes:
