@@ -40,10 +40,10 @@ def _hook(point: str) -> None:
 
     real_append = ExperienceStore.append
 
-    def append(self, episode, demonstration=None):  # type: ignore[no-untyped-def]
+    def append(self, episode, demonstration=None, **options):  # type: ignore[no-untyped-def]
         if point == f"txn:{episode.episode}":
             self._before_commit = lambda _: _pause(point)
-        real_append(self, episode, demonstration)
+        real_append(self, episode, demonstration, **options)
         if point == f"commit:{episode.episode}":
             _pause(point)
 

@@ -189,7 +189,17 @@ def _episodes(text: str) -> int:
 def _directory(text: str) -> Path:
     if not text.strip():
         raise argparse.ArgumentTypeError("an empty path; give a directory, e.g. runs/my-run")
-    return Path(text)
+    return _path(text)
+
+
+def _path(text: str) -> Path:
+    """A path argument the file system can name (each name within its limit, no NUL)."""
+    from ilrl.files import check_path
+
+    try:
+        return check_path(text, "the path")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _unit(text: str) -> float:
@@ -605,7 +615,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--config",
-        type=Path,
+        type=_path,
         default=None,
         metavar="FILE.toml",
         help="[env], [learner] and [teacher] settings",
@@ -698,7 +708,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sw.add_argument(
         "--config",
-        type=Path,
+        type=_path,
         default=None,
         metavar="FILE.toml",
         help="[env], [learner] and [teacher] settings",
@@ -757,7 +767,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="For a fixed start and a grid of targets, the strategy (lift, push or ask "
         "the teacher) a learner rebuilt from the run's first K episodes would choose.",
     )
-    pm.add_argument("dir", metavar="DIR", help="a run's directory (or its experience.sqlite)")
+    pm.add_argument(
+        "dir", type=_path, metavar="DIR", help="a run's directory (or its experience.sqlite)"
+    )
     pm.add_argument(
         "--start",
         nargs=2,
@@ -779,7 +791,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     pm.add_argument("--boxes", type=_positive, default=None, metavar="N", help="stack size (1)")
     pm.add_argument(
-        "--out", default=None, metavar="FILE.png", help="default DIR/fig3_policy_map.png"
+        "--out",
+        type=_path,
+        default=None,
+        metavar="FILE.png",
+        help="default DIR/fig3_policy_map.png",
     )
     pm.add_argument("--quiet", action="store_true")
     pm.set_defaults(func=_policy_map)
@@ -808,9 +824,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="Re-simulate episode N of a run bit for bit from its store (an error if it "
         "differs) and write what the robot did as a captioned animation.",
     )
-    rp.add_argument("dir", metavar="DIR", help="a run's directory (or its experience.sqlite)")
+    rp.add_argument(
+        "dir", type=_path, metavar="DIR", help="a run's directory (or its experience.sqlite)"
+    )
     rp.add_argument("--episode", type=_positive, required=True, metavar="N", help="from 1")
-    rp.add_argument("--out", type=Path, required=True, metavar="FILE", help="ep.gif or ep.mp4")
+    rp.add_argument("--out", type=_path, required=True, metavar="FILE", help="ep.gif or ep.mp4")
     rp.add_argument("--quiet", action="store_true")
     rp.set_defaults(func=_replay)
 
@@ -830,10 +848,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``ilrl`` command; returns the exit status."""
+    import sqlite3
+
+    from ilrl.files import describe_os_error
+
+    prog = "ilrl"
     try:
         parser = build_parser()
         args = parser.parse_args(argv)  # may import the task plugins
+        prog = f"ilrl {args.command}"
         return args.func(args)
+    except (OSError, sqlite3.OperationalError) as exc:
+        # The file system's state, never a bug of ilrl (a full disk, a name too
+        # long, a file without permission): each command names its own paths'
+        # problems; this says what happened where it did not, in one line.
+        return _fail(prog, describe_os_error(exc))
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (ilrl.experiments.run.Terminated)
         code = getattr(exc, "exit_status", 130)
         print("stopped (SIGTERM)" if code == 143 else "interrupted", file=sys.stderr)

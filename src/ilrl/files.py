@@ -15,7 +15,9 @@ Example:
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import sqlite3
 import tempfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -29,6 +31,8 @@ __all__ = [
     "atomic_output",
     "atomic_write",
     "atomic_write_text",
+    "check_path",
+    "describe_os_error",
     "directory_lock",
     "fsync_directory",
     "hold_directory",
@@ -42,6 +46,100 @@ LOCK_FILENAME = ".lock"
 #: What SQLite adds to a database's name for its side files (a store built at a
 #: temporary name has them too).
 _SQLITE_SIDECARS = ("-wal", "-shm", "-journal")
+
+
+#: What each errno that a file system's state (not a bug) causes means, and what to do.
+_OS_REASONS = {
+    errno.ENOSPC: "no space left on the device; free some space and try again",
+    errno.EDQUOT: "the disk quota is exceeded; free some space and try again",
+    errno.EROFS: "the file system is read-only; choose a writable place",
+    errno.EACCES: "permission denied; it is not writable (or readable) by this user",
+    errno.EPERM: "the operation is not permitted here; choose another place",
+    errno.ENAMETOOLONG: "a name in the path is longer than the file system allows "
+    "(usually 255 bytes a name); choose a shorter one",
+    errno.ELOOP: "the path has too many (or looping) symbolic links",
+    errno.ENOTDIR: "a part of the path is not a directory",
+    errno.EISDIR: "a directory stands where a file is wanted",
+    errno.EIO: "an input/output error of the device",
+}
+
+
+def describe_os_error(exc: BaseException) -> str:
+    """One line for an error of the file system (an OSError or SQLite's): what and what to do.
+
+    SQLite reports a full disk as ``database or disk is full`` (or, when it
+    cannot even create its files, ``disk I/O error``), without an errno.
+    """
+    if isinstance(exc, sqlite3.Error):
+        text = str(exc)
+        if "full" in text:
+            return f"the disk is full (SQLite: {text}); free some space and try again"
+        if "disk I/O error" in text:
+            return (
+                f"SQLite reports a disk I/O error ({text}): is the disk full, or unable to hold "
+                f"SQLite's files? Free some space or choose another place"
+            )
+        return text
+    number = getattr(exc, "errno", None)
+    reason = _OS_REASONS.get(number) if number is not None else None
+    where = getattr(exc, "filename", None)
+    # A path can be as long as the file system takes, and more: keep the line short.
+    shown = f" ({_clip(os.fsdecode(where), 200)})" if isinstance(where, (str, bytes)) else ""
+    if reason is None:
+        reason = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
+    return f"{reason}{shown}"
+
+
+def _clip(text: str, limit: int) -> str:
+    return text if len(text) <= limit else f"{text[: limit - 20]}...{text[-17:]}"
+
+
+def _is_dir(path: Path) -> bool:
+    try:
+        return path.is_dir()
+    except OSError:  # a name too long, say: not a directory that can be asked
+        return False
+
+
+def check_path(path: str | os.PathLike[str], what: str) -> Path:
+    """``path``, if the file system can name it: no empty path, no NUL, no name too long.
+
+    Every path an ilrl command takes goes through here first, so that a name
+    over the file system's limit (``NAME_MAX``, usually 255 bytes) is refused
+    with what to do instead of an ``OSError`` wherever the path is first used.
+
+    Raises:
+        ValueError: Naming ``what`` (e.g. ``"--out"``) and the problem.
+    """
+    text = os.fspath(path)
+    raw = os.fsencode(text)
+    if not raw.strip():
+        raise ValueError(f"{what} is empty; give a path")
+    if b"\0" in raw:
+        raise ValueError(f"{what} holds a NUL character, which no file name may")
+    result = Path(text)
+    existing = result.parent
+    while not _is_dir(existing) and existing != existing.parent:
+        existing = existing.parent
+    try:
+        name_max = os.pathconf(existing, "PC_NAME_MAX")
+        path_max = os.pathconf(existing, "PC_PATH_MAX")
+    except (OSError, ValueError):  # no answer: the common limits
+        name_max, path_max = 255, 4096
+    for part in result.parts:
+        size = len(os.fsencode(part))
+        if size > name_max:
+            raise ValueError(
+                f"{what} {_clip(text, 120)}: the name {_clip(part, 60)!r} is {size} bytes long, "
+                f"and this file system takes at most {name_max} bytes a name; choose a "
+                f"shorter name"
+            )
+    if len(raw) >= path_max:
+        raise ValueError(
+            f"{what} {_clip(text, 120)}: the path is {len(raw)} bytes long, and this system "
+            f"takes paths of fewer than {path_max} bytes; choose a shorter path"
+        )
+    return result
 
 
 class DirectoryBusy(RuntimeError):
@@ -175,10 +273,15 @@ def directory_lock(directory: str | os.PathLike[str], what: str = "run") -> Iter
     try:
         fd = os.open(path, flags, 0o644)
     except OSError as exc:
-        raise OSError(
-            exc.errno,
-            f"cannot open the lock file {path}: {exc.strerror} (remove what stands there)",
-        ) from None
+        if exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+            why = f"{directory} is not writable ({describe_os_error(exc)})"
+        elif exc.errno == errno.ELOOP:
+            why = "a symbolic link stands there; remove it"
+        elif exc.errno == errno.EISDIR:
+            why = "a directory stands there; remove it"
+        else:
+            why = describe_os_error(exc)
+        raise OSError(exc.errno, f"cannot create the lock file {path}: {why}") from None
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -210,5 +313,7 @@ def hold_directory(
     except DirectoryBusy as exc:
         raise error(str(exc)) from None
     except OSError as exc:
-        raise error(f"cannot use --out {directory}: {exc}") from None
+        # The lock's own errors carry their whole message; others say what and where.
+        text = exc.strerror if exc.filename is None and exc.strerror else describe_os_error(exc)
+        raise error(f"cannot use --out {directory}: {text}") from None
     return stack

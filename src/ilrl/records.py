@@ -25,14 +25,43 @@ from ilrl.motion import Trajectory
 
 __all__ = [
     "FIRST_EPISODE",
+    "MAX_NESTING",
     "MAX_TEXT_METRIC",
     "DemonstrationRecord",
     "Episode",
     "metrics_from_info",
+    "nesting_depth",
 ]
 
 #: The number of a run's first episode.
 FIRST_EPISODE = 1
+
+
+#: The deepest nesting of lists and tables a stored or configured value may have:
+#: ilrl writes at most a few levels, and deeper input would exhaust Python's stack
+#: in the recursive code that reads it (a RecursionError instead of a refusal).
+MAX_NESTING = 32
+
+
+def nesting_depth(value: object, limit: int = MAX_NESTING) -> int:
+    """How deeply lists and mappings nest in ``value`` (0 for a scalar), counted up to
+    ``limit + 1``: iteratively, so that any depth is measured without recursion."""
+    deepest = 0
+    stack: list[tuple[object, int]] = [(value, 0)]
+    while stack:
+        item, depth = stack.pop()
+        if isinstance(item, Mapping):
+            children: Any = item.values()
+        elif isinstance(item, (list, tuple)):
+            children = item
+        else:
+            continue
+        depth += 1
+        deepest = max(deepest, depth)
+        if deepest > limit:
+            return deepest
+        stack.extend((child, depth) for child in children)
+    return deepest
 
 
 def _finite(name: str, value: object) -> float:
@@ -181,6 +210,13 @@ class Episode:
             set_(self, "decision_score", _finite("Episode.decision_score", self.decision_score))
         set_(self, "success", _flag("Episode.success", self.success))
         set_(self, "metrics", _json_object("Episode.metrics", self.metrics))
+        collision = self.metrics.get("collision", False)
+        if not isinstance(collision, bool):
+            # ilrl counts collisions by this metric: a "yes" would silently count as none.
+            raise TypeError(
+                f"Episode.metrics['collision'] must be true or false, got "
+                f"{type(collision).__name__} {str(collision)[:40]!r}"
+            )
         proposed = self.decision is Decision.PROPOSE
         if proposed:
             set_(self, "approved", _flag("Episode.approved", self.approved))

@@ -84,6 +84,7 @@ import json
 import os
 import secrets
 import sqlite3
+import stat
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -94,9 +95,17 @@ from typing import Any
 import numpy as np
 
 from ilrl.actions import ActionSequence
-from ilrl.files import atomic_output, fsync_directory
+from ilrl.files import atomic_output, describe_os_error, fsync_directory
 from ilrl.motion import Trajectory
-from ilrl.records import FIRST_EPISODE, DemonstrationRecord, Episode, _json_object, _text
+from ilrl.records import (
+    FIRST_EPISODE,
+    MAX_NESTING,
+    DemonstrationRecord,
+    Episode,
+    _json_object,
+    _text,
+    nesting_depth,
+)
 
 __all__ = [
     "APPLICATION_ID",
@@ -108,6 +117,7 @@ __all__ = [
     "NotAStoreError",
     "OlderSchemaError",
     "StoreError",
+    "StoreIsADirectoryError",
     "StoreMeta",
 ]
 
@@ -159,6 +169,10 @@ class StoreError(Exception):
 
 class NotAStoreError(StoreError):
     """The file is not an ilrl experience store."""
+
+
+class StoreIsADirectoryError(NotAStoreError, IsADirectoryError):
+    """A directory stands where the store's file should be."""
 
 
 class NewerSchemaError(StoreError):
@@ -230,11 +244,72 @@ def _npy(array: np.ndarray) -> bytes:
     return buffer.getvalue()
 
 
+def _clip(text: str, limit: int = 300) -> str:
+    """A message's part that quotes stored data, cut so that the message stays one short line."""
+    text = text.replace("\n", " ")
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _json(text: Any, what: str) -> Any:
+    """A stored JSON text, decoded; a damaged or deeply nested one is a :class:`StoreError`.
+
+    ilrl writes a few levels at most; a deeper value (a tampered row) would
+    end in a RecursionError, here or in the code that walks it.
+    """
+    if not isinstance(text, str):
+        raise StoreError(f"{what} is not JSON text (it is {type(text).__name__})")
+    try:
+        return _decode(text)
+    except ValueError as exc:
+        raise StoreError(f"{what} is not JSON ({_clip(str(exc), 200)})") from None
+
+
+def _decode(text: str) -> Any:
+    """``json.loads`` whose every failure, a nesting too deep included, is a ValueError."""
+    try:
+        value = json.loads(text)
+    except RecursionError:
+        value, depth = None, MAX_NESTING + 1
+    else:
+        depth = nesting_depth(value)
+    if depth > MAX_NESTING:
+        raise ValueError(
+            f"it nests lists or objects more than {MAX_NESTING} levels deep; ilrl never "
+            f"writes that: the store was edited or damaged"
+        )
+    return value
+
+
 def _from_npy(blob: bytes, what: str, dtype: type, ndim: int) -> np.ndarray:
+    if not isinstance(blob, bytes):
+        raise StoreError(f"{what} is not a .npy array (a {type(blob).__name__}, not a BLOB)")
+    # Read the header first: a tampered one may claim a shape of terabytes, which
+    # np.load would try to allocate (a MemoryError) before finding the data short.
+    try:
+        buffer = io.BytesIO(blob)
+        version = np.lib.format.read_magic(buffer)
+        read_header = {
+            (1, 0): np.lib.format.read_array_header_1_0,
+            (2, 0): np.lib.format.read_array_header_2_0,
+        }.get(version)
+        if read_header is None:
+            raise ValueError(f"format version {version} is not one ilrl writes")
+        shape, _, header_dtype = read_header(buffer, max_header_size=10_000)
+        if header_dtype.hasobject:
+            raise ValueError("it holds Python objects (a pickle), which ilrl never reads")
+        claimed = int(np.prod(shape, dtype=object)) * header_dtype.itemsize
+    except (ValueError, OSError, TypeError, OverflowError) as exc:
+        raise StoreError(f"{what} is not a valid .npy array: {str(exc)[:200]}") from None
+    held = len(blob) - buffer.tell()
+    if claimed != held:
+        raise StoreError(
+            f"{what} is damaged: its header claims shape {shape} ({claimed} bytes of data), "
+            f"but it holds {held}"
+        )
     try:
         array = np.load(io.BytesIO(blob), allow_pickle=False)
-    except (ValueError, OSError) as exc:
-        raise StoreError(f"{what} is not a valid .npy array: {exc}") from None
+    except (ValueError, OSError, MemoryError) as exc:
+        raise StoreError(f"{what} is not a valid .npy array: {str(exc)[:200]}") from None
     if array.dtype != np.dtype(dtype) or array.ndim != ndim:
         raise StoreError(
             f"{what} has dtype {array.dtype} and {array.ndim} dimension(s), expected "
@@ -286,6 +361,42 @@ def _broken_rows(conn: sqlite3.Connection) -> str:
         return ""
     which = ", ".join(str(n) for n in rows)
     return f" (episode{'s' if len(rows) > 1 else ''} {which})"
+
+
+def _file_kind(mode: int) -> str:
+    for test, kind in (
+        (stat.S_ISFIFO, "a FIFO (named pipe)"),
+        (stat.S_ISSOCK, "a socket"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+    ):
+        if test(mode):
+            return kind
+    return "not a regular file"
+
+
+#: Each table of the schema and its columns (the field lists are defined below).
+def _tables() -> dict[str, tuple[str, ...]]:
+    return {
+        "meta": ("key", "value"),
+        "episodes": _EPISODE_FIELDS,
+        "demonstrations": tuple(name.strip('"') for name in _DEMO_FIELDS),
+    }
+
+
+def _schema_problems(conn: sqlite3.Connection) -> str:
+    """What the store's tables lack of the schema (a table dropped, a column renamed), if
+    anything, so that it is refused when opened rather than failing at its first query."""
+    problems = []
+    for table, columns in _tables().items():
+        found = {row[1] for row in conn.execute(f"PRAGMA table_info({table})").fetchall()}
+        if not found:
+            problems.append(f"it has no {table!r} table")
+            continue
+        lacking = [c for c in columns if c not in found]
+        if lacking:
+            problems.append(f"its {table!r} table has no column {', '.join(map(repr, lacking))}")
+    return "; ".join(problems)
 
 
 def _written_by(conn: sqlite3.Connection) -> str:
@@ -386,7 +497,7 @@ class ExperienceStore:
         except OSError as exc:  # e.g. a name longer than the file system allows
             raise StoreError(f"cannot create {path}: {exc.strerror or exc}") from None
         if is_dir:
-            raise IsADirectoryError(
+            raise StoreIsADirectoryError(
                 f"{path} is a directory; give the store's file, e.g. {path / STORE_FILENAME}"
             )
         if exists and not force:
@@ -395,69 +506,73 @@ class ExperienceStore:
                 f"--resume (ExperienceStore.open), choose another output directory, or "
                 f"pass --force (force=True) to replace it"
             )
-        path.parent.mkdir(parents=True, exist_ok=True)
-        longest = _name_max(path.parent) - len("-wal")
-        if len(os.fsencode(path.name)) > longest:
-            raise StoreError(
-                f"cannot create {path}: its name is {len(os.fsencode(path.name))} bytes long, "
-                f"and SQLite's files beside it (its name with -wal and -shm added) would not "
-                f"fit this file system's names; choose a name of at most {longest} bytes"
-            )
-        tmp = _sibling(path)
-        tmp.open("xb").close()
         try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            longest = _name_max(path.parent) - len("-wal")
+            if len(os.fsencode(path.name)) > longest:
+                raise StoreError(
+                    f"cannot create {path}: its name is {len(os.fsencode(path.name))} bytes long, "
+                    f"and SQLite's files beside it (its name with -wal and -shm added) would not "
+                    f"fit this file system's names; choose a name of at most {longest} bytes"
+                )
+            tmp = _sibling(path)
+            tmp.open("xb").close()
             try:
                 conn = _connect(tmp, read_only=False)
-            except sqlite3.Error as exc:
-                raise StoreError(f"cannot create {path}: {exc}") from None
-            try:
-                _configure(conn, read_only=False)
-                conn.execute("BEGIN IMMEDIATE")
-                for statement in _SCHEMA.split(";"):
-                    if statement.strip():
-                        conn.execute(statement)
-                meta = {
-                    "application": _MAGIC,
-                    "schema_version": str(SCHEMA_VERSION),
-                    "experiment": experiment,
-                    "seed": str(int(seed)),
-                    "config": json.dumps(config_json, sort_keys=True),
-                    "ilrl_version": __version__,
-                    "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                }
-                if info_json:
-                    meta["run"] = json.dumps(info_json, sort_keys=True)
-                conn.executemany("INSERT INTO meta (key, value) VALUES (?, ?)", meta.items())
-                conn.execute(f"PRAGMA application_id={APPLICATION_ID}")
-                conn.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
-                conn.execute("COMMIT")
-            finally:
-                # Closing the last connection checkpoints the WAL into the file.
-                conn.close()
-            if force:
-                for sidecar in _sidecars(path):
-                    sidecar.unlink(missing_ok=True)
-                os.replace(tmp, path)
-            else:
                 try:
-                    # A hard link fails if path exists: an atomic "create, never
-                    # overwrite", even against a concurrent create.
-                    os.link(tmp, path)
-                except FileExistsError:
-                    raise FileExistsError(
-                        f"{path} appeared while the store was being created; refusing to "
-                        f"overwrite it"
-                    ) from None
-                except OSError:
-                    # No hard links on this file system: check, then move.
-                    if path.exists():
-                        raise FileExistsError(f"{path} already exists") from None
+                    _configure(conn, read_only=False)
+                    conn.execute("BEGIN IMMEDIATE")
+                    for statement in _SCHEMA.split(";"):
+                        if statement.strip():
+                            conn.execute(statement)
+                    meta = {
+                        "application": _MAGIC,
+                        "schema_version": str(SCHEMA_VERSION),
+                        "experiment": experiment,
+                        "seed": str(int(seed)),
+                        "config": json.dumps(config_json, sort_keys=True),
+                        "ilrl_version": __version__,
+                        "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+                    }
+                    if info_json:
+                        meta["run"] = json.dumps(info_json, sort_keys=True)
+                    conn.executemany("INSERT INTO meta (key, value) VALUES (?, ?)", meta.items())
+                    conn.execute(f"PRAGMA application_id={APPLICATION_ID}")
+                    conn.execute(f"PRAGMA user_version={SCHEMA_VERSION}")
+                    conn.execute("COMMIT")
+                finally:
+                    # Closing the last connection checkpoints the WAL into the file.
+                    conn.close()
+                if force:
+                    for sidecar in _sidecars(path):
+                        sidecar.unlink(missing_ok=True)
                     os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
-            for sidecar in _sidecars(tmp):
-                sidecar.unlink(missing_ok=True)
-        fsync_directory(path.parent)
+                else:
+                    try:
+                        # A hard link fails if path exists: an atomic "create, never
+                        # overwrite", even against a concurrent create.
+                        os.link(tmp, path)
+                    except FileExistsError:
+                        raise FileExistsError(
+                            f"{path} appeared while the store was being created; refusing to "
+                            f"overwrite it"
+                        ) from None
+                    except OSError:
+                        # No hard links on this file system: check, then move.
+                        if path.exists():
+                            raise FileExistsError(f"{path} already exists") from None
+                        os.replace(tmp, path)
+            finally:
+                tmp.unlink(missing_ok=True)
+                for sidecar in _sidecars(tmp):
+                    sidecar.unlink(missing_ok=True)
+            fsync_directory(path.parent)
+        except (FileExistsError, StoreError):
+            raise
+        except (OSError, sqlite3.Error) as exc:
+            # A full disk, a file system that cannot hold SQLite's files, ...: nothing
+            # is left at path (the store is built beside it and moved in when whole).
+            raise StoreError(f"cannot create {path}: {describe_os_error(exc)}") from None
         return cls.open(path)
 
     @classmethod
@@ -478,14 +593,27 @@ class ExperienceStore:
             StoreError: If it is damaged.
         """
         path = _check_path(path)
-        if path.is_dir():
-            raise IsADirectoryError(
+        try:
+            mode = path.stat().st_mode
+        except FileNotFoundError:
+            raise FileNotFoundError(f"no experience store at {path}") from None
+        except OSError as exc:
+            raise StoreError(f"cannot open {path}: {describe_os_error(exc)}") from None
+        if stat.S_ISDIR(mode):
+            raise StoreIsADirectoryError(
                 f"{path} is a directory; give the store's file, e.g. {path / STORE_FILENAME}"
             )
-        if not path.exists():
-            raise FileNotFoundError(f"no experience store at {path}")
-        with path.open("rb") as f:
-            header = f.read(len(_SQLITE_HEADER))
+        if not stat.S_ISREG(mode):
+            # Opening a FIFO would wait for a writer for ever; a device is no store either.
+            raise NotAStoreError(
+                f"{path} is not an ilrl experience store: it is {_file_kind(mode)}, not a "
+                f"regular file; remove it, or give the path of a run's store"
+            )
+        try:
+            with path.open("rb") as f:
+                header = f.read(len(_SQLITE_HEADER))
+        except OSError as exc:
+            raise StoreError(f"cannot read {path}: {describe_os_error(exc)}") from None
         if not read_only:
             # SQLite would open a read-only file for reading, then fail on the first
             # write (and leave -wal and -shm files behind): refuse before touching it.
@@ -528,6 +656,14 @@ class ExperienceStore:
             if check != [("ok",)]:
                 problems = "; ".join(str(row[0]) for row in check[:5])
                 raise StoreError(f"{path} is damaged: {problems}{_broken_rows(conn)}")
+            missing = _schema_problems(conn)
+            if "no 'meta' table" in missing:
+                raise NotAStoreError(f"{path} has no ilrl meta table: no such table: meta")
+            if missing:
+                raise StoreError(
+                    f"{path} is damaged: {missing}; ilrl never changes a store's tables: it "
+                    f"was edited (restore it from a copy, or start the run again with --force)"
+                )
             _configure(conn, read_only=read_only)
             return cls(conn, path, read_only=read_only)
         except sqlite3.DatabaseError as exc:
@@ -549,16 +685,27 @@ class ExperienceStore:
             )
         try:
             version = int(rows["schema_version"])
+            seed = int(rows["seed"])
             meta = StoreMeta(
-                experiment=rows["experiment"],
-                seed=int(rows["seed"]),
-                config=json.loads(rows["config"]),
-                ilrl_version=rows["ilrl_version"],
-                created=rows["created"],
+                experiment=str(rows["experiment"]),
+                seed=seed,
+                config=_decode(rows["config"]),
+                ilrl_version=str(rows["ilrl_version"]),
+                created=str(rows["created"]),
                 schema_version=version,
             )
-        except (KeyError, ValueError) as exc:
-            raise StoreError(f"{self._path} has a damaged meta table: {exc!r}") from None
+        except (KeyError, TypeError, ValueError) as exc:
+            raise StoreError(f"{self._path} has a damaged meta table: {_clip(repr(exc))}") from None
+        if seed < 0:
+            raise StoreError(
+                f"{self._path} has a damaged meta table: seed {seed} is negative, and ilrl "
+                f"writes only seeds >= 0"
+            )
+        if not isinstance(meta.config, dict):
+            raise StoreError(
+                f"{self._path} has a damaged meta table: 'config' is a JSON "
+                f"{type(meta.config).__name__}, not the object ilrl writes"
+            )
         if version != SCHEMA_VERSION:
             raise StoreError(
                 f"{self._path}: meta schema_version {version} disagrees with the file's "
@@ -631,10 +778,7 @@ class ExperienceStore:
         row = self._db.execute("SELECT value FROM meta WHERE key = 'run'").fetchone()
         if row is None:
             return {}
-        try:
-            info = json.loads(row[0])
-        except ValueError as exc:
-            raise StoreError(f"{self._path}: meta 'run' is not JSON ({exc})") from None
+        info = _json(row[0], f"{self._path}: meta 'run'")
         if not isinstance(info, dict):
             raise StoreError(f"{self._path}: meta 'run' is not a JSON object")
         return info
@@ -682,7 +826,13 @@ class ExperienceStore:
         return None if row is None else self._episode(row)
 
     # --------------------------------------------------------------- writing
-    def append(self, episode: Episode, demonstration: DemonstrationRecord | None = None) -> None:
+    def append(
+        self,
+        episode: Episode,
+        demonstration: DemonstrationRecord | None = None,
+        *,
+        checkpoint: bool = False,
+    ) -> None:
         """Commit one episode, and the demonstration taken in it, in one transaction.
 
         When this returns the episode is on disk; if the process dies before,
@@ -692,6 +842,10 @@ class ExperienceStore:
             episode: The episode; its number must be :attr:`next_episode`.
             demonstration: The demonstration, required exactly when the
                 teacher demonstrated (``episode.demonstrated``).
+            checkpoint: Also move the write-ahead log into the store's own file
+                (:meth:`checkpoint`) before returning, so that the episode
+                survives the loss of the ``-wal`` file too: for an episode that
+                holds a person's answer, which cannot be asked again.
 
         Raises:
             StoreError: For a gap or a duplicate in the episode numbers, a state
@@ -733,10 +887,14 @@ class ExperienceStore:
                     f"the next episode must be {expected} (store.next_episode)"
                 )
             first = db.execute("SELECT state FROM episodes ORDER BY episode LIMIT 1").fetchone()
-            if first is not None and len(json.loads(first[0])) != len(episode.state):
+            stored = None if first is None else _json(first[0], f"{self._path}: episode 1's state")
+            if stored is not None and (
+                not isinstance(stored, list) or len(stored) != len(episode.state)
+            ):
+                width = len(stored) if isinstance(stored, list) else "?"
                 raise StoreError(
                     f"episode {episode.episode} has a state of {len(episode.state)} "
-                    f"features, the stored episodes have {len(json.loads(first[0]))}"
+                    f"features, the stored episodes have {width}"
                 )
             db.execute(f"INSERT INTO episodes ({_COLUMNS}) VALUES ({_MARKS})", row)
             if demo_row is not None:
@@ -752,14 +910,43 @@ class ExperienceStore:
             with contextlib.suppress(sqlite3.Error):
                 db.execute("ROLLBACK")
             raise
+        if checkpoint:
+            self.checkpoint()
+
+    def checkpoint(self) -> bool:
+        """Move every committed episode from the ``-wal`` file into the store's own file.
+
+        Until SQLite does so by itself (every 1000 pages or so, and at
+        :meth:`close`), committed episodes live in ``experience.sqlite-wal``
+        alone: a copy of the ``.sqlite`` file without it, or a ``-wal`` removed
+        after a kill, loses them. With ``synchronous=FULL`` the file is
+        fsynced before this returns.
+
+        Returns:
+            Whether every committed page reached the file (``False`` when another
+            connection's read transaction kept SQLite from copying all of them;
+            they stay in the log, as durable as before).
+
+        Raises:
+            StoreError: If the store is read-only.
+        """
+        if self._read_only:
+            raise StoreError(f"{self._path} was opened read-only; open it with read_only=False")
+        # TRUNCATE also empties the -wal file: nothing is left that a loss of it could take.
+        busy, _, _ = self._db.execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchone()
+        return not busy
 
     # --------------------------------------------------------------- reading
     def _episode(self, row: tuple[Any, ...]) -> Episode:
         number = row[0]
+        state = _json(row[1], f"{self._path}: episode {number}'s state")
+        metrics = _json(row[10], f"{self._path}: episode {number}'s metrics")
         try:
+            if not isinstance(state, list):
+                raise TypeError(f"its state is a JSON {type(state).__name__}, not a list")
             return Episode(
                 episode=number,
-                state=tuple(json.loads(row[1])),
+                state=tuple(state),
                 decision=row[2],
                 approved=None if row[3] is None else bool(row[3]),
                 proposal=None if row[4] is None else ActionSequence.parse(row[4]),
@@ -768,12 +955,12 @@ class ExperienceStore:
                 success=bool(row[7]),
                 decision_score=row[8],
                 time_s=row[9],
-                metrics=json.loads(row[10]),
+                metrics=metrics,
             )
         except (TypeError, ValueError) as exc:
             raise StoreError(
-                f"{self._path}: episode {number} cannot be read ({exc}); was it written by a "
-                f"newer ilrl?"
+                f"{self._path}: episode {number} cannot be read ({_clip(str(exc))}); was it "
+                f"written by a newer ilrl?"
             ) from None
 
     def episodes(self) -> Iterator[Episode]:
@@ -802,7 +989,10 @@ class ExperienceStore:
         number = row[0]
         what = f"{self._path}: the trajectory of demonstration {number}"
         try:
-            references = {k: np.asarray(v, float) for k, v in json.loads(row[7]).items()}
+            stored = _json(row[7], f"{what} (references)")
+            if not isinstance(stored, dict):
+                raise TypeError(f"its references are a JSON {type(stored).__name__}, not an object")
+            references = {k: np.asarray(v, float) for k, v in stored.items()}
             trajectory = Trajectory(
                 t=_from_npy(row[4], f"{what} (t)", np.float64, 1),
                 hand=_from_npy(row[5], f"{what} (hand)", np.float64, 2),
@@ -813,10 +1003,10 @@ class ExperienceStore:
                 intended=ActionSequence.parse(row[1]),
                 segmented=ActionSequence.parse(row[2]),
                 trajectory=trajectory,
-                boundaries=None if row[3] is None else tuple(json.loads(row[3])),
+                boundaries=None if row[3] is None else tuple(_json(row[3], f"{what} (boundaries)")),
             )
         except (TypeError, ValueError) as exc:
-            raise StoreError(f"{what} cannot be read: {exc}") from None
+            raise StoreError(f"{what} cannot be read: {_clip(str(exc))}") from None
 
     def demonstrations(self) -> Iterator[tuple[int, DemonstrationRecord]]:
         """Every stored demonstration as ``(episode number, record)``, in order."""

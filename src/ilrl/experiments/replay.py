@@ -79,7 +79,11 @@ def replay_episode(
         raise ReplayError(f"no experience store at {store_path}; give the directory of a run")
     out = Path(out)
     if out.suffix.lower() not in FORMATS:
-        raise ReplayError(f"--out {out}: give a .gif or .mp4 file, e.g. {out.with_suffix('.gif')}")
+        # ".gif" alone is a hidden file's name with no suffix, not a GIF without a name.
+        example = out.with_name("ep" + out.name) if out.name.lower() in FORMATS else None
+        if example is None:
+            example = out.with_suffix(".gif") if out.name else Path("ep.gif")
+        raise ReplayError(f"--out {out}: give a .gif or .mp4 file, e.g. {example}")
     if not out.parent.is_dir():
         raise ReplayError(f"--out {out}: the directory {out.parent} does not exist; create it")
     if out.is_dir():
@@ -89,12 +93,21 @@ def replay_episode(
             config, _ = stored_config(store)
             seed = store.meta.seed
             n = len(store)
+            last = store.next_episode - 1
+            if last != n:
+                # Episodes are committed consecutively: a gap means the store was edited.
+                raise ReplayError(
+                    f"{store_path} holds {n} episodes numbered up to {last}: some are missing, "
+                    f"so the store was edited or damaged; restore it from a copy"
+                )
             if isinstance(episode, bool) or not isinstance(episode, int) or not 1 <= episode <= n:
                 raise ReplayError(
                     f"{store_path} holds episodes 1 to {n}; there is no episode {episode}"
                 )
             stored = store.episode(episode)
-    except StoreError as exc:
+    except ReplayError:
+        raise
+    except (StoreError, RunError) as exc:  # RunError: a stored config that is invalid
         raise ReplayError(str(exc)) from None
     task = task_of(config)
     env = make_env(config)

@@ -75,7 +75,12 @@ from ilrl.experiments.config import (
 )
 from ilrl.experiments.figures import FIGURES, POLICY_MAP, POLICY_MAP_DATA
 from ilrl.experiments.summary import summarize
-from ilrl.files import atomic_write_text, hold_directory, remove_stale_temporaries
+from ilrl.files import (
+    atomic_write_text,
+    describe_os_error,
+    hold_directory,
+    remove_stale_temporaries,
+)
 from ilrl.store import STORE_FILENAME, ExperienceStore, StoreError
 
 __all__ = [
@@ -133,6 +138,15 @@ class RunCrash(RunError):
 
     def __init__(self, message: str, episode: int) -> None:
         super().__init__(message)
+        self.episode = episode
+
+
+class _CommitFailed(Exception):
+    """The store could not take an episode (a full disk, ...): no crash of the episode, which
+    ran; the run stops and can continue (--resume) once the cause is removed."""
+
+    def __init__(self, reason: str, episode: int) -> None:
+        super().__init__(reason)
         self.episode = episode
 
 
@@ -589,6 +603,7 @@ def check_stored(store: ExperienceStore, episodes: list[Any], env: Any) -> None:
     space = env_attribute(env, "action_sequence_space")
     layout = env_attribute(env, "state_layout")
     width = getattr(layout, "size", None)
+    _check_demonstrations(store, episodes)
     for expected, ep in enumerate(episodes, start=1):
         where = f"{store.path}: episode {ep.episode}"
         if ep.episode != expected:
@@ -610,6 +625,32 @@ def check_stored(store: ExperienceStore, episodes: list[Any], env: Any) -> None:
                     space.validate(seq)
                 except ValueError as exc:
                     raise StoreError(f"{where}: its {name} sequence is unusable: {exc}") from None
+
+
+def _check_demonstrations(store: ExperienceStore, episodes: list[Any]) -> None:
+    """Every demonstrated episode has its demonstration, readable, and no other has one.
+
+    The learner rebuilds its model from the episodes alone, so a deleted or
+    damaged demonstration would pass unnoticed into a continued run, which
+    then no longer holds what the teacher showed.
+    """
+    demonstrated = {ep.episode for ep in episodes if ep.demonstrated}
+    stored = set()
+    for number, _ in store.demonstrations():  # reading each checks its arrays
+        stored.add(number)
+    missing, extra = sorted(demonstrated - stored), sorted(stored - demonstrated)
+    if missing:
+        raise StoreError(
+            f"{store.path}: episode {missing[0]} holds a demonstration, but its demonstration "
+            f"row is missing ({len(missing)} in all); the store was edited or damaged: "
+            f"restore it from a copy, or start the run again with --force"
+        )
+    if extra:
+        raise StoreError(
+            f"{store.path}: episode {extra[0]} has a demonstration row, but the episode is no "
+            f"demonstration; the store was edited or damaged: restore it from a copy, or start "
+            f"the run again with --force"
+        )
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> Path:
@@ -757,27 +798,32 @@ def run_experiment(
         _check_teacher(config, teacher)
     if resume and not (out / STORE_FILENAME).exists():
         _nothing_to_resume(out)
-    with hold_directory(out, "run", RunError), _signals() as signals:
-        return _run_locked(
-            config,
-            out,
-            seed=seed,
-            episodes=episodes,
-            resume=resume,
-            force=force,
-            teacher=teacher,
-            learner=learner,
-            progress=progress,
-            figures=figures,
-            teacher_input=teacher_input,
-            teacher_output=teacher_output,
-            progress_stream=progress_stream,
-            teacher_options=teacher_options,
-            gui=gui,
-            t_start=t_start,
-            t_imports=t_imports,
-            signals=signals,
-        )
+    try:
+        with hold_directory(out, "run", RunError), _signals() as signals:
+            return _run_locked(
+                config,
+                out,
+                seed=seed,
+                episodes=episodes,
+                resume=resume,
+                force=force,
+                teacher=teacher,
+                learner=learner,
+                progress=progress,
+                figures=figures,
+                teacher_input=teacher_input,
+                teacher_output=teacher_output,
+                progress_stream=progress_stream,
+                teacher_options=teacher_options,
+                gui=gui,
+                t_start=t_start,
+                t_imports=t_imports,
+                signals=signals,
+            )
+    except (OSError, sqlite3.Error) as exc:
+        # The file system under the run (a full disk, a file it cannot create): what
+        # and where in one line; the store's commits are whole or absent.
+        raise RunError(f"the run in {out} cannot go on: {describe_os_error(exc)}") from None
 
 
 class _Signals:
@@ -864,6 +910,7 @@ def _run_locked(
     timings = {"store": 0.0, "setup": 0.0, "replay": 0.0, "outputs": 0.0}
     interrupted = None
     crash: tuple[BaseException, int] | None = None
+    commit_failed: _CommitFailed | None = None
     learner_obj = None
     progress_bar = None
     with contextlib.closing(store):
@@ -915,9 +962,22 @@ def _run_locked(
             if teacher == "scripted":
                 teacher_obj = wrap_teacher(teacher_obj, config, seed)
 
+            # A person's answers cannot be asked again: each episode that holds one is
+            # checkpointed into the store's own file at once, so that it survives even
+            # the loss of the -wal file after a kill. Scripted answers are rerun.
+            durable = teacher != "scripted"
+
             def commit(outcome: Any) -> None:
                 t = time.perf_counter()
-                store.append(outcome.episode, outcome.demonstration)
+                episode = outcome.episode
+                try:
+                    store.append(
+                        episode,
+                        outcome.demonstration,
+                        checkpoint=durable and episode.asked_teacher,
+                    )
+                except (OSError, sqlite3.Error) as exc:
+                    raise _CommitFailed(describe_os_error(exc), episode.episode) from None
                 timings["store"] += time.perf_counter() - t
                 if progress_bar is not None:
                     progress_bar.update(outcome.episode)
@@ -947,6 +1007,8 @@ def _run_locked(
                 interrupted = "terminated"
             except KeyboardInterrupt:
                 interrupted = "interrupted"
+            except _CommitFailed as exc:
+                commit_failed = exc
             except Exception as exc:  # reported below, after the outputs
                 crash = (exc, store.next_episode)
             finally:
@@ -972,6 +1034,14 @@ def _run_locked(
                 )
         elif store.run_info.get("crash") is not None:
             store.update_run_info(crash=None)
+        if commit_failed is not None:
+            # The store stayed as it was (the failed transaction was rolled back);
+            # outputs on that file system would fail the same way.
+            raise RunError(
+                f"cannot commit episode {commit_failed.episode} to {store.path}: "
+                f"{commit_failed}. The {n_stored} committed episodes are kept; once it is "
+                f"fixed, continue with --resume"
+            )
         extra = {
             "requested_episodes": total,
             "complete": n_stored >= total,
@@ -979,9 +1049,16 @@ def _run_locked(
             "episodes_run": n_stored - len(done),
             "interrupted": interrupted,
         }
-        summary, files, skipped = write_outputs(
-            store, out, extra, figures=figures, state_names=state_names
-        )
+        try:
+            summary, files, skipped = write_outputs(
+                store, out, extra, figures=figures, state_names=state_names
+            )
+        except OSError as exc:
+            raise RunError(
+                f"cannot write the run's outputs in {out}: {describe_os_error(exc)}. The "
+                f"{n_stored} committed episodes are kept in {store.path}; once it is fixed, "
+                f"--resume writes the outputs"
+            ) from None
         timings["outputs"] = time.perf_counter() - t0
         wall = time.perf_counter() - t_start
         breakdown = {
@@ -995,7 +1072,13 @@ def _run_locked(
         summary["time_breakdown_s"] = breakdown
         if skipped:
             summary["figures_skipped"] = skipped
-        _write_json(out / SUMMARY_FILENAME, summary)
+        try:
+            _write_json(out / SUMMARY_FILENAME, summary)
+        except OSError as exc:
+            raise RunError(
+                f"cannot write {out / SUMMARY_FILENAME}: {describe_os_error(exc)}; the "
+                f"{n_stored} committed episodes are kept in {store.path}"
+            ) from None
     if crash is not None:
         exc, episode = crash
         raise RunCrash(_crash_message(exc, episode, n_stored, out), episode) from exc
