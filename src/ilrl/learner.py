@@ -68,8 +68,11 @@ from ilrl.tables import Table
 from ilrl.tasks.contract import (
     ContractError,
     action_space_of,
+    answer_problem,
+    demonstration_problem,
     env_attribute,
     env_name,
+    reset_problem,
     step_problem,
 )
 from ilrl.tasks.layout import StateLayout, state_layout_of
@@ -575,6 +578,9 @@ class InteractiveLearner:
     def _demonstration(self) -> tuple[ActionSequence, DemonstrationRecord]:
         t0 = time.perf_counter()
         demo = self.teacher.demonstrate(self.env)
+        problem = demonstration_problem(demo)
+        if problem is not None:  # name the teacher, not the attribute the learner lacked
+            raise ContractError(f"the teacher {type(self.teacher).__name__}: {problem}")
         if getattr(demo, "exact", False) and demo.intended is not None:
             # The teacher gave the sequence itself (typed, built, or chosen over
             # a segmentation): it is executed as given, never re-read.
@@ -598,7 +604,11 @@ class InteractiveLearner:
         """Run the next episode: observe, decide, act or ask, execute, record."""
         episode = self.next_episode
         t_start = time.perf_counter()
-        obs, _ = self.env.reset(seed=int_seed(self.seed, episode, "env"))
+        reset = self.env.reset(seed=int_seed(self.seed, episode, "env"))
+        problem = reset_problem(reset)
+        if problem is not None:
+            raise ContractError(f"{env_name(self.env)}: {problem}")
+        obs, _ = reset
         state = self.features(obs)
         plan = self.plan(state)
         demonstration: DemonstrationRecord | None = None
@@ -636,7 +646,11 @@ class InteractiveLearner:
                 )
             )
             t0 = time.perf_counter()
-            approved = bool(self.teacher.judge(self.env, proposal))
+            answer = self.teacher.judge(self.env, proposal)
+            problem = answer_problem(answer)
+            if problem is not None:
+                raise ContractError(f"the teacher {type(self.teacher).__name__}: {problem}")
+            approved = bool(answer)
             self.timings["teacher"] += time.perf_counter() - t0
             if approved:
                 executed = proposal

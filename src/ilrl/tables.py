@@ -63,15 +63,37 @@ def Point(low: float = 0.0, high: float = 1.0, *, low_open: bool = False) -> Any
     return Annotated[tuple[item, item], BeforeValidator(_as_tuple)]
 
 
+#: The most characters of a value a message quotes.
+_SHOWN = 60
+
+
+def _short(text: str) -> str:
+    """``text`` cut to a message's length, saying how long it was."""
+    if len(text) <= _SHOWN:
+        return text
+    return f"{text[: _SHOWN - 10]}...{text[-5:]} ({len(text)} characters)"
+
+
+def _shown(value: object) -> str:
+    """A number as a message shows it: an integer in full, a float in its short form."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    if isinstance(value, int):
+        return _short(str(value))
+    if isinstance(value, float):
+        return f"{value:g}"
+    return _short(repr(value))
+
+
 def describe(value: object) -> str:
     """A value as a message shows it: its repr and, where it helps, its type."""
     if isinstance(value, bool):
         return f"{str(value).lower()} (a boolean)"
     if isinstance(value, str):
-        return f"the string {value!r}"
+        return f"the string {_short(repr(value))}"
     if isinstance(value, Mapping):
         return "a table"
-    return f"{value!r} ({type(value).__name__})"
+    return f"{_short(repr(value))} ({type(value).__name__})"
 
 
 def closest(name: str, valid: Sequence[str]) -> str | None:
@@ -145,11 +167,10 @@ def _message(model: type[BaseModel], error: Mapping[str, Any]) -> tuple[list[Any
         if kind == "missing":
             got = list(value) if isinstance(value, (list, tuple)) else value
             names = ", ".join(_components(info))
-            return loc[:-1], f"expected ({names}), two numbers, got {len(got)}: {got!r}"
+            return loc[:-1], f"expected ({names}), two numbers, got {len(got)}: {_short(repr(got))}"
         inner_loc, inner = _message(model, {**error, "loc": tuple(loc[:-1])})
         if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
-            shown = f"{value:g}" if isinstance(value, (int, float)) else repr(value)
-            inner = f"must be {_range(_item_metadata(info), False)}, got {shown}"
+            inner = f"must be {_range(_item_metadata(info), False)}, got {_shown(value)}"
         return inner_loc, f"{_components(info)[item]}: {inner}"
     if kind == "extra_forbidden":
         removed = getattr(owner, "removed_keys", {}).get(key)
@@ -161,14 +182,14 @@ def _message(model: type[BaseModel], error: Mapping[str, Any]) -> tuple[list[Any
         hint = f" (did you mean {close!r}?)" if close else ""
         tables = f"; tables: {', '.join(nested)}" if nested else ""
         plain = ", ".join(k for k in valid if k not in nested)
-        return loc[:-1], f"unknown key {key!r}{hint}; valid keys: {plain}{tables}"
+        return loc[:-1], f"unknown key {_short(repr(key))}{hint}; valid keys: {plain}{tables}"
     if kind in ("model_type", "dict_type", "model_attributes_type"):
         return loc, f"expected a table of settings, got {describe(value)}"
     if kind == "float_type" or (kind == "float_parsing"):
         hint = "; write a number without quotes" if isinstance(value, str) else ""
         return loc, f"expected a number, got {describe(value)}{hint}"
     if kind == "finite_number":
-        return loc, f"expected a finite number, got {value}"
+        return loc, f"expected a finite number, got {_shown(value)}"
     if kind == "int_type" or kind == "int_from_float":
         hint = ""
         if isinstance(value, float) and math.isfinite(value) and value.is_integer():
@@ -184,15 +205,14 @@ def _message(model: type[BaseModel], error: Mapping[str, Any]) -> tuple[list[Any
         return loc, f"expected one of {ctx.get('expected', '?')}, got {describe(value)}"
     if kind in ("greater_than", "greater_than_equal", "less_than", "less_than_equal"):
         metadata = getattr(info, "metadata", []) if info is not None else []
-        shown = f"{value:g}" if isinstance(value, (int, float)) else repr(value)
-        return loc, f"must be {_range(metadata, integer)}, got {shown}"
+        return loc, f"must be {_range(metadata, integer)}, got {_shown(value)}"
     if kind in ("tuple_type", "too_short", "too_long"):
         names = ", ".join(_components(info)) if info is not None else "x, y"
         if kind == "tuple_type":
             return loc, (f"expected ({names}), two numbers like [0.5, 0.5], got {describe(value)}")
         got = list(value) if isinstance(value, (list, tuple)) else value
         n = len(got) if isinstance(got, list) else "?"
-        return loc, f"expected ({names}), two numbers, got {n}: {got!r}"
+        return loc, f"expected ({names}), two numbers, got {n}: {_short(repr(got))}"
     if kind == "value_error":
         return loc, str(ctx.get("error", error["msg"]))
     return loc, str(error["msg"])

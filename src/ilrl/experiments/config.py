@@ -65,7 +65,9 @@ from typing import Any, ClassVar, Literal
 from pydantic import Field, ValidationError, model_validator
 
 from ilrl.extensions import EvidenceSettings
+from ilrl.files import describe_os_error
 from ilrl.learner import PRESETS, LearnerSettings
+from ilrl.records import MAX_NESTING, nesting_depth
 from ilrl.tables import Table, closest, describe, problems, to_toml
 
 try:
@@ -77,6 +79,7 @@ except ModuleNotFoundError:  # pragma: no cover - Python 3.10
         tomllib = None  # type: ignore[assignment]
 
 __all__ = [
+    "MAX_CONFIG_BYTES",
     "MAX_EPISODES",
     "ConfigError",
     "EvidenceTable",
@@ -89,6 +92,13 @@ __all__ = [
 
 #: The most episodes a run may have (a run of this length takes weeks).
 MAX_EPISODES = 1_000_000
+#: The largest ``--config`` file read, in bytes: a few hundred make a whole
+#: configuration, and a larger file is read no further than this.
+MAX_CONFIG_BYTES = 1 << 20
+#: The most problems a :class:`ConfigError` lists one by one (the rest are counted).
+MAX_PROBLEMS = 20
+#: The longest problem line, in characters (a value it quotes is cut short).
+MAX_PROBLEM_CHARS = 300
 
 _TABLES = ("env", "learner", "teacher")
 _VALID_TABLES = ", ".join(f"[{name}]" for name in _TABLES)
@@ -106,12 +116,24 @@ class ConfigError(ValueError):
         self.problems = list(problems)
         self.source = source
         prefix = f"{source}: " if source else ""
+        # A file of 20,000 bad keys, or of a megabyte-long value, still gets a short message.
+        shown = [_clip(p) for p in self.problems[:MAX_PROBLEMS]]
         if len(self.problems) == 1:
-            message = prefix + self.problems[0]
+            message = prefix + shown[0]
         else:
-            lines = "\n".join(f"  - {p}" for p in self.problems)
+            lines = "\n".join(f"  - {p}" for p in shown)
+            more = len(self.problems) - len(shown)
+            if more:
+                lines += f"\n  - and {more} more"
             message = f"{prefix}{len(self.problems)} problems in the configuration:\n{lines}"
         super().__init__(message)
+
+
+def _clip(line: str) -> str:
+    line = line.replace("\n", " ")
+    if len(line) <= MAX_PROBLEM_CHARS:
+        return line
+    return f"{line[: MAX_PROBLEM_CHARS - 30]}... ({len(line)} characters in all)"
 
 
 class EvidenceTable(EvidenceSettings):
@@ -435,16 +457,46 @@ def load_config(path: str | os.PathLike[str], experiment: str) -> ExperimentConf
     if not path.is_file():
         raise FileNotFoundError(f"config file {path} does not exist (or is not a file)")
     try:
-        text = path.read_bytes().decode("utf-8")
+        # Bounded before and while reading: a huge file (or one still growing) is
+        # refused without being read whole.
+        too_big = path.stat().st_size > MAX_CONFIG_BYTES
+        if not too_big:
+            with path.open("rb") as f:
+                raw = f.read(MAX_CONFIG_BYTES + 1)
+            too_big = len(raw) > MAX_CONFIG_BYTES
+        if too_big:
+            raise ConfigError(
+                [
+                    f"the file is larger than {MAX_CONFIG_BYTES} bytes, and a configuration "
+                    f"is a few hundred; is it the right file?"
+                ],
+                str(path),
+            )
+        text = raw.decode("utf-8")
         data = tomllib.loads(text)
+    except RecursionError:
+        raise ConfigError(
+            [
+                f"its arrays or tables nest too deeply for the TOML reader (no setting nests "
+                f"more than a few levels; ilrl reads at most {MAX_NESTING})"
+            ],
+            str(path),
+        ) from None
     except OSError as exc:
-        raise ConfigError([f"cannot read the file: {exc.strerror or exc}"], str(path)) from None
+        raise ConfigError([f"cannot read the file: {describe_os_error(exc)}"], str(path)) from None
     except UnicodeDecodeError as exc:
         raise ConfigError(
             [f"not UTF-8 text (byte {exc.start}); save the file as UTF-8"], str(path)
         ) from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError([f"not valid TOML: {exc}"], str(path)) from None
+    if nesting_depth(data) > MAX_NESTING:
+        # Within the TOML parser's reach, but deeper than any setting and than the
+        # recursive merging and validation below may safely go.
+        raise ConfigError(
+            [f"its arrays or tables nest more than {MAX_NESTING} levels deep; no setting does"],
+            str(path),
+        )
     found = []
     for key, value in data.items():
         if key in _TABLES:

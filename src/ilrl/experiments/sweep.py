@@ -165,6 +165,12 @@ class SweepError(Exception):
 
 
 # ------------------------------------------------------------------ parsing
+#: The most seeds a sweep takes (each seed is one run per learner).
+MAX_SEEDS = 10_000
+#: The most digits of a seed (a seed is a 64-bit integer at most).
+_SEED_DIGITS = 20
+
+
 def parse_seeds(text: str) -> list[int]:
     """The seeds of a ``--seeds`` value: ranges and lists such as ``0-19`` or ``0,3,5-7``.
 
@@ -178,25 +184,42 @@ def parse_seeds(text: str) -> list[int]:
     if not isinstance(text, str) or not text.strip():
         raise ValueError("no seeds given; give a list or ranges of seeds such as 0-19 or 0,3,5-7")
     seeds: list[int] = []
+    seen: set[int] = set()
     for item in text.split(","):
         part = item.strip()
         low, sep, high = part.partition("-")
-        if not (low.strip().isdigit() and (not sep or high.strip().isdigit())):
+        if not (
+            low.strip().isdigit()
+            and (not sep or high.strip().isdigit())
+            and len(part) <= 2 * _SEED_DIGITS + 1
+        ):
             raise ValueError(
-                f"bad seed {part!r} in {text!r}: expected a non-negative integer or a range A-B "
-                f"such as 5-7"
+                f"bad seed {_clip(part)} in {_clip(text)}: expected a non-negative integer (of at "
+                f"most {_SEED_DIGITS} digits) or a range A-B such as 5-7"
             )
         a = int(low)
         b = int(high) if sep else a
         if a > b:
             raise ValueError(
-                f"bad seed range {part!r} in {text!r}: it runs backwards; write {b}-{a}"
+                f"bad seed range {_clip(part)} in {_clip(text)}: it runs backwards; write {b}-{a}"
+            )
+        if len(seeds) + (b - a + 1) > MAX_SEEDS:
+            # Checked before the range is expanded: 0-10**18 must not fill the memory.
+            raise ValueError(
+                f"--seeds {_clip(text)} gives more than {MAX_SEEDS} seeds (one run per "
+                f"learner each); split the sweep, or give fewer"
             )
         for seed in range(a, b + 1):
-            if seed in seeds:
-                raise ValueError(f"seed {seed} is given twice in {text!r}")
+            if seed in seen:  # a set: a sweep of thousands of seeds parses at once
+                raise ValueError(f"seed {seed} is given twice in {_clip(text)}")
+            seen.add(seed)
             seeds.append(seed)
     return seeds
+
+
+def _clip(text: str) -> str:
+    shown = repr(text)
+    return shown if len(shown) <= 80 else f"{shown[:60]}...{shown[-15:]}"
 
 
 def parse_learners(text: str) -> list[str]:

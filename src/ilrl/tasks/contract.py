@@ -36,9 +36,12 @@ __all__ = [
     "REQUIRED_INFO",
     "ContractError",
     "action_space_of",
+    "answer_problem",
+    "demonstration_problem",
     "env_attribute",
     "env_name",
     "info_problem",
+    "reset_problem",
     "reward_problem",
     "step_problem",
 ]
@@ -150,6 +153,55 @@ def reward_problem(info: Mapping[str, Any], reward: Any) -> str | None:
             f"the reward {r:g} disagrees with info['success'] ({said}): the learner counts a "
             f"positive reward as a success, so make reward > 0 exactly when success is true "
             f"{_CONTRACT}"
+        )
+    return None
+
+
+def _got(value: Any) -> str:
+    text = repr(value)
+    return f"{type(value).__name__} {text if len(text) <= 60 else text[:57] + '...'}"
+
+
+def demonstration_problem(demonstration: Any) -> str | None:
+    """What is wrong with what a teacher's ``demonstrate(env)`` returned (``None``: nothing).
+
+    The learner segments its ``trajectory`` (an :class:`ilrl.motion.Trajectory`),
+    or, with ``exact``, executes its ``intended`` sequence as given.
+    """
+    from ilrl.actions import ActionSequence
+    from ilrl.motion import Trajectory
+
+    exact = getattr(demonstration, "exact", False) is True
+    if exact and isinstance(getattr(demonstration, "intended", None), ActionSequence):
+        return None
+    if not isinstance(getattr(demonstration, "trajectory", None), Trajectory):
+        return (
+            f"demonstrate(env) must return a demonstration with a trajectory (an "
+            f"ilrl.motion.Trajectory), e.g. ilrl.demonstrations.Demonstration(trajectory, "
+            f"intended), got {_got(demonstration)} {_CONTRACT}"
+        )
+    return None
+
+
+def answer_problem(answer: Any) -> str | None:
+    """What is wrong with what a teacher's ``judge(env, sequence)`` returned (``None``: nothing)."""
+    if not _is_bool(answer):
+        return f"judge(env, sequence) must return True or False, got {_got(answer)} {_CONTRACT}"
+    return None
+
+
+def reset_problem(result: Any) -> str | None:
+    """What is wrong with what an env's ``reset(seed=...)`` returned (``None``: nothing)."""
+    if not (isinstance(result, tuple) and len(result) == 2):
+        return f"reset(seed=...) must return (observation, info), got {_got(result)} {_CONTRACT}"
+    try:
+        state = np.asarray(result[0], dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError):
+        state = None
+    if state is None or not state.size or not np.isfinite(state).all():
+        return (
+            f"reset(seed=...) must return an observation of finite numbers first, got "
+            f"{_got(result[0])} {_CONTRACT}"
         )
     return None
 

@@ -23,6 +23,9 @@ __all__ = ["DEFAULT_START", "grid_policy_map", "task_policy_map"]
 
 #: The default start: left of the obstacle, so that targets behind it need a lift.
 DEFAULT_START = (0.2, 0.5)
+#: The most targets per axis: each target costs a learner's decision per stage
+#: (some 0.1 s), so 40 x 40 at four stages is already minutes; the paper draws 12.
+MAX_GRID = 40
 
 
 def task_policy_map(
@@ -49,11 +52,14 @@ def task_policy_map(
         n_boxes: The stack in every grid task (the highlighted box is the bottom one).
 
     Raises:
-        ValueError: For a grid below 2, a stack the run's table does not
+        ValueError: For a grid outside 2..:data:`MAX_GRID`, a stack the run's table does not
             hold, or an inadmissible start.
     """
-    if isinstance(grid, bool) or not isinstance(grid, int) or grid < 2:
-        raise ValueError(f"--grid must be an integer of at least 2, got {grid!r}")
+    if isinstance(grid, bool) or not isinstance(grid, int) or not 2 <= grid <= MAX_GRID:
+        raise ValueError(
+            f"--grid must be an integer in 2..{MAX_GRID} (targets per axis; the paper's "
+            f"figure has 12), got {str(grid)[:30]}"
+        )
     if not 1 <= n_boxes <= table.max_boxes:
         raise ValueError(
             f"the stack must have 1 to {table.max_boxes} boxes in this run, got {n_boxes}"
