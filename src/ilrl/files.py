@@ -76,7 +76,7 @@ def describe_os_error(exc: BaseException) -> str:
             return f"the disk is full (SQLite: {text}); free some space and try again"
         if "disk I/O error" in text:
             return (
-                f"SQLite reports a disk I/O error ({text}): is the disk full, or unable to hold "
+                f"SQLite reports a disk I/O error: is the disk full, or unable to hold "
                 f"SQLite's files? Free some space or choose another place"
             )
         return text
