@@ -15,8 +15,11 @@ from ilrl.tasks import StateLayout
 from ilrl.tasks.contract import (
     ContractError,
     action_space_of,
+    answer_problem,
+    demonstration_problem,
     env_attribute,
     info_problem,
+    reset_problem,
     reward_problem,
     step_problem,
 )
@@ -172,3 +175,82 @@ def test_the_learner_stops_at_a_step_that_breaks_the_contract(env, library, chan
     assert text.startswith("TabletopStackEnv.step(grasp:") and message in text
     assert text.endswith("(docs: the task contract)") and "\n" not in text
     assert learner.next_episode == 1  # nothing of the broken episode was kept
+
+
+# ------------------------------------------------- teachers and resets (issue 29)
+class Resetting(gym.Wrapper):
+    """Returns ``result`` from every reset."""
+
+    def __init__(self, env, result):
+        super().__init__(env)
+        self.result = result
+
+    def reset(self, **kwargs):
+        self.env.reset(**kwargs)
+        return self.result
+
+
+class Garbage:
+    """A custom teacher whose answers are ``demonstration`` and ``answer``."""
+
+    def __init__(self, demonstration, answer):
+        self.demonstration, self.answer = demonstration, answer
+
+    def demonstrate(self, env):
+        return self.demonstration
+
+    def judge(self, env, sequence):
+        return self.answer
+
+
+@pytest.mark.parametrize(
+    ("demonstration", "problem"),
+    [
+        (None, "got NoneType None"),
+        ("grasp:start_0", "got str 'grasp:start_0'"),
+        (dataclasses.make_dataclass("D", ["trajectory"])([1, 2]), "got D"),
+    ],
+)
+def test_a_teacher_that_demonstrates_garbage_is_named(env, library, demonstration, problem):
+    learner = InteractiveLearner(env, Garbage(demonstration, True), library, seed=1)
+    with pytest.raises(ContractError) as caught:
+        learner.run_episode()  # the first episode has no experience: a demonstration
+    text = str(caught.value)
+    assert text.startswith("the teacher Garbage: demonstrate(env) must return a demonstration")
+    assert problem in text and "\n" not in text and "'NoneType' object" not in text
+
+
+@pytest.mark.parametrize("answer", [None, "yes", 1, np.array([True, False])])
+def test_a_teacher_that_judges_with_no_bool_is_named(answer):
+    assert answer_problem(answer).startswith("judge(env, sequence) must return True or False")
+    assert answer_problem(True) is None and answer_problem(np.bool_(False)) is None
+
+
+@pytest.mark.parametrize(
+    ("result", "problem"),
+    [
+        (None, "must return (observation, info), got NoneType None"),
+        ((np.zeros(3),), "must return (observation, info)"),
+        ((None, {}), "an observation of finite numbers"),
+        ((np.array([np.nan]), {}), "an observation of finite numbers"),
+        ((np.array([]), {}), "an observation of finite numbers"),
+    ],
+)
+def test_an_env_whose_reset_returns_garbage_is_named(env, library, result, problem):
+    found = reset_problem(result)
+    assert found.startswith("reset(seed=...) must return") and problem in found
+    learner = InteractiveLearner(
+        Resetting(env, result), ScriptedTeacher(library, seed=0), library, seed=1
+    )
+    with pytest.raises(ContractError) as caught:
+        learner.run_episode()
+    text = str(caught.value)
+    assert text.startswith("TabletopStackEnv: reset(seed=...) must return") and problem in text
+
+
+def test_a_good_demonstration_passes(library):
+    from ilrl.demonstrations import Demonstration
+    from ilrl.motion import Trajectory
+
+    traj = Trajectory(t=np.arange(3.0), hand=np.zeros((3, 3)), gripper=np.zeros(3, bool))
+    assert demonstration_problem(Demonstration(traj)) is None
