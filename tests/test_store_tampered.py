@@ -227,3 +227,37 @@ def test_any_edited_cell_reads_or_is_refused_in_one_line(tmp_path_factory, cell,
         text = str(exc)
         assert "\n" not in text and len(text) < 1000, text
         assert str(path) in text, text
+
+
+# --------------------------------------------------------------- checkpoint
+def test_a_checkpoint_moves_every_episode_into_the_file(tmp_path: Path):
+    path = tmp_path / "experience.sqlite"
+    with ExperienceStore.create(path, experiment="stack", seed=0) as store:
+        store.append(episode(1))
+        store.append(episode(2), checkpoint=True)
+        assert Path(f"{path}-wal").stat().st_size == 0  # truncated: nothing only there
+        copy = tmp_path / "copy.sqlite"
+        copy.write_bytes(path.read_bytes())  # the .sqlite file alone, as a careless copy
+        with ExperienceStore.open(copy, read_only=True) as alone:
+            assert len(alone) == 2
+
+
+def test_a_checkpoint_that_a_reader_blocks_waits_a_second_at_most(tmp_path: Path):
+    import time
+
+    path = tmp_path / "experience.sqlite"
+    with ExperienceStore.create(path, experiment="stack", seed=0) as store:
+        store.append(episode(1))
+        reader = sqlite3.connect(path)
+        reader.execute("BEGIN")
+        reader.execute("SELECT COUNT(*) FROM episodes").fetchone()  # holds a snapshot
+        try:
+            store.append(episode(2))
+            t0 = time.perf_counter()
+            assert store.checkpoint() is False  # not every page: the reader needs them
+            assert time.perf_counter() - t0 < 5
+        finally:
+            reader.close()
+        assert store.checkpoint() is True
+    with ExperienceStore.open(path, read_only=True) as store, pytest.raises(StoreError):
+        store.checkpoint()  # read-only

@@ -415,6 +415,10 @@ def _sidecars(path: Path) -> list[Path]:
 LOCK_TIMEOUT_S = 30.0
 
 
+#: How long :meth:`ExperienceStore.checkpoint` waits for other readers, in milliseconds.
+_CHECKPOINT_WAIT_MS = 1000
+
+
 def _connect(path: Path, *, read_only: bool) -> sqlite3.Connection:
     # mode=rw / mode=ro never create a file, unlike a plain connect.
     mode = "ro" if read_only else "rw"
@@ -932,8 +936,15 @@ class ExperienceStore:
         """
         if self._read_only:
             raise StoreError(f"{self._path} was opened read-only; open it with read_only=False")
-        # TRUNCATE also empties the -wal file: nothing is left that a loss of it could take.
-        busy, _, _ = self._db.execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchone()
+        db = self._db
+        # TRUNCATE also empties the -wal file: nothing is left that a loss of it could
+        # take. It waits for other connections' readers (the busy handler): at most a
+        # second here, not LOCK_TIMEOUT_S, so that a reader never stalls a person's run.
+        db.execute(f"PRAGMA busy_timeout={_CHECKPOINT_WAIT_MS}")
+        try:
+            busy, _, _ = db.execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchone()
+        finally:
+            db.execute(f"PRAGMA busy_timeout={int(LOCK_TIMEOUT_S * 1000)}")
         return not busy
 
     # --------------------------------------------------------------- reading
