@@ -57,7 +57,7 @@ r"""The ``ilrl`` command line.
     Draw Fig. 3 of a run: for a fixed start and a grid of targets, the
     strategy the learner would choose after 10, 20, 30 and 60 episodes
     (:mod:`ilrl.experiments.policy_map`); writes ``DIR/fig3_policy_map.png``
-    and ``DIR/policy_map.json``. Options: ``--start X Y``, ``--grid N``,
+    and ``DIR/policy_map.json``. Options: ``--start X Y``, ``--grid N`` (2 to 40),
     ``--after K [K ...]``, ``--boxes N``, ``--out FILE.png``.
 
 ``ilrl replay DIR --episode N --out ep.gif``

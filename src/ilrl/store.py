@@ -23,6 +23,20 @@ Copying a live run
     ``experience.sqlite`` together with its ``-wal`` file (and ``-shm``), or be
     made with ``sqlite3 experience.sqlite ".backup copy.sqlite"``; after a
     clean end (or Ctrl-C) the ``.sqlite`` file alone holds every episode.
+    An episode that holds a person's answer is committed with
+    ``append(..., checkpoint=True)`` (``ilrl run`` does so for every teacher
+    but the scripted one): it is in the ``.sqlite`` file itself when
+    ``append`` returns, so a lost ``-wal`` file never takes an answer that
+    cannot be asked again.
+
+Refusals
+    A store is checked when it is opened (a regular file, never a FIFO or a
+    directory; the application id, the schema version, ``quick_check``, and
+    every table and column of the schema) and row by row as it is read: JSON
+    nested deeper than :data:`~ilrl.records.MAX_NESTING` levels, a ``.npy``
+    header that claims more data than its blob holds, or a value of the
+    wrong type is a :class:`StoreError` of one line that names the store and
+    the row, never another exception.
 
 Episode numbers
     Episodes are numbered from 1, as in the paper ("demonstrations asked in
