@@ -76,8 +76,8 @@ def describe_os_error(exc: BaseException) -> str:
             return f"the disk is full (SQLite: {text}); free some space and try again"
         if "disk I/O error" in text:
             return (
-                f"SQLite reports a disk I/O error: is the disk full, or unable to hold "
-                f"SQLite's files? Free some space or choose another place"
+                "SQLite reports a disk I/O error: is the disk full, or unable to hold "
+                "SQLite's files? Free some space or choose another place"
             )
         return text
     number = getattr(exc, "errno", None)
@@ -274,7 +274,7 @@ def directory_lock(directory: str | os.PathLike[str], what: str = "run") -> Iter
         fd = os.open(path, flags, 0o644)
     except OSError as exc:
         if exc.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
-            why = f"{directory} is not writable ({describe_os_error(exc)})"
+            why = f"{directory} is not writable: {_OS_REASONS.get(exc.errno, exc.strerror)}"
         elif exc.errno == errno.ELOOP:
             why = "a symbolic link stands there; remove it"
         elif exc.errno == errno.EISDIR:
