@@ -10,6 +10,8 @@ from __future__ import annotations
 import pytest
 import torch
 
+from _numerics import EPS64, mean_rounding
+
 pytest.importorskip("pybullet", exc_type=ModuleNotFoundError)
 pytest.importorskip("gymnasium", exc_type=ModuleNotFoundError)
 
@@ -86,6 +88,8 @@ def test_the_value_model_is_built_with_the_learners_settings(env):
     with torch.no_grad():
         ours = model.posterior(queries.unsqueeze(-2))
         ref = reference.posterior(queries.unsqueeze(-2))
+    # The learner's factor grew by rank updates, the reference's is one Cholesky: they
+    # agree to ~cond(K) n eps |alpha|_1 ~ 130 * 5 * 2.2e-16 * 3.3 ~ 5e-13 (6 experiences).
     assert torch.allclose(ours.mean, ref.mean, atol=1e-10)
     assert torch.allclose(ours.variance, ref.variance, atol=1e-10)
     # Each setting matters here: the defaults give other predictions.
@@ -119,13 +123,15 @@ def test_eq4_uses_the_settings_alpha_q_max_and_the_parts_weights(env):
     assert not torch.equal(weights, torch.ones_like(weights))
     with torch.no_grad():
         mu = learner.model.posterior(positives.unsqueeze(-2)).mean.reshape(-1)
+    tol = 0.6 * mean_rounding(learner.model) + 8 * EPS64
     for seed in (7, 8, 9):
         obs, _ = env.reset(seed=seed)
         state = learner.features(obs)
         distance = torch.linalg.vector_norm((positives[:, :d] - state) * weights, dim=-1)
         scores = 0.6 * (1.5 - mu) + distance
         assessment = learner.decide(state)
-        assert assessment.score == pytest.approx(float(scores.min()), abs=1e-9)
+        # decide sums the means of its chunks in another order than the whole batch's.
+        assert assessment.score == pytest.approx(float(scores.min()), abs=tol)
         assert assessment.example_index == int(scores.argmin())
 
 
