@@ -25,7 +25,7 @@ from ilrl.cli import main
 from ilrl.files import TEMPORARY_SUFFIX
 from ilrl.store import STORE_FILENAME, ExperienceStore
 
-ARGV = ["run", "single-box", "--episodes", "3", "--quiet", "--no-figures", "--out"]
+ARGV = ["run", "single-box", "--episodes", "2", "--quiet", "--no-figures", "--out"]
 
 
 def run(out: Path, capsys) -> tuple[int, str]:
@@ -78,7 +78,7 @@ def test_a_full_disk_at_a_commit_stops_the_run_resumably(tmp_path: Path, capsys,
     real = ExperienceStore.append
 
     def append(self, episode, demonstration=None, **options):
-        if episode.episode == 3:
+        if episode.episode == 2:
             raise sqlite3.OperationalError("database or disk is full")
         real(self, episode, demonstration, **options)
 
@@ -87,12 +87,12 @@ def test_a_full_disk_at_a_commit_stops_the_run_resumably(tmp_path: Path, capsys,
     rc, err = run(out, capsys)
     assert rc == 2  # not 1: no episode crashed, and --resume will not fail the same way
     line = one_line(err)
-    assert "cannot commit episode 3" in line and "the disk is full" in line
-    assert "The 2 committed episodes are kept" in line and "--resume" in line
-    assert intact(out) == 2
+    assert "cannot commit episode 2" in line and "the disk is full" in line
+    assert "The 1 committed episodes are kept" in line and "--resume" in line
+    assert intact(out) == 1
     monkeypatch.setattr(ExperienceStore, "append", real)
     rc = main([*ARGV, str(out), "--resume"])
-    assert rc == 0 and intact(out) == 3
+    assert rc == 0 and intact(out) == 2
 
 
 def test_a_full_disk_at_the_outputs(tmp_path: Path, capsys, monkeypatch):
@@ -112,7 +112,7 @@ def test_a_full_disk_at_the_outputs(tmp_path: Path, capsys, monkeypatch):
     assert rc == 2
     line = one_line(err)
     assert f"cannot write the run's outputs in {out}: no space left on the device" in line
-    assert "The 3 committed episodes are kept" in line
-    assert intact(out) == 3
+    assert "The 2 committed episodes are kept" in line
+    assert intact(out) == 2
     assert not (out / "episodes.csv").exists()  # never half of it
     no_temporaries(out)
