@@ -57,7 +57,7 @@ r"""The ``ilrl`` command line.
     Draw Fig. 3 of a run: for a fixed start and a grid of targets, the
     strategy the learner would choose after 10, 20, 30 and 60 episodes
     (:mod:`ilrl.experiments.policy_map`); writes ``DIR/fig3_policy_map.png``
-    and ``DIR/policy_map.json``. Options: ``--start X Y``, ``--grid N``,
+    and ``DIR/policy_map.json``. Options: ``--start X Y``, ``--grid N`` (2 to 40),
     ``--after K [K ...]``, ``--boxes N``, ``--out FILE.png``.
 
 ``ilrl replay DIR --episode N --out ep.gif``
@@ -189,7 +189,17 @@ def _episodes(text: str) -> int:
 def _directory(text: str) -> Path:
     if not text.strip():
         raise argparse.ArgumentTypeError("an empty path; give a directory, e.g. runs/my-run")
-    return Path(text)
+    return _path(text)
+
+
+def _path(text: str) -> Path:
+    """A path argument the file system can name (each name within its limit, no NUL)."""
+    from ilrl.files import check_path
+
+    try:
+        return check_path(text, "the path")
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def _unit(text: str) -> float:
@@ -642,7 +652,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument(
         "--config",
-        type=Path,
+        type=_path,
         default=None,
         metavar="FILE.toml",
         help="[env], [learner] and [teacher] settings",
@@ -741,7 +751,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sw.add_argument(
         "--config",
-        type=Path,
+        type=_path,
         default=None,
         metavar="FILE.toml",
         help="[env], [learner] and [teacher] settings",
@@ -800,7 +810,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="For a fixed start and a grid of targets, the strategy (lift, push or ask "
         "the teacher) a learner rebuilt from the run's first K episodes would choose.",
     )
-    pm.add_argument("dir", metavar="DIR", help="a run's directory (or its experience.sqlite)")
+    pm.add_argument(
+        "dir", type=_path, metavar="DIR", help="a run's directory (or its experience.sqlite)"
+    )
     pm.add_argument(
         "--start",
         nargs=2,
@@ -822,7 +834,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     pm.add_argument("--boxes", type=_positive, default=None, metavar="N", help="stack size (1)")
     pm.add_argument(
-        "--out", default=None, metavar="FILE.png", help="default DIR/fig3_policy_map.png"
+        "--out",
+        type=_path,
+        default=None,
+        metavar="FILE.png",
+        help="default DIR/fig3_policy_map.png",
     )
     pm.add_argument("--quiet", action="store_true")
     pm.set_defaults(func=_policy_map)
@@ -851,9 +867,11 @@ def build_parser() -> argparse.ArgumentParser:
         description="Re-simulate episode N of a run bit for bit from its store (an error if it "
         "differs) and write what the robot did as a captioned animation.",
     )
-    rp.add_argument("dir", metavar="DIR", help="a run's directory (or its experience.sqlite)")
+    rp.add_argument(
+        "dir", type=_path, metavar="DIR", help="a run's directory (or its experience.sqlite)"
+    )
     rp.add_argument("--episode", type=_positive, required=True, metavar="N", help="from 1")
-    rp.add_argument("--out", type=Path, required=True, metavar="FILE", help="ep.gif or ep.mp4")
+    rp.add_argument("--out", type=_path, required=True, metavar="FILE", help="ep.gif or ep.mp4")
     rp.add_argument("--quiet", action="store_true")
     rp.set_defaults(func=_replay)
 
@@ -873,10 +891,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``ilrl`` command; returns the exit status."""
+    import sqlite3
+
+    from ilrl.files import describe_os_error
+
+    prog = "ilrl"
     try:
         parser = build_parser()
         args = parser.parse_args(argv)  # may import the task plugins
+        prog = f"ilrl {args.command}"
         return args.func(args)
+    except (OSError, sqlite3.OperationalError) as exc:
+        # The file system's state, never a bug of ilrl (a full disk, a name too
+        # long, a file without permission): each command names its own paths'
+        # problems; this says what happened where it did not, in one line.
+        return _fail(prog, describe_os_error(exc))
     except KeyboardInterrupt as exc:  # Ctrl-C, or SIGTERM (ilrl.experiments.run.Terminated)
         code = getattr(exc, "exit_status", 130)
         print("stopped (SIGTERM)" if code == 143 else "interrupted", file=sys.stderr)

@@ -68,8 +68,10 @@ from ilrl.tables import Table
 from ilrl.tasks.contract import (
     ContractError,
     action_space_of,
+    demonstration_problem,
     env_attribute,
     env_name,
+    reset_problem,
     step_problem,
 )
 from ilrl.tasks.layout import StateLayout, state_layout_of
@@ -585,6 +587,9 @@ class InteractiveLearner:
     def _demonstration(self) -> tuple[ActionSequence, DemonstrationRecord]:
         t0 = time.perf_counter()
         demo = self.teacher.demonstrate(self.env)
+        problem = demonstration_problem(demo)
+        if problem is not None:  # name the teacher, not the attribute the learner lacked
+            raise ContractError(f"the teacher {type(self.teacher).__name__}: {problem}")
         if getattr(demo, "exact", False) and demo.intended is not None:
             # The teacher gave the sequence itself (typed, built, or chosen over
             # a segmentation): it is executed as given, never re-read.
@@ -663,7 +668,11 @@ class InteractiveLearner:
         wrong = self._marked_wrong()
         if wrong is not None:
             return self._correct(episode, wrong, t_start)
-        obs, _ = self.env.reset(seed=int_seed(self.seed, episode, "env"))
+        reset = self.env.reset(seed=int_seed(self.seed, episode, "env"))
+        problem = reset_problem(reset)
+        if problem is not None:
+            raise ContractError(f"{env_name(self.env)}: {problem}")
+        obs, _ = reset
         state = self.features(obs)
         plan = self.plan(state)
         demonstration: DemonstrationRecord | None = None
@@ -769,7 +778,11 @@ class InteractiveLearner:
         ``(state, sequence, -1)`` and asks for a demonstration, which is
         executed: what a rejected proposal gets (the paper's rule).
         """
-        obs, _ = self.env.reset(seed=int_seed(self.seed, wrong.episode, "env"))
+        reset = self.env.reset(seed=int_seed(self.seed, wrong.episode, "env"))
+        problem = reset_problem(reset)
+        if problem is not None:
+            raise ContractError(f"{env_name(self.env)}: {problem}")
+        obs, _ = reset
         drawn = tuple(float(v) for v in np.asarray(obs, dtype=np.float64).reshape(-1))
         if drawn != wrong.state:
             raise ContractError(
