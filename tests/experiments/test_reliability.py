@@ -287,7 +287,7 @@ def _edit(path: Path, sql: str, *params) -> None:
         (
             "UPDATE episodes SET state = ? WHERE episode = 1",
             ("not json",),
-            r"episode 1 cannot be read",
+            r"episode 1's state is not JSON",
         ),
     ],
 )
@@ -345,16 +345,16 @@ def test_policy_map_into_a_missing_directory(tmp_path: Path, finished: Path, cap
 def test_an_unreadable_config_is_a_message(tmp_path: Path, monkeypatch, capsys):
     config = tmp_path / "c.toml"
     config.write_text("[learner]\n")
-    real = Path.read_bytes
+    real = Path.open
 
-    def refuse(self):
+    def refuse(self, *args, **kwargs):
         if self == config:
             raise PermissionError(13, "Permission denied", str(self))
-        return real(self)
+        return real(self, *args, **kwargs)
 
-    monkeypatch.setattr(Path, "read_bytes", refuse)
+    monkeypatch.setattr(Path, "open", refuse)
     rc, _, err = cli(["run", "single-box", "--config", str(config)], capsys)
-    assert rc == 2 and "cannot read the file: Permission denied" in err
+    assert rc == 2 and "cannot read the file: permission denied" in err
 
 
 def test_ctrl_c_during_start_up_exits_130_without_a_traceback(monkeypatch, capsys):

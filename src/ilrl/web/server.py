@@ -66,7 +66,7 @@ MAX_DEPTH = 8
 
 
 def parse_body(raw: bytes) -> dict[str, Any]:
-    """A request's JSON object, or a :class:`Refused` that says in one line what is wrong.
+    """A request's JSON object, or a :class:`~ilrl.web.refusal.Refused` naming what is wrong.
 
     Beyond what :func:`json.loads` refuses, it refuses what would otherwise
     end in a 500 later: ``NaN`` and ``Infinity`` (no answer of the page, and

@@ -421,7 +421,7 @@ class WebTeacher:
         """Mark an autonomous episode of this run "that was wrong" (see the module docs).
 
         Raises:
-            Refused: For an episode that is not an autonomous one of this run,
+            ~ilrl.web.refusal.Refused: For an episode that is not an autonomous one of this run,
                 one already marked, or a run that has ended.
         """
         if isinstance(episode, bool) or not isinstance(episode, int):
@@ -612,7 +612,7 @@ class WebTeacher:
         """A job: approve (``True``) or reject the pending proposal ``qid``.
 
         Raises:
-            Refused: At once, for an answer that is not JSON ``true`` or
+            ~ilrl.web.refusal.Refused: At once, for an answer that is not JSON ``true`` or
                 ``false``: ``"no"``, ``"False"``, ``0`` or ``2`` are no answer
                 of a person, and ``bool()`` of them would approve all but ``0``.
         """

@@ -46,7 +46,7 @@ def check_npz(raw: bytes, label: str) -> None:
         label: The file's name as the person knows it, for the message.
 
     Raises:
-        Refused: For bytes that are no zip of ``.npy`` members, a member of
+        ~ilrl.web.refusal.Refused: For bytes that are no zip of ``.npy`` members, a member of
             objects, a member whose header is damaged, or declared arrays
             beyond :data:`MAX_ARRAY_BYTES`, :data:`MAX_SAMPLES` or
             :data:`MAX_MEMBERS`; the message names the file and what to do.

@@ -150,7 +150,7 @@ def test_the_start_and_the_options_are_checked(env):
     for start in ((0.0, 0.5), (1.0, 0.5)):
         assert task_policy_map(env, table, EPISODES, new, [2], start=start).start == start
     for grid in (1, 2.5, True):
-        with pytest.raises(ValueError, match="--grid must be an integer of at least 2"):
+        with pytest.raises(ValueError, match=r"--grid must be an integer in 2\.\."):
             task_policy_map(env, table, EPISODES, new, [2], grid=grid)
     for n_boxes in (0, 4):
         with pytest.raises(ValueError, match="the stack must have 1 to 3 boxes"):
