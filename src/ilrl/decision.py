@@ -140,7 +140,9 @@ def _best_score(
     When ``positives`` are the success GP's own training inputs, a cheap upper
     bound on their posterior means gives a lower bound on their scores; they are
     scored exactly in order of that bound until no unscored one can win. The
-    result is the exact argmin (ties to the lower index).
+    result is the exact argmin (ties to the lower index). A model's
+    ``positive_posterior_mean(index)`` may give those means from its training
+    data (or ``None``: the posterior does).
     """
     bound_fn = getattr(model, "positive_mean_upper_bound", None)
     success_X = getattr(getattr(model, "success_gp", None), "train_X", None)
@@ -156,6 +158,7 @@ def _best_score(
         )
         index = int(scores.argmin())
         return index, float(scores[index])
+    positive_mean = getattr(model, "positive_posterior_mean", None)
     distance = _distances(positives, state, state_dim, state_weights)
     # The slack covers rounding between the bound and the posterior's own arithmetic.
     lower = alpha * (q_max - bound_fn()) + distance - 1e-9
@@ -166,7 +169,9 @@ def _best_score(
         if float(lower[idx[0]]) > best:
             break
         with torch.no_grad():
-            mu = model.posterior(positives[idx].unsqueeze(-2)).mean.reshape(-1)
+            mu = positive_mean(idx) if positive_mean is not None else None
+            if mu is None:
+                mu = model.posterior(positives[idx].unsqueeze(-2)).mean.reshape(-1)
         scores = alpha * (q_max - mu) + distance[idx]
         for i, v in zip(idx.tolist(), scores.tolist(), strict=True):
             if v < best or (v == best and i < best_i):
@@ -193,8 +198,19 @@ def known_sequence_means(
             f"best_known_sequence needs a non-empty n x d tensor of positives, got shape "
             f"{tuple(positives.shape)}; ask for a demonstration first"
         )
-    sequences = list(dict.fromkeys(space.decode(positives[:, state.shape[0] :])))
-    A = space.encode(sequences, dtype=state.dtype, device=state.device)
+    codes = positives[:, state.shape[0] :]
+    # Decoding is Python work per row: decode each distinct row once, at its first
+    # occurrence, which keeps the first-seen order.
+    _, inverse = torch.unique(codes, dim=0, return_inverse=True)
+    rows = torch.arange(codes.shape[0], device=codes.device)
+    first = rows.new_full((int(inverse.max()) + 1,), codes.shape[0])
+    first = first.scatter_reduce(0, inverse, rows, reduce="amin").sort().values
+    decoded = space.decode(codes[first])
+    sequences = list(dict.fromkeys(decoded))
+    if len(sequences) == len(decoded):
+        A = codes[first].to(dtype=state.dtype, device=state.device)  # encode's own rows
+    else:
+        A = space.encode(sequences, dtype=state.dtype, device=state.device)
     X = torch.cat([state.expand(A.shape[0], -1), A], dim=-1).unsqueeze(-2)
     with torch.no_grad():
         mu = model.posterior(X).mean.reshape(-1)

@@ -1,9 +1,18 @@
-r"""An exact GP with a cached Cholesky factor and cheap rank-k updates.
+r"""An exact GP with a cached Cholesky factor or inverse and cheap rank-k updates.
 
 The value model adds one experience per episode. Refactorising the whole
 ``n x n`` covariance each time costs ``O(n^3)``; extending the Cholesky factor
 by the new rows costs ``O(n^2 k)`` and gives the same posterior to rounding
 (``tests/models/test_gp.py`` checks this against a full refit).
+
+From ``inverse_from`` training points on, the component keeps the inverse
+``(K + noise I)^{-1}`` itself instead of the factor, extended by bordering
+(also ``O(n^2 k)``, in place in a buffer with spare capacity). That makes the
+variance of ``N`` queries which share one state and fall into ``U`` training
+sequence groups ``O(n^2 + N U^2)`` instead of the factor's ``O(n^2 U)``
+triangular solve, the cost that dominates a large model's episode. The
+posterior is the exact one, to rounding; the factor is the better conditioned
+of the two, so small models keep it.
 
 Predictions are marginal (per query point), which is all that analytic
 acquisition functions and the mixture need. The cached factor is computed
@@ -17,11 +26,14 @@ from __future__ import annotations
 import warnings
 from collections.abc import Callable
 
+import numpy as np
 import torch
 from gpytorch.kernels import Kernel
 from linear_operator.utils.cholesky import psd_safe_cholesky
 from torch import Tensor
 from torch.nn import Module
+
+from ilrl.models._grouped import grouped_row_sums
 
 __all__ = ["ExactGPComponent"]
 
@@ -41,12 +53,16 @@ class ExactGPComponent(Module):
         cross_covariance: Optional fast ``(X, train_X) -> k(X, train_X)`` for
             ``N x d`` queries, used for predictions without gradients; it must
             equal ``covar_module(X, train_X)``.
-        factored_cross: Optional ``(X, train_X) -> (r, Q, inv)`` or ``None``
-            with ``k(X, train_X)[c, i] = r[i] * Q[c, inv[i]]`` (``r``: ``n``,
-            ``Q``: ``N x U``, ``inv``: ``n`` indices into ``U`` groups), e.g.
-            when all queries share one state and ``U`` counts the distinct
-            training sequences. The variance then costs ``O(n^2 U)`` instead
-            of ``O(n^2 N)``.
+        factored_cross: Optional ``(X, train_X, max_groups) -> (r, Q, inv)``
+            or ``None`` with ``k(X, train_X)[c, i] = r[i] * Q[c, inv[i]]``
+            (``r``: ``n``, ``Q``: ``N x U``, ``inv``: ``n`` indices into ``U``
+            groups), e.g. when all queries share one state and ``U`` counts
+            the distinct training sequences; ``None`` when there is no such
+            form or ``U > max_groups`` (``max_groups=None``: any ``U``). The
+            variance then costs ``O(n^2 U)`` with the factor, ``O(n^2 + N U^2)``
+            with the inverse, instead of ``O(n^2 N)``.
+        inverse_from: Keep the inverse instead of the Cholesky factor from
+            this many training points on (``None``: never).
     """
 
     def __init__(
@@ -57,10 +73,20 @@ class ExactGPComponent(Module):
         mean: float = 0.0,
         noise: float = 1e-4,
         cross_covariance: Callable[[Tensor, Tensor], Tensor] | None = None,
-        factored_cross: Callable[[Tensor, Tensor], tuple[Tensor, Tensor, Tensor] | None]
+        factored_cross: Callable[[Tensor, Tensor, int | None], tuple[Tensor, Tensor, Tensor] | None]
         | None = None,
+        inverse_from: int | None = None,
     ) -> None:
         super().__init__()
+        if inverse_from is not None and inverse_from < 1:
+            raise ValueError(f"inverse_from must be a positive int or None, got {inverse_from}")
+        self.inverse_from = inverse_from
+        # The inverse lives in the leading n x n block of a larger buffer, so that
+        # appending a point writes one row and column instead of copying n^2.
+        self._inverse_buffer: Tensor | None = None
+        self._groups_memo: tuple | None = None
+        #: Calls of set_train_data so far: between two, the data only grow (append).
+        self.data_resets = 0
         self.cross_covariance = cross_covariance
         self.factored_cross = factored_cross
         if noise <= 0:
@@ -75,6 +101,19 @@ class ExactGPComponent(Module):
     def num_train(self) -> int:
         return int(self.train_X.shape[0])
 
+    @property
+    def keeps_inverse(self) -> bool:
+        """Whether the component holds ``(K + noise I)^{-1}`` rather than its Cholesky factor."""
+        return self._inverse_buffer is not None
+
+    @property
+    def inverse(self) -> Tensor:
+        """``(K + noise I)^{-1}``, ``n x n`` (a view; only when :attr:`keeps_inverse`)."""
+        if self._inverse_buffer is None:
+            raise RuntimeError("this component keeps a Cholesky factor, not the inverse")
+        n = self.num_train
+        return self._inverse_buffer[:n, :n]
+
     def set_train_data(self, train_X: Tensor, train_Y: Tensor) -> None:
         """Replace the training data and refactorise from scratch (``O(n^3)``)."""
         train_Y = train_Y.reshape(-1)
@@ -85,12 +124,32 @@ class ExactGPComponent(Module):
             )
         self.train_X = train_X
         self.train_Y = train_Y.to(train_X)
+        self._inverse_buffer = None
+        self._groups_memo = None
+        self.data_resets += 1
         with torch.no_grad():  # no data: the factor of a 0 x 0 covariance, 0 x 0
             self._L = self._cholesky(self._train_covariance(train_X))
         self._update_alpha()
+        self._maybe_switch_to_inverse()
+
+    def _maybe_switch_to_inverse(self) -> None:
+        n = self.num_train
+        if self.inverse_from is None or n < self.inverse_from or self.keeps_inverse:
+            return
+        with torch.no_grad():
+            inverse = torch.cholesky_inverse(self._L)
+            buffer = inverse.new_zeros(self._capacity(n), self._capacity(n))
+            buffer[:n, :n] = 0.5 * (inverse + inverse.mT)
+        self._inverse_buffer = buffer
+        self._L = None
+
+    @staticmethod
+    def _capacity(n: int) -> int:
+        # 25 % spare rows: a copy of the buffer every ~n/4 appends, O(n) amortised.
+        return n + max(64, n // 4)
 
     def append(self, X: Tensor, Y: Tensor) -> None:
-        r"""Add ``k`` observations by extending the Cholesky factor (``O(n^2 k)``).
+        r"""Add ``k`` observations by extending the factor or the inverse (``O(n^2 k)``).
 
         Args:
             X: A ``k x d`` tensor of new inputs.
@@ -106,6 +165,11 @@ class ExactGPComponent(Module):
             return
         if self.num_train == 0:
             self.set_train_data(X, Y)
+            return
+        self._groups_memo = None
+        if self.keeps_inverse:
+            for i in range(X.shape[0]):
+                self._border_inverse(X[i : i + 1], Y[i : i + 1])
             return
         with torch.no_grad():
             K12 = self.covar_module(self.train_X, X).to_dense()
@@ -124,6 +188,35 @@ class ExactGPComponent(Module):
         self.train_X = torch.cat([self.train_X, X])
         self.train_Y = torch.cat([self.train_Y, Y])
         self._update_alpha()
+        self._maybe_switch_to_inverse()
+
+    @torch.no_grad()
+    def _border_inverse(self, x: Tensor, y: Tensor) -> None:
+        # [A k; k^T c]^{-1} = [A^{-1} + b b^T / s, -b / s; -b^T / s, 1 / s] with
+        # b = A^{-1} k and s = c - k^T b, the noisy posterior variance at x (>= noise).
+        n = self.num_train
+        if self.cross_covariance is not None:
+            k = self.cross_covariance(x, self.train_X)[0]
+        else:
+            k = self.covar_module(x, self.train_X).to_dense()[0]
+        c = self.covar_module(x, diag=True)[0] + self.noise
+        inverse = self.inverse
+        b = inverse @ k
+        s = torch.maximum(c - k @ b, self.noise)
+        gain = (y[0] - self.mean - k @ self._alpha) / s
+        if self._inverse_buffer.shape[0] < n + 1:
+            grown = inverse.new_zeros(self._capacity(n + 1), self._capacity(n + 1))
+            grown[:n, :n] = inverse
+            self._inverse_buffer = grown
+            inverse = self.inverse
+        inverse.addr_(b, b, alpha=float(1.0 / s))
+        self._inverse_buffer[n, :n] = -b / s
+        self._inverse_buffer[:n, n] = -b / s
+        self._inverse_buffer[n, n] = 1.0 / s
+        # The same block formula applied to the residuals: O(n) instead of a matvec.
+        self._alpha = torch.cat([self._alpha - gain * b, gain.reshape(1)])
+        self.train_X = torch.cat([self.train_X, x])
+        self.train_Y = torch.cat([self.train_Y, y])
 
     def _train_covariance(self, X: Tensor) -> Tensor:
         K = self.covar_module(X).to_dense()
@@ -145,7 +238,10 @@ class ExactGPComponent(Module):
     def _update_alpha(self) -> None:
         resid = (self.train_Y - self.mean).unsqueeze(-1)
         with torch.no_grad():
-            self._alpha = torch.cholesky_solve(resid, self._L).squeeze(-1)
+            if self.keeps_inverse:
+                self._alpha = (self.inverse @ resid).squeeze(-1)
+            else:
+                self._alpha = torch.cholesky_solve(resid, self._L).squeeze(-1)
 
     # ------------------------------------------------------------ prediction
     def predict(self, X: Tensor) -> tuple[Tensor, Tensor, Tensor]:
@@ -165,6 +261,8 @@ class ExactGPComponent(Module):
 
     def _factored(self, r: Tensor, Q: Tensor, inv: Tensor) -> tuple[Tensor, Tensor]:
         # K*[c, i] = r_i Q[c, inv_i]: K* = Q (D_r P)^T with P the n x U group indicator.
+        if self.keeps_inverse:
+            return self._factored_inverse(r, Q, inv)
         n, U = self.num_train, Q.shape[-1]
         DP = Q.new_zeros(n, U)
         DP[torch.arange(n), inv] = r
@@ -172,6 +270,33 @@ class ExactGPComponent(Module):
         B = torch.linalg.solve_triangular(self._L, DP, upper=False)  # n x U
         reduction = ((Q @ (B.mT @ B)) * Q).sum(-1)
         return mean_part, reduction
+
+    def _factored_inverse(self, r: Tensor, Q: Tensor, inv: Tensor) -> tuple[Tensor, Tensor]:
+        # With W = (K + noise I)^{-1}: mean = Q g with g = P^T D_r alpha, and the
+        # variance reduction is diag(Q M Q^T) with M = P^T D_r W D_r P (U x U). M and g
+        # depend on the state (through r) and the data only, so the searches of one
+        # episode, all at the current state, share them.
+        memo = self._groups_memo
+        if memo is not None and memo[0].shape == r.shape and torch.equal(memo[0], r):
+            M, g = memo[1], memo[2]
+        else:
+            n, U = self.num_train, Q.shape[-1]
+            buffer = self._inverse_buffer
+            if buffer.device.type == "cpu":
+                T = grouped_row_sums(
+                    buffer.numpy(),
+                    n,
+                    r.to(buffer.dtype).numpy(),
+                    inv.numpy().astype(np.int64),
+                    U,
+                )
+                T = torch.from_numpy(T).to(buffer.dtype)
+            else:
+                T = buffer.new_zeros(U, n).index_add_(0, inv, self.inverse * r[:, None])
+            M = T.new_zeros(U, U).index_add_(1, inv, T * r)
+            g = r.new_zeros(U).index_add_(0, inv, r * self._alpha)
+            self._groups_memo = (r.clone(), M, g)
+        return Q @ g, ((Q @ M) * Q).sum(-1)
 
     def _predict(self, X: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         # One 2-d kernel call over all query points: broadcasting `b x 1 x d`
@@ -184,8 +309,13 @@ class ExactGPComponent(Module):
             var = prior_var
         else:
             fast = not torch.is_grad_enabled()
+            # The factor's variance costs O(n^2 U) against the dense O(n^2 N): factor only
+            # for fewer groups than queries. The inverse's O(n^2 + N U^2) always wins.
+            max_groups = None if self.keeps_inverse else flat.shape[0] - 1
             parts = (
-                self.factored_cross(flat, self.train_X) if fast and self.factored_cross else None
+                self.factored_cross(flat, self.train_X, max_groups)
+                if fast and self.factored_cross
+                else None
             )
             if parts is not None:
                 mean_part, reduction = self._factored(*parts)
@@ -195,8 +325,11 @@ class ExactGPComponent(Module):
                 else:
                     Kxs = self.covar_module(flat, self.train_X).to_dense()  # N x n
                 mean_part = Kxs @ self._alpha
-                V = torch.linalg.solve_triangular(self._L, Kxs.mT, upper=False)
-                reduction = V.square().sum(0)
+                if self.keeps_inverse:
+                    reduction = ((Kxs @ self.inverse) * Kxs).sum(-1)
+                else:
+                    V = torch.linalg.solve_triangular(self._L, Kxs.mT, upper=False)
+                    reduction = V.square().sum(0)
             mean = mean + mean_part
             var = (prior_var - reduction).clamp_min(0.0)
         return mean.reshape(batch), var.reshape(batch), prior_var.reshape(batch)

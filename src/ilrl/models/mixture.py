@@ -43,10 +43,15 @@ from ilrl.kernels import StateActionKernel
 from ilrl.models.cache import SequenceKernelCache
 from ilrl.models.gp import ExactGPComponent
 
-__all__ = ["WEIGHTINGS", "MixturePosterior", "MixtureQModel"]
+__all__ = ["INVERSE_FROM", "WEIGHTINGS", "MixturePosterior", "MixtureQModel"]
 
 #: The per-query weighting rules of :class:`MixtureQModel`.
 WEIGHTINGS = ("reduction", "precision")
+
+#: The experiences from which a component keeps the inverse (``MixtureQModel(inverse_from=...)``).
+#: Below it the Cholesky factor is as fast, better conditioned, and the learner's
+#: short runs stay bit-identical to the factor's arithmetic.
+INVERSE_FROM = 1000
 
 
 class MixturePosterior(Posterior):
@@ -138,12 +143,20 @@ def _memoised_factored(covar: ScaleKernel, cache: SequenceKernelCache):
     """
     kernel: StateActionKernel = covar.base_kernel
     d = kernel.state_dim
+    # The distinct training sequences of the last training tensor seen: the data
+    # change only by replacing that tensor, and two searches per episode ask.
+    groups: list = [None, None]
 
-    def factored(X: Tensor, train_X: Tensor) -> tuple[Tensor, Tensor, Tensor] | None:
+    def factored(
+        X: Tensor, train_X: Tensor, max_groups: int | None = None
+    ) -> tuple[Tensor, Tensor, Tensor] | None:
         if X.shape[0] < 2 or not bool((X[:, :d] == X[:1, :d]).all()):
             return None
-        seqs, inv = torch.unique(train_X[:, d:], dim=0, return_inverse=True)
-        if seqs.shape[0] >= X.shape[0]:
+        if groups[0] is not train_X:
+            groups[0] = train_X
+            groups[1] = torch.unique(train_X[:, d:], dim=0, return_inverse=True)
+        seqs, inv = groups[1]
+        if max_groups is not None and seqs.shape[0] > max_groups:
             return None  # no saving over the dense path
         r = _scaled_state_rbf(covar, X[:1, :d], train_X[:, :d])[0]
         Q = cache.cross(X[:, d:], seqs)
@@ -177,6 +190,10 @@ class MixtureQModel(Model):
             (see the module's description).
         fit: Fit the kernel hyperparameters by marginal likelihood (the
             default keeps them fixed, as in the paper).
+        inverse_from: A component keeps the inverse of its training covariance
+            instead of the Cholesky factor once it holds this many experiences
+            (``None``: never); see :mod:`ilrl.models.gp`. The posterior is the
+            same to rounding, and much cheaper for a large model.
 
     Example:
         >>> model = MixtureQModel(train_X, train_Y, state_dim=6, max_length=12)
@@ -206,6 +223,7 @@ class MixtureQModel(Model):
         success_threshold: float = 0.0,
         weighting: str = "reduction",
         fit: bool = False,
+        inverse_from: int | None = INVERSE_FROM,
     ) -> None:
         super().__init__()
         for name, value in (
@@ -272,6 +290,7 @@ class MixtureQModel(Model):
                 noise=noise,
                 cross_covariance=_memoised_cross(covar, cache),
                 factored_cross=_memoised_factored(covar, cache),
+                inverse_from=inverse_from,
             )
 
         success = train_Y.squeeze(-1) > self.success_threshold
@@ -392,8 +411,70 @@ class MixtureQModel(Model):
             if gp_f.num_train == 0 or gp_s.num_train == 0:
                 mu_f = gp_f.mean.expand_as(mu_s)
             else:
-                mu_f = gp_f.mean + gp_f.cross_covariance(gp_s.train_X, gp_f.train_X) @ gp_f._alpha
+                mu_f = gp_f.mean + self._failure_mean_part_at_positives()
         return torch.maximum(mu_s, mu_f)
+
+    def _failure_mean_part_at_positives(self) -> Tensor:
+        gp_s, gp_f = self.success_gp, self.failure_gp
+        if not (gp_s.keeps_inverse or gp_f.keeps_inverse):
+            return gp_f.cross_covariance(gp_s.train_X, gp_f.train_X) @ gp_f._alpha
+        # A large model: the n+ x n- cross-covariance costs more than the rest of
+        # eq. (4), and between two failures only new positives need rows. The
+        # failure GP's alpha is a new tensor whenever its data change; the success
+        # GP's rows only grow between resets of its data.
+        memo = getattr(self, "_positive_memo", None)
+        if memo is not None and memo[0] is gp_f._alpha and memo[1] == gp_s.data_resets:
+            done = memo[2].shape[0]
+            new = gp_f.cross_covariance(gp_s.train_X[done:], gp_f.train_X) @ gp_f._alpha
+            part = torch.cat([memo[2], new])
+        else:
+            part = gp_f.cross_covariance(gp_s.train_X, gp_f.train_X) @ gp_f._alpha
+        self._positive_memo = (gp_f._alpha, gp_s.data_resets, part)
+        return part
+
+    def positive_posterior_mean(self, index: Tensor) -> Tensor | None:
+        r"""The posterior mean at the positives ``success_gp.train_X[index]``, from the data.
+
+        At its own training input ``x_j`` an exact GP's posterior is closed-form
+        in ``W = (K + noise I)^{-1}``: mean ``y_j - noise * alpha_j``, variance
+        ``noise - noise^2 W_jj``. With the success GP's inverse at hand this
+        replaces the ``O(|index| n^2)`` dense prediction by the failure GP's
+        alone. Eq. (4) scores positives through it.
+
+        Args:
+            index: A ``k`` tensor of indices into ``success_gp.train_X``.
+
+        Returns:
+            A ``k`` tensor equal to ``posterior(success_gp.train_X[index]).mean``
+            to rounding, or ``None`` while the success GP keeps a Cholesky
+            factor (then the posterior is as cheap).
+        """
+        gp_s, gp_f = self.success_gp, self.failure_gp
+        if not gp_s.keeps_inverse:
+            return None
+        with torch.no_grad():
+            X = gp_s.train_X[index]
+            noise = gp_s.noise
+            mu_s = gp_s.train_Y[index] - noise * gp_s._alpha[index]
+            var_s = (noise - noise.square() * gp_s.inverse.diagonal()[index]).clamp_min(0.0)
+            prior_s = gp_s.covar_module(X, diag=True)
+            mu_f, var_f, prior_f = gp_f.predict(X)
+            means, _, weights = self._mix((mu_s, mu_f), (var_s, var_f), (prior_s, prior_f))
+        return (weights * means).sum(-1)
+
+    def _mix(
+        self, means: tuple[Tensor, Tensor], variances: tuple[Tensor, Tensor], priors: tuple
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        reductions = []
+        for var, prior_var in zip(variances, priors, strict=True):
+            ratio = (var / prior_var.clamp_min(1e-30)).clamp(0.0, 1.0)
+            if self.weighting == "precision":
+                reductions.append(1.0 / ratio.clamp_min(1e-12) - 1.0)
+            else:
+                reductions.append(1.0 - ratio)
+        w = self.prior_weights * (torch.stack(reductions, -1) + self._eps)
+        w = w / w.sum(-1, keepdim=True)
+        return torch.stack(means, -1), torch.stack(variances, -1), w
 
     def components(self, X: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         r"""Component means, variances and weights at ``X``.
@@ -404,19 +485,9 @@ class MixtureQModel(Model):
         Returns:
             Three ``batch_shape x q x 2`` tensors (success, failure).
         """
-        means, variances, reductions = [], [], []
-        for gp in (self.success_gp, self.failure_gp):
-            mu, var, prior_var = gp.predict(X)
-            means.append(mu)
-            variances.append(var)
-            ratio = (var / prior_var.clamp_min(1e-30)).clamp(0.0, 1.0)
-            if self.weighting == "precision":
-                reductions.append(1.0 / ratio.clamp_min(1e-12) - 1.0)
-            else:
-                reductions.append(1.0 - ratio)
-        w = self.prior_weights * (torch.stack(reductions, -1) + self._eps)
-        w = w / w.sum(-1, keepdim=True)
-        return torch.stack(means, -1), torch.stack(variances, -1), w
+        stats = [gp.predict(X) for gp in (self.success_gp, self.failure_gp)]
+        means, variances, priors = zip(*stats, strict=True)
+        return self._mix(means, variances, priors)
 
     def posterior(
         self,
