@@ -179,6 +179,27 @@ def _best_score(
     return best_i, best
 
 
+def _distinct_codes(positives: Tensor, state: Tensor) -> Tensor:
+    """The distinct sequence encodings of ``positives`` in first-seen order, ``k x 2L``."""
+    if positives.dim() != 2 or positives.shape[0] == 0:
+        raise ValueError(
+            f"best_known_sequence needs a non-empty n x d tensor of positives, got shape "
+            f"{tuple(positives.shape)}; ask for a demonstration first"
+        )
+    codes = positives[:, state.shape[0] :]
+    _, inverse = torch.unique(codes, dim=0, return_inverse=True)
+    rows = torch.arange(codes.shape[0], device=codes.device)
+    first = rows.new_full((int(inverse.max()) + 1,), codes.shape[0])
+    first = first.scatter_reduce(0, inverse, rows, reduce="amin").sort().values
+    return codes[first].to(dtype=state.dtype, device=state.device)
+
+
+def _means_at(model: Model, state: Tensor, codes: Tensor) -> Tensor:
+    X = torch.cat([state.expand(codes.shape[0], -1), codes], dim=-1).unsqueeze(-2)
+    with torch.no_grad():
+        return model.posterior(X).mean.reshape(-1)
+
+
 def known_sequence_means(
     model: Model, space: ActionSpace, state: Tensor, positives: Tensor
 ) -> tuple[list[ActionSequence], Tensor]:
@@ -193,28 +214,10 @@ def known_sequence_means(
     Returns:
         The ``k`` sequences and their posterior means, a ``k`` tensor.
     """
-    if positives.dim() != 2 or positives.shape[0] == 0:
-        raise ValueError(
-            f"best_known_sequence needs a non-empty n x d tensor of positives, got shape "
-            f"{tuple(positives.shape)}; ask for a demonstration first"
-        )
-    codes = positives[:, state.shape[0] :]
-    # Decoding is Python work per row: decode each distinct row once, at its first
-    # occurrence, which keeps the first-seen order.
-    _, inverse = torch.unique(codes, dim=0, return_inverse=True)
-    rows = torch.arange(codes.shape[0], device=codes.device)
-    first = rows.new_full((int(inverse.max()) + 1,), codes.shape[0])
-    first = first.scatter_reduce(0, inverse, rows, reduce="amin").sort().values
-    decoded = space.decode(codes[first])
-    sequences = list(dict.fromkeys(decoded))
-    if len(sequences) == len(decoded):
-        A = codes[first].to(dtype=state.dtype, device=state.device)  # encode's own rows
-    else:
-        A = space.encode(sequences, dtype=state.dtype, device=state.device)
-    X = torch.cat([state.expand(A.shape[0], -1), A], dim=-1).unsqueeze(-2)
-    with torch.no_grad():
-        mu = model.posterior(X).mean.reshape(-1)
-    return sequences, mu
+    # Decoding is Python work per row, and encode gives one row per sequence:
+    # the distinct rows are the distinct sequences, decoded once each.
+    codes = _distinct_codes(positives, state)
+    return space.decode(codes), _means_at(model, state, codes)
 
 
 def best_known_sequence(
@@ -231,8 +234,8 @@ def best_known_sequence(
     Returns:
         The sequence with the highest posterior mean at ``state`` (ties: the first).
     """
-    sequences, mu = known_sequence_means(model, space, state, positives)
-    return sequences[int(mu.argmax())]
+    codes = _distinct_codes(positives, state)
+    return space.decode(codes[int(_means_at(model, state, codes).argmax())])[0]
 
 
 def decide(
