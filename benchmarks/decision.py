@@ -21,7 +21,18 @@ rest of the components' predictions, mostly triangular solves) and acq+rest
 (the rest of the search, from building the candidates to expected deviation).
 update: adding one experience to the model.
 
-    python benchmarks/decision.py [--sizes 150 1000 5000] [--repeats 7]
+The columns above are of the default model, which keeps each component's
+inverse covariance past ``INVERSE_FROM`` experiences. *exact* is the same
+episode (decide + safe search + update) of the model that keeps the Cholesky
+factor at every size (``inverse_from=None``), run on the same data and states
+in the same process, and *x* the ratio of the two. A second table compares
+the two models episode by episode: how often eq. (4) made the same decision
+(kind, example, proposal) and the search chose the same sequence, and the
+absolute differences of the posterior mean and standard deviation over the
+search's candidates and over 256 positives per episode (eq. 4's inputs).
+*MB*: the memory of both components' factor or inverse.
+
+    python benchmarks/decision.py [--sizes 150 1000 5000] [--repeats 7] [--exact-max 10000]
 """
 
 from __future__ import annotations
@@ -31,7 +42,9 @@ import random
 import statistics
 import time
 
+import numpy as np
 import torch
+from torch import Tensor
 
 from ilrl.acquisition import (
     ExpectedDeviation,
@@ -43,6 +56,7 @@ from ilrl.actions import ActionSequence, ActionSpace, Step
 from ilrl.decision import Decision, decide
 from ilrl.extensions import Evidence, PartView
 from ilrl.models import MixtureQModel
+from ilrl.models.mixture import INVERSE_FROM
 from ilrl.records import Episode
 from ilrl.tasks.layout import StateLayout
 from ilrl.tasks.tabletop.vocabulary import action_space
@@ -122,12 +136,53 @@ def timed(fn, *args, **kwargs) -> float:
     return time.perf_counter() - t0
 
 
-def bench(n: int, repeats: int, weighting: str = "precision") -> dict[str, float]:
+def model_megabytes(model: MixtureQModel) -> float:
+    """The memory of both components' Cholesky factor or inverse buffer."""
+    total = 0
+    for gp in (model.success_gp, model.failure_gp):
+        held = gp._inverse_buffer if gp.keeps_inverse else gp._L
+        total += held.numel() * held.element_size()
+    return total / 2**20
+
+
+def brain_episode(model, space, state, long_seq, new_X, new_Y):
+    """decide + the safe search + update; returns the times and what was decided and found."""
+    positives = model.success_gp.train_X
+    t0 = time.perf_counter()
+    decision = decide(model, space, state, positives)
+    t_decide = time.perf_counter() - t0
+    best_f = float(model.posterior(torch.cat([state, space.encode(long_seq)[0]])[None, None]).mean)
+    # The learner's own search: the same posterior also gives the safe set.
+    t0 = time.perf_counter()
+    candidates = neighborhood_inputs(space, state, long_seq)
+    values, mean, variance = expected_deviation_and_posterior(model, candidates, best_f)
+    bound = mean - 2.0 * variance.clamp_min(0).sqrt()
+    safe = bound > 0
+    chosen = int(values.masked_fill(~safe, float("-inf")).argmax()) if bool(safe.any()) else -1
+    t_safe = time.perf_counter() - t0
+    t_update = timed(model.add_observations, new_X, new_Y)
+    outcome = (decision.kind, decision.example_index, decision.proposal, chosen)
+    return (t_decide, t_safe, t_update), outcome, (mean.reshape(-1), variance.reshape(-1))
+
+
+def bench(
+    n: int, repeats: int, weighting: str = "precision", compare: bool = True
+) -> tuple[dict[str, float], dict[str, float] | None]:
     space = action_space(max_length=12)
     X, Y = experiences(space, n + repeats + 1)
     t0 = time.perf_counter()
     model = MixtureQModel(X[:n], Y[:n], state_dim=STATE_DIM, max_length=12, weighting=weighting)
     build = time.perf_counter() - t0
+    exact = None
+    if compare:
+        exact = MixtureQModel(
+            X[:n],
+            Y[:n],
+            state_dim=STATE_DIM,
+            max_length=12,
+            weighting=weighting,
+            inverse_from=None,
+        )
     evidence = Evidence()
     layout = StateLayout(continuous=(0, 1, 2, 3), context=(4, 5), local=("push",))
     evidence.attach(PartView(space, layout, STATE_DIM, 1.0))
@@ -142,26 +197,14 @@ def bench(n: int, repeats: int, weighting: str = "precision") -> dict[str, float
         + [Step("grasp", "start_0"), Step("push", "target_0")] * 2
         + [Step("grasp", "store_a_0"), Step("displace", "target_1"), Step("retract", "rest")]
     )
-    rows: dict[str, list[float]] = {
-        k: []
-        for k in (
-            "episode",
-            "evidence",
-            "decide",
-            "search",
-            "safe",
-            "update",
-            "kernel",
-            "solve",
-        )
-    }
+    keys = ("episode", "exact", "evidence", "decide", "search", "safe", "update", "kernel", "solve")
+    rows: dict[str, list[float]] = {k: [] for k in keys}
+    same_decision = same_choice = 0
+    errors: dict[str, list[Tensor]] = {k: [] for k in ("cand_mu", "cand_sd", "pos_mu", "pos_sd")}
     for r in range(repeats):
         state = torch.rand(
             STATE_DIM, dtype=torch.float64, generator=torch.Generator().manual_seed(r)
         )
-        positives = model.success_gp.train_X
-
-        t_decide = timed(decide, model, space, state, positives)
         best_f = float(
             model.posterior(torch.cat([state, space.encode(long_seq)[0]])[None, None]).mean
         )
@@ -169,15 +212,45 @@ def bench(n: int, repeats: int, weighting: str = "precision") -> dict[str, float
         with Stopwatch(model) as watch:
             t_search = timed(optimize_neighborhood, acq, space, state, long_seq)
         t_kernel, t_solve = watch.kernel, watch.predict - watch.kernel
-        # The learner's own search: the same posterior also gives the safe set.
-        t0 = time.perf_counter()
-        candidates = neighborhood_inputs(space, state, long_seq)
-        _, mean, variance = expected_deviation_and_posterior(model, candidates, best_f)
-        bound = mean - 2.0 * variance.clamp_min(0).sqrt()
-        bool((bound > 0).any())
-        t_safe = time.perf_counter() - t0
+        if exact is not None:
+            # 256 positives (eq. 4's inputs, each at its own state): the dense path.
+            pick = torch.randperm(
+                model.success_gp.num_train, generator=torch.Generator().manual_seed(r)
+            )[:256]
+            with torch.no_grad():
+                posts = [
+                    m.posterior(m.success_gp.train_X[pick].unsqueeze(-2)) for m in (model, exact)
+                ]
+            errors["pos_mu"].append((posts[0].mean - posts[1].mean).abs().reshape(-1))
+            errors["pos_sd"].append(
+                (posts[0].variance.sqrt() - posts[1].variance.sqrt()).abs().reshape(-1)
+            )
         new = n + r
-        t_update = timed(model.add_observations, X[new : new + 1], Y[new : new + 1])
+        runs = {}
+        # Alternate which model goes first, so that neither profits from the other's
+        # warm caches or suffers the other's load more often.
+        for which in ("scalable", "exact") if r % 2 == 0 else ("exact", "scalable"):
+            if which == "exact" and exact is None:
+                continue
+            runs[which] = brain_episode(
+                model if which == "scalable" else exact,
+                space,
+                state,
+                long_seq,
+                X[new : new + 1],
+                Y[new : new + 1],
+            )
+        times, outcome, moments = runs["scalable"]
+        if exact is not None:
+            times_exact, outcome_exact, moments_exact = runs["exact"]
+            rows["exact"].append(sum(times_exact))
+            same_decision += outcome[:3] == outcome_exact[:3]
+            same_choice += outcome[3] == outcome_exact[3]
+            errors["cand_mu"].append((moments[0] - moments_exact[0]).abs())
+            errors["cand_sd"].append(
+                (moments[1].clamp_min(0).sqrt() - moments_exact[1].clamp_min(0).sqrt()).abs()
+            )
+        t_decide, t_safe, t_update = times
         t_evidence = timed(
             evidence_episode, learner_model, evidence, space, state, X[new], Y[new, 0]
         )
@@ -189,12 +262,26 @@ def bench(n: int, repeats: int, weighting: str = "precision") -> dict[str, float
         rows["update"].append(t_update)
         rows["kernel"].append(t_kernel)
         rows["solve"].append(t_solve)
-    out = {k: statistics.median(v) * 1e3 for k, v in rows.items()}
+    out = {k: statistics.median(v) * 1e3 if v else float("nan") for k, v in rows.items()}
+    out["speedup"] = out["exact"] / out["episode"]
     out["build"] = build * 1e3
     out["build_evidence"] = build_evidence * 1e3
     out["candidates"] = neighborhood_inputs(space, state, long_seq).shape[0]
     out["groups"] = len(evidence.model.groups())
-    return out
+    out["MB"] = model_megabytes(model)
+    if exact is None:
+        return out, None
+    stats = {
+        "episodes": repeats,
+        "decisions": same_decision / repeats,
+        "choices": same_choice / repeats,
+    }
+    for key, parts in errors.items():
+        values = torch.cat(parts).numpy()
+        stats[key + "_mean"] = float(values.mean())
+        stats[key + "_p99"] = float(np.percentile(values, 99))
+        stats[key + "_max"] = float(values.max())
+    return out, stats
 
 
 def evidence_episode(
@@ -254,12 +341,23 @@ def main() -> None:
         choices=["precision", "reduction"],
         help="the mixture's weighting rule (the learner's default: precision)",
     )
+    parser.add_argument(
+        "--exact-max",
+        type=int,
+        default=10000,
+        help="compare with the Cholesky-factor model up to this n (its cost grows ~n^2.4)",
+    )
     args = parser.parse_args()
     torch.set_num_threads(2)
-    print(f"threads={torch.get_num_threads()}, medians of {args.repeats} episodes, milliseconds")
+    print(
+        f"threads={torch.get_num_threads()}, medians of {args.repeats} episodes, milliseconds; "
+        f"the default model keeps the inverse from {INVERSE_FROM} experiences per component"
+    )
     # Columns: heading, and the figure of bench()'s result (acq+rest is the search's remainder).
     columns = {
         "episode": "episode",
+        "exact": "exact",
+        "x": "speedup",
         "+evidence": "evidence",
         "decide": "decide",
         "search": "search",
@@ -269,16 +367,39 @@ def main() -> None:
         "solve": "solve",
         "acq+rest": "rest",
         "build": "build",
+        "MB": "MB",
     }
     print(" ".join(f"{h:>9}" for h in ("n", *columns)))
+    comparisons = []
     for n in args.sizes:
-        r = bench(n, args.repeats, args.weighting)
+        r, stats = bench(n, args.repeats, args.weighting, compare=n <= args.exact_max)
         r["rest"] = r["search"] - r["kernel"] - r["solve"]
-        print(f"{n:>9} " + " ".join(f"{r[key]:>9.1f}" for key in columns.values()))
+        print(f"{n:>9} " + " ".join(f"{r[key]:>9.1f}" for key in columns.values()), flush=True)
+        if stats is not None:
+            comparisons.append((n, stats))
     print(
         f"candidates per search: {int(r['candidates'])}; outcome GPs (class x sequence): "
         f"{int(r['groups'])}; building them took {r['build_evidence']:.0f} ms"
     )
+    if comparisons:
+        print(
+            "\nagainst the Cholesky-factor model, episode by episode "
+            "(|difference|: mean / p99 / max)"
+        )
+        print(
+            f"{'n':>6} {'episodes':>8} {'same eq.4':>9} {'same pick':>9} "
+            f"{'mean, candidates':>28} {'sd, candidates':>28} "
+            f"{'mean, positives':>28} {'sd, positives':>28}"
+        )
+        for n, st in comparisons:
+            cells = [
+                " / ".join(f"{st[f'{key}_{s}']:.1e}" for s in ("mean", "p99", "max"))
+                for key in ("cand_mu", "cand_sd", "pos_mu", "pos_sd")
+            ]
+            print(
+                f"{n:>6} {st['episodes']:>8} {st['decisions']:>9.0%} {st['choices']:>9.0%} "
+                + " ".join(f"{c:>28}" for c in cells)
+            )
 
 
 if __name__ == "__main__":

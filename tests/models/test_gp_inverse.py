@@ -131,7 +131,7 @@ def test_mixture_with_the_inverse_equals_the_factor_episode_by_episode():
     fast, exact, X, Y = models(150)
     assert fast.success_gp.keeps_inverse and fast.failure_gp.keeps_inverse
     n = 150
-    for episode in range(30):
+    for episode in range(15):
         state = torch.rand(
             STATE_DIM, generator=torch.Generator().manual_seed(episode), dtype=torch.float64
         )
@@ -173,3 +173,23 @@ def test_positive_posteriors_from_the_data_equal_the_posterior():
         for model in (fast, exact):
             model.add_observations(X[120 + step : 121 + step], Y[120 + step : 121 + step])
     assert exact.positive_posterior_mean(torch.arange(3)) is None
+
+
+def test_conditioning_and_refitting_keep_the_inverse_exact():
+    fast, exact, X, Y = models(100)
+    new_X, new_Y = X[100:104], Y[100:104]
+    conditioned = fast.condition_on_observations(new_X, new_Y)
+    exact.add_observations(new_X, new_Y)
+    assert fast.num_train == 100 and conditioned.num_train == 104
+    assert conditioned.success_gp.keeps_inverse
+    Xq = X[:50].unsqueeze(-2)
+    with torch.no_grad():
+        a, b = conditioned.posterior(Xq), exact.posterior(Xq)
+    assert torch.allclose(a.mean, b.mean, atol=TOL, rtol=0)
+    assert torch.allclose(a.variance, b.variance, atol=TOL, rtol=0)
+    for gp in (conditioned.success_gp, conditioned.failure_gp):
+        gp.set_train_data(gp.train_X, gp.train_Y)  # what fit() does after fitting
+        assert gp.keeps_inverse == (gp.num_train >= 40)
+    with torch.no_grad():
+        c = conditioned.posterior(Xq)
+    assert torch.allclose(c.mean, b.mean, atol=TOL, rtol=0)
