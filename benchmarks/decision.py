@@ -166,32 +166,28 @@ def brain_episode(model, space, state, long_seq, new_X, new_Y):
 
 
 def bench(
-    n: int, repeats: int, weighting: str = "precision", compare: bool = True
+    n: int,
+    repeats: int,
+    weighting: str = "precision",
+    compare: bool = True,
+    inverse_from: int | None = INVERSE_FROM,
 ) -> tuple[dict[str, float], dict[str, float] | None]:
     space = action_space(max_length=12)
     X, Y = experiences(space, n + repeats + 1)
     t0 = time.perf_counter()
-    model = MixtureQModel(X[:n], Y[:n], state_dim=STATE_DIM, max_length=12, weighting=weighting)
+    kw = dict(state_dim=STATE_DIM, max_length=12, weighting=weighting)
+    model = MixtureQModel(X[:n], Y[:n], inverse_from=inverse_from, **kw)
     build = time.perf_counter() - t0
     exact = None
     if compare:
-        exact = MixtureQModel(
-            X[:n],
-            Y[:n],
-            state_dim=STATE_DIM,
-            max_length=12,
-            weighting=weighting,
-            inverse_from=None,
-        )
+        exact = MixtureQModel(X[:n], Y[:n], inverse_from=None, **kw)
     evidence = Evidence()
     layout = StateLayout(continuous=(0, 1, 2, 3), context=(4, 5), local=("push",))
     evidence.attach(PartView(space, layout, STATE_DIM, 1.0))
     t0 = time.perf_counter()
     evidence.model.add(X[:n], torch.where(Y[:n, 0] > 0, 1.0, -1.0).to(X))
     build_evidence = time.perf_counter() - t0
-    learner_model = MixtureQModel(
-        X[:n], Y[:n], state_dim=STATE_DIM, max_length=12, weighting=weighting
-    )
+    learner_model = MixtureQModel(X[:n], Y[:n], inverse_from=inverse_from, **kw)
     long_seq = ActionSequence(
         [Step("grasp", "start_1"), Step("displace", "store_a_0")] * 2
         + [Step("grasp", "start_0"), Step("push", "target_0")] * 2
@@ -342,6 +338,12 @@ def main() -> None:
         help="the mixture's weighting rule (the learner's default: precision)",
     )
     parser.add_argument(
+        "--inverse-from",
+        type=int,
+        default=INVERSE_FROM,
+        help="the default model's inverse_from (experiences per component)",
+    )
+    parser.add_argument(
         "--exact-max",
         type=int,
         default=10000,
@@ -351,7 +353,7 @@ def main() -> None:
     torch.set_num_threads(2)
     print(
         f"threads={torch.get_num_threads()}, medians of {args.repeats} episodes, milliseconds; "
-        f"the default model keeps the inverse from {INVERSE_FROM} experiences per component"
+        f"the default model keeps the inverse from {args.inverse_from} experiences per component"
     )
     # Columns: heading, and the figure of bench()'s result (acq+rest is the search's remainder).
     columns = {
@@ -372,7 +374,7 @@ def main() -> None:
     print(" ".join(f"{h:>9}" for h in ("n", *columns)))
     comparisons = []
     for n in args.sizes:
-        r, stats = bench(n, args.repeats, args.weighting, compare=n <= args.exact_max)
+        r, stats = bench(n, args.repeats, args.weighting, n <= args.exact_max, args.inverse_from)
         r["rest"] = r["search"] - r["kernel"] - r["solve"]
         print(f"{n:>9} " + " ".join(f"{r[key]:>9.1f}" for key in columns.values()), flush=True)
         if stats is not None:
