@@ -137,11 +137,14 @@ class ExactGPComponent(Module):
         if self.inverse_from is None or n < self.inverse_from or self.keeps_inverse:
             return
         with torch.no_grad():
+            # LAPACK's potri fills one triangle and PyTorch mirrors it: exactly
+            # symmetric. Dropping the factor first keeps two n x n arrays at most.
             inverse = torch.cholesky_inverse(self._L)
+            self._L = None
             buffer = inverse.new_zeros(self._capacity(n), self._capacity(n))
-            buffer[:n, :n] = 0.5 * (inverse + inverse.mT)
+            buffer[:n, :n] = inverse
+            del inverse
         self._inverse_buffer = buffer
-        self._L = None
 
     @staticmethod
     def _capacity(n: int) -> int:
