@@ -30,7 +30,8 @@ the two models episode by episode: how often eq. (4) made the same decision
 (kind, example, proposal) and the search chose the same sequence, and the
 absolute differences of the posterior mean and standard deviation over the
 search's candidates and over 256 positives per episode (eq. 4's inputs).
-*MB*: the memory of both components' factor or inverse.
+*MB*: the memory of both components' factor or inverse; *peak MB*: the
+process's peak resident memory so far (all models of the run).
 
     python benchmarks/decision.py [--sizes 150 1000 5000] [--repeats 7] [--exact-max 10000]
 """
@@ -39,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import random
+import resource
 import statistics
 import time
 
@@ -265,6 +267,7 @@ def bench(
     out["candidates"] = neighborhood_inputs(space, state, long_seq).shape[0]
     out["groups"] = len(evidence.model.groups())
     out["MB"] = model_megabytes(model)
+    out["peak"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB on Linux
     if exact is None:
         return out, None
     stats = {
@@ -370,6 +373,7 @@ def main() -> None:
         "acq+rest": "rest",
         "build": "build",
         "MB": "MB",
+        "peak MB": "peak",
     }
     print(" ".join(f"{h:>9}" for h in ("n", *columns)))
     comparisons = []
