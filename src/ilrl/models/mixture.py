@@ -49,8 +49,8 @@ __all__ = ["INVERSE_FROM", "WEIGHTINGS", "MixturePosterior", "MixtureQModel"]
 WEIGHTINGS = ("reduction", "precision")
 
 #: The experiences from which a component keeps the inverse (``MixtureQModel(inverse_from=...)``).
-#: Below it the Cholesky factor is as fast, better conditioned, and the learner's
-#: short runs stay bit-identical to the factor's arithmetic.
+#: Below it an episode costs little either way, the factor is the better
+#: conditioned of the two, and the learner's short runs keep the factor's arithmetic.
 INVERSE_FROM = 1000
 
 
@@ -298,6 +298,7 @@ class MixtureQModel(Model):
         self.failure_gp = component(failure_lengthscale, train_X[~success], train_Y[~success])
         self.train_inputs = (train_X,)
         self.train_targets = train_Y.squeeze(-1)
+        self._positive_memo: tuple | None = None
         if fit:
             self.fit()
         self.eval()
@@ -422,7 +423,7 @@ class MixtureQModel(Model):
         # eq. (4), and between two failures only new positives need rows. The
         # failure GP's alpha is a new tensor whenever its data change; the success
         # GP's rows only grow between resets of its data.
-        memo = getattr(self, "_positive_memo", None)
+        memo = self._positive_memo
         if memo is not None and memo[0] is gp_f._alpha and memo[1] == gp_s.data_resets:
             done = memo[2].shape[0]
             new = gp_f.cross_covariance(gp_s.train_X[done:], gp_f.train_X) @ gp_f._alpha
