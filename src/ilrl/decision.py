@@ -140,7 +140,9 @@ def _best_score(
     When ``positives`` are the success GP's own training inputs, a cheap upper
     bound on their posterior means gives a lower bound on their scores; they are
     scored exactly in order of that bound until no unscored one can win. The
-    result is the exact argmin (ties to the lower index).
+    result is the exact argmin (ties to the lower index). A model's
+    ``positive_posterior_mean(index)`` may give those means from its training
+    data (or ``None``: the posterior does).
     """
     bound_fn = getattr(model, "positive_mean_upper_bound", None)
     success_X = getattr(getattr(model, "success_gp", None), "train_X", None)
@@ -156,6 +158,7 @@ def _best_score(
         )
         index = int(scores.argmin())
         return index, float(scores[index])
+    positive_mean = getattr(model, "positive_posterior_mean", None)
     distance = _distances(positives, state, state_dim, state_weights)
     # The slack covers rounding between the bound and the posterior's own arithmetic.
     lower = alpha * (q_max - bound_fn()) + distance - 1e-9
@@ -166,12 +169,35 @@ def _best_score(
         if float(lower[idx[0]]) > best:
             break
         with torch.no_grad():
-            mu = model.posterior(positives[idx].unsqueeze(-2)).mean.reshape(-1)
+            mu = positive_mean(idx) if positive_mean is not None else None
+            if mu is None:
+                mu = model.posterior(positives[idx].unsqueeze(-2)).mean.reshape(-1)
         scores = alpha * (q_max - mu) + distance[idx]
         for i, v in zip(idx.tolist(), scores.tolist(), strict=True):
             if v < best or (v == best and i < best_i):
                 best_i, best = i, v
     return best_i, best
+
+
+def _distinct_codes(positives: Tensor, state: Tensor) -> Tensor:
+    """The distinct sequence encodings of ``positives`` in first-seen order, ``k x 2L``."""
+    if positives.dim() != 2 or positives.shape[0] == 0:
+        raise ValueError(
+            f"best_known_sequence needs a non-empty n x d tensor of positives, got shape "
+            f"{tuple(positives.shape)}; ask for a demonstration first"
+        )
+    codes = positives[:, state.shape[0] :]
+    _, inverse = torch.unique(codes, dim=0, return_inverse=True)
+    rows = torch.arange(codes.shape[0], device=codes.device)
+    first = rows.new_full((int(inverse.max()) + 1,), codes.shape[0])
+    first = first.scatter_reduce(0, inverse, rows, reduce="amin").sort().values
+    return codes[first].to(dtype=state.dtype, device=state.device)
+
+
+def _means_at(model: Model, state: Tensor, codes: Tensor) -> Tensor:
+    X = torch.cat([state.expand(codes.shape[0], -1), codes], dim=-1).unsqueeze(-2)
+    with torch.no_grad():
+        return model.posterior(X).mean.reshape(-1)
 
 
 def known_sequence_means(
@@ -188,17 +214,10 @@ def known_sequence_means(
     Returns:
         The ``k`` sequences and their posterior means, a ``k`` tensor.
     """
-    if positives.dim() != 2 or positives.shape[0] == 0:
-        raise ValueError(
-            f"best_known_sequence needs a non-empty n x d tensor of positives, got shape "
-            f"{tuple(positives.shape)}; ask for a demonstration first"
-        )
-    sequences = list(dict.fromkeys(space.decode(positives[:, state.shape[0] :])))
-    A = space.encode(sequences, dtype=state.dtype, device=state.device)
-    X = torch.cat([state.expand(A.shape[0], -1), A], dim=-1).unsqueeze(-2)
-    with torch.no_grad():
-        mu = model.posterior(X).mean.reshape(-1)
-    return sequences, mu
+    # Decoding is Python work per row, and encode gives one row per sequence:
+    # the distinct rows are the distinct sequences, decoded once each.
+    codes = _distinct_codes(positives, state)
+    return space.decode(codes), _means_at(model, state, codes)
 
 
 def best_known_sequence(
@@ -215,8 +234,8 @@ def best_known_sequence(
     Returns:
         The sequence with the highest posterior mean at ``state`` (ties: the first).
     """
-    sequences, mu = known_sequence_means(model, space, state, positives)
-    return sequences[int(mu.argmax())]
+    codes = _distinct_codes(positives, state)
+    return space.decode(codes[int(_means_at(model, state, codes).argmax())])[0]
 
 
 def decide(
