@@ -185,11 +185,17 @@ def bench(
         exact = MixtureQModel(X[:n], Y[:n], inverse_from=None, **kw)
     evidence = Evidence()
     layout = StateLayout(continuous=(0, 1, 2, 3), context=(4, 5), local=("push",))
-    evidence.attach(PartView(space, layout, STATE_DIM, 1.0))
+    learner_model = MixtureQModel(X[:n], Y[:n], inverse_from=inverse_from, **kw)
+
+    def value(inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        with torch.no_grad():
+            posterior = learner_model.posterior(inputs.unsqueeze(-2))
+        return posterior.mean.reshape(-1), posterior.variance.reshape(-1)
+
+    evidence.attach(PartView(space, layout, STATE_DIM, 1.0, value))
     t0 = time.perf_counter()
     evidence.model.add(X[:n], torch.where(Y[:n, 0] > 0, 1.0, -1.0).to(X))
     build_evidence = time.perf_counter() - t0
-    learner_model = MixtureQModel(X[:n], Y[:n], inverse_from=inverse_from, **kw)
     long_seq = ActionSequence(
         [Step("grasp", "start_1"), Step("displace", "store_a_0")] * 2
         + [Step("grasp", "start_0"), Step("push", "target_0")] * 2

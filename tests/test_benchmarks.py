@@ -1,0 +1,31 @@
+"""The benchmark scripts run: an interface change they miss breaks a test, not a timing."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_the_decision_benchmark_runs_at_a_small_size():
+    done = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "benchmarks" / "decision.py"),
+            "--sizes",
+            "40",
+            "--repeats",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+    )
+    assert done.returncode == 0, done.stderr
+    rows = [line.split() for line in done.stdout.splitlines()]
+    # the table's row for n = 40: a median for every column
+    row = next(r for r in rows if r and r[0] == "40")
+    assert len(row) > 5
