@@ -159,7 +159,7 @@ def test_a_decay_constraint_of_ones_own_is_used():
     assert float(k.raw_decay_constraint.lower_bound) == pytest.approx(0.2)
     with torch.no_grad():
         k.raw_decay.fill_(50.0)  # the top of the constraint's range
-    assert float(k.decay) == pytest.approx(0.6)
+    assert float(k.decay.detach()) == pytest.approx(0.6)
 
 
 def test_decay_interval_keeps_its_initial_value():

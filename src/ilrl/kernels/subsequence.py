@@ -395,7 +395,7 @@ def sequence_covariance(
     decay64 = decay_t.to(device="cpu", dtype=torch.float64)
     if bool(((decay64 <= 0) | (decay64 > 1) | ~torch.isfinite(decay64)).any()):
         raise ValueError(f"decay must lie in (0, 1], got {decay64.detach().tolist()}")
-    _check_no_overflow(x1, x2, float(decay64.max()), order)
+    _check_no_overflow(x1, x2, float(decay64.detach().max()), order)
 
     tail = 1 if diag else 2
     if decay64.numel() == 1:
