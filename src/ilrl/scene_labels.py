@@ -30,6 +30,7 @@ import numpy as np
 __all__ = [
     "Label",
     "SceneLayers",
+    "check_size",
     "draw_labels",
     "draw_outline",
     "label_scene",
@@ -88,6 +89,18 @@ class SceneLayers:
     points: Mapping[str, tuple[float, float]]
     keep_clear: Mapping[str, np.ndarray] = field(default_factory=dict)
     texts: Mapping[str, str] = field(default_factory=dict)
+
+
+def check_size(size: Sequence[int] | None) -> None:
+    """Refuse a picture size that is not ``(width, height)`` in 16..2048 pixels (``None``: any).
+
+    Raises:
+        ValueError: Naming the size given.
+    """
+    if size is not None and not (
+        len(size) == 2 and all(isinstance(v, int) and 16 <= v <= 2048 for v in size)
+    ):
+        raise ValueError(f"size must be (width, height) in 16..2048 pixels, got {size!r}")
 
 
 def overlap(box: Sequence[int], mask: np.ndarray) -> int:

@@ -33,7 +33,7 @@ except ImportError as error:  # pragma: no cover - depends on the installation
     ) from error
 
 from ilrl.actions import ActionSequence
-from ilrl.scene_labels import SceneLayers, draw_outline
+from ilrl.scene_labels import SceneLayers, check_size, draw_outline
 from ilrl.tasks.panda.executor import ExecutionResult, Executor
 from ilrl.tasks.panda.robot import FINGER_OPEN, REST_JOINTS, Panda
 from ilrl.tasks.panda.sim import PandaSim
@@ -349,10 +349,7 @@ class PandaShelfEnv(gym.Env):
             :class:`~ilrl.scene_labels.SceneLayers`; ``points`` are the
             reference points' pixels (:meth:`reference_positions`).
         """
-        if size is not None and not (
-            len(size) == 2 and all(isinstance(v, int) and 16 <= v <= 2048 for v in size)
-        ):
-            raise ValueError(f"size must be (width, height) in 16..2048 pixels, got {size!r}")
+        check_size(size)
         self._require_open()
         if self._task is None:
             raise RuntimeError("call reset() first: there is no task yet")

@@ -49,7 +49,7 @@ except ImportError as error:  # pragma: no cover - depends on the installation
 
 from ilrl.actions import ActionSequence
 from ilrl.motion import MotionModel, Scene
-from ilrl.scene_labels import SceneLayers, draw_outline
+from ilrl.scene_labels import SceneLayers, check_size, draw_outline
 from ilrl.tasks.layout import StateLayout
 from ilrl.tasks.spaces import SequenceSpace
 from ilrl.tasks.tabletop.bullet import BulletSim, project
@@ -619,10 +619,7 @@ class TabletopStackEnv(gym.Env):
         self, size: tuple[int, int] | None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The task's initial scene rendered with its buffers; the world is as it was after."""
-        if size is not None and not (
-            len(size) == 2 and all(isinstance(v, int) and 16 <= v <= 2048 for v in size)
-        ):
-            raise ValueError(f"size must be (width, height) in 16..2048 pixels, got {size!r}")
+        check_size(size)
         self._require_open()
         if self._task is None:
             raise RuntimeError("call reset() first: there is no task yet")
