@@ -9,7 +9,14 @@ import pytest
 
 pytest.importorskip("PIL")
 
-from ilrl.scene_labels import SceneLayers, draw_labels, label_scene, overlap, place_labels
+from ilrl.scene_labels import (
+    SceneLayers,
+    check_size,
+    draw_labels,
+    label_scene,
+    overlap,
+    place_labels,
+)
 
 W, H = 480, 360
 
@@ -97,3 +104,11 @@ def test_overlap_counts_the_pixels_a_box_hides_and_clips_at_the_border():
     assert overlap((0, 0, 10, 10), mask) == 12
     assert overlap((5, 3, 20, 20), mask) == 4
     assert overlap((-5, -5, 3, 3), mask) == 0
+
+
+@pytest.mark.parametrize("size", [(15, 100), (100, 2049), (100,), (100.0, 100), (1, 2, 3)])
+def test_a_picture_size_outside_16_to_2048_pixels_is_refused(size):
+    with pytest.raises(ValueError, match=r"^size must be \(width, height\) in 16\.\.2048 pixels"):
+        check_size(size)
+    check_size(None)
+    check_size((16, 2048))
