@@ -482,7 +482,7 @@ def test_a_schema_4_store_is_refused_naming_both_versions(tmp_path: Path):
     conn = sqlite3.connect(path)
     conn.execute("PRAGMA user_version=4")
     conn.close()
-    with pytest.raises(OlderSchemaError, match=r"store schema 4; this ilrl reads schema 5"):
+    with pytest.raises(OlderSchemaError, match=r"store schema 4; this ilrl reads schema 6"):
         ExperienceStore.open(path)
 
 

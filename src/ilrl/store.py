@@ -23,11 +23,35 @@ Copying a live run
     ``experience.sqlite`` together with its ``-wal`` file (and ``-shm``), or be
     made with ``sqlite3 experience.sqlite ".backup copy.sqlite"``; after a
     clean end (or Ctrl-C) the ``.sqlite`` file alone holds every episode.
-    An episode that holds a person's answer is committed with
-    ``append(..., checkpoint=True)`` (``ilrl run`` does so for every teacher
-    but the scripted one): it is in the ``.sqlite`` file itself when
-    ``append`` returns, so a lost ``-wal`` file never takes an answer that
-    cannot be asked again.
+
+A person's answers: what is durable when
+    A person cannot be asked the same question again, so their answers are
+    kept in the ``.sqlite`` file itself, not only in the log (``ilrl run``
+    does this for every teacher but the scripted one, whose answers are
+    simply given again on a resume):
+
+    - *as each answer is given*, before the robot acts on it:
+      :meth:`ExperienceStore.record_answer` commits it to the ``answers``
+      table and checkpoints the log into the file before it returns. A run
+      killed while its episode runs (``kill -9`` included), even with its
+      ``-wal`` file removed afterwards, keeps the answer;
+      :meth:`~ExperienceStore.pending_answers` gives it back, and ``ilrl run
+      --resume`` reruns the episode with it instead of asking again
+      (:mod:`ilrl.experiments.durable`);
+    - *when the episode commits*: :meth:`~ExperienceStore.append` clears its
+      answers in the transaction that stores the episode, and with
+      ``checkpoint=True`` (an episode that holds a person's answer) moves
+      the episode into the file too.
+
+    Either way a lost ``-wal`` file never takes an answer: where it takes an
+    episode that was not yet in the file, the file still holds that
+    episode's answers as pending, and the resume runs it again with them, to
+    the same result. A checkpoint waits at most a second for
+    another process that reads the store (``sqlite3``, a report); one that
+    holds a snapshot from before the answer longer keeps it in the log,
+    committed but not yet in the file: a :class:`StoreWarning` says so (``ilrl
+    run`` prints it as one ``warning:`` line), and the next checkpoint (the
+    next answer, the episode's commit, or the end of the run) moves it.
 
 Refusals
     A store is checked when it is opened (a regular file, never a FIFO or a
@@ -42,11 +66,13 @@ Episode numbers
     Episodes are numbered from 1, as in the paper ("demonstrations asked in
     episodes 1, 3 and 7"), and must be appended consecutively: 1, 2, 3, ...
 
-Schema (version 5)
+Schema (version 6)
     A store of an older schema is refused, with a message naming both
     versions: schema 2 holds learner settings of another method
-    (``meta.config``), and schema 4 has no ``corrects`` column, nor
-    autonomous episodes that a person let run, stopped or marked wrong.
+    (``meta.config``), schema 4 has no ``corrects`` column, nor
+    autonomous episodes that a person let run, stopped or marked wrong, and
+    schema 5 has no ``answers`` table (a person's answers were stored only
+    with their episode, once the robot had executed it).
 
     ``PRAGMA application_id`` is ``0x494C524C`` ("ILRL") and
     ``PRAGMA user_version`` the schema version; the ``meta`` table (``key``,
@@ -77,6 +103,16 @@ Schema (version 5)
     ``[x, y, z]``). Read them with ``numpy.load(io.BytesIO(blob),
     allow_pickle=False)``; no pickle is ever written or read.
 
+    ``answers``: a person's answers in the episode being run, kept until it
+    commits (:class:`PendingAnswer`), keyed by ``episode`` and ``position``
+    (0, 1, ... in the order given): ``kind`` (one of :data:`ANSWER_KINDS`),
+    ``value`` (JSON: ``true``/``false`` for ``judge``, ``"go"``, ``"stop"``
+    or ``"later"`` for ``permit``, the episode number for ``marked_wrong``;
+    for ``demonstrate`` an object of ``intended`` (text or ``null``),
+    ``exact``, ``metadata`` and ``references``), and for a demonstration its
+    trajectory as ``t``, ``hand`` and ``gripper`` ``.npy`` BLOBs, as in
+    ``demonstrations`` (else NULL).
+
 Example:
     >>> import tempfile, pathlib
     >>> from ilrl.actions import ActionSequence
@@ -104,6 +140,7 @@ import os
 import secrets
 import sqlite3
 import stat
+import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -114,6 +151,7 @@ from typing import Any
 import numpy as np
 
 from ilrl.actions import ActionSequence
+from ilrl.demonstrations.trajectory import Demonstration
 from ilrl.files import atomic_output, describe_os_error, fsync_directory
 from ilrl.motion import Trajectory
 from ilrl.records import (
@@ -127,6 +165,7 @@ from ilrl.records import (
 )
 
 __all__ = [
+    "ANSWER_KINDS",
     "APPLICATION_ID",
     "LOCK_TIMEOUT_S",
     "SCHEMA_VERSION",
@@ -135,13 +174,15 @@ __all__ = [
     "NewerSchemaError",
     "NotAStoreError",
     "OlderSchemaError",
+    "PendingAnswer",
     "StoreError",
     "StoreIsADirectoryError",
     "StoreMeta",
+    "StoreWarning",
 ]
 
 #: The schema version this ilrl writes and the newest it reads.
-SCHEMA_VERSION = 5
+SCHEMA_VERSION = 6
 #: SQLite's application id for ilrl stores: the bytes "ILRL".
 APPLICATION_ID = 0x494C524C
 #: The ``application`` value of the ``meta`` table.
@@ -150,6 +191,13 @@ _MAGIC = "ilrl.experience"
 STORE_FILENAME = "experience.sqlite"
 
 _SQLITE_HEADER = b"SQLite format 3\x00"
+
+#: The teacher calls whose answers a person gives (:mod:`ilrl.teaching`), which
+#: :meth:`ExperienceStore.record_answer` keeps until their episode commits.
+ANSWER_KINDS = ("judge", "demonstrate", "permit", "marked_wrong")
+#: The ``permit`` answers a person gives (:class:`~ilrl.teaching.Permission`'s
+#: values; ``run`` is no answer: nobody was asked).
+_PERMISSIONS = ("go", "stop", "later")
 
 _SCHEMA = """
 CREATE TABLE meta (
@@ -180,6 +228,16 @@ CREATE TABLE demonstrations (
     gripper    BLOB NOT NULL,
     "references" TEXT NOT NULL
 );
+CREATE TABLE answers (
+    episode  INTEGER NOT NULL,
+    position INTEGER NOT NULL,
+    kind     TEXT    NOT NULL CHECK (kind IN ('judge', 'demonstrate', 'permit', 'marked_wrong')),
+    value    TEXT    NOT NULL,
+    t        BLOB,
+    hand     BLOB,
+    gripper  BLOB,
+    PRIMARY KEY (episode, position)
+);
 """
 
 
@@ -197,6 +255,11 @@ class StoreIsADirectoryError(NotAStoreError, IsADirectoryError):
 
 class NewerSchemaError(StoreError):
     """The store was written by a newer ilrl, with a schema this one cannot read."""
+
+
+class StoreWarning(UserWarning):
+    """Something a person should know of the store, though nothing was lost (yet): a
+    person's answer that a reader kept in the ``-wal`` file, for example."""
 
 
 class OlderSchemaError(StoreError):
@@ -244,6 +307,23 @@ class StoreMeta:
                 if old != new:
                     out.append(f"config {key}: stored {old!r}, requested {new!r}")
         return out
+
+
+@dataclass(frozen=True)
+class PendingAnswer:
+    """A person's answer in an episode that is not committed yet.
+
+    Attributes:
+        kind: The teacher call it answers, one of :data:`ANSWER_KINDS`.
+        value: The answer: a bool (``judge``), a
+            :class:`~ilrl.demonstrations.Demonstration` (``demonstrate``), the
+            :class:`~ilrl.teaching.Permission`'s value ``"go"``, ``"stop"`` or
+            ``"later"`` (``permit``), or the number of the episode marked
+            wrong (``marked_wrong``).
+    """
+
+    kind: str
+    value: Any
 
 
 def _flatten(obj: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -401,6 +481,7 @@ def _tables() -> dict[str, tuple[str, ...]]:
         "meta": ("key", "value"),
         "episodes": _EPISODE_FIELDS,
         "demonstrations": tuple(name.strip('"') for name in _DEMO_FIELDS),
+        "answers": _ANSWER_FIELDS,
     }
 
 
@@ -926,6 +1007,8 @@ class ExperienceStore:
                     f"INSERT INTO demonstrations ({_DEMO_COLUMNS}) VALUES ({_DEMO_MARKS})",
                     demo_row,
                 )
+            # The episode now holds its answers: they are no longer pending.
+            db.execute("DELETE FROM answers WHERE episode <= ?", (episode.episode,))
             if self._before_commit is not None:
                 self._before_commit(episode)
             db.execute("COMMIT")
@@ -935,7 +1018,81 @@ class ExperienceStore:
                 db.execute("ROLLBACK")
             raise
         if checkpoint:
-            self.checkpoint()
+            self._checkpoint_or_warn(f"episode {episode.episode}")
+
+    def record_answer(self, episode: int, kind: str, value: Any) -> None:
+        """Keep a person's answer in episode ``episode``, which is about to run, durably.
+
+        Committed and checkpointed into the store's own file (:meth:`checkpoint`)
+        before this returns, so that neither ``kill -9`` nor the loss of the
+        ``-wal`` file afterwards takes it: a person cannot be asked again the
+        same way. The answers of an episode are kept in the order given and
+        cleared in the transaction that commits the episode (:meth:`append`);
+        until then :meth:`pending_answers` gives them back, for a resumed run
+        to use instead of asking again.
+
+        Args:
+            episode: The episode being run: :attr:`next_episode`.
+            kind: The teacher call answered, one of :data:`ANSWER_KINDS`.
+            value: The answer, as :class:`PendingAnswer` describes it.
+
+        Raises:
+            StoreError: For another episode than the next, a read-only store,
+                or an answer that is not of its kind.
+        """
+        if self._read_only:
+            raise StoreError(f"{self._path} was opened read-only; open it with read_only=False")
+        row = _answer_row(kind, value)
+        db = self._db
+        db.execute("BEGIN IMMEDIATE")
+        try:
+            expected = self.next_episode
+            if isinstance(episode, bool) or not isinstance(episode, int) or episode != expected:
+                raise StoreError(
+                    f"cannot keep an answer of episode {episode!r} in {self._path}: the "
+                    f"episode being run is {expected} (store.next_episode)"
+                )
+            (position,) = db.execute(
+                "SELECT COUNT(*) FROM answers WHERE episode = ?", (episode,)
+            ).fetchone()
+            db.execute(
+                f"INSERT INTO answers ({_ANSWER_COLUMNS}) VALUES ({_ANSWER_MARKS})",
+                (episode, position, *row),
+            )
+            db.execute("COMMIT")
+        except BaseException:
+            with contextlib.suppress(sqlite3.Error):
+                db.execute("ROLLBACK")
+            raise
+        self._checkpoint_or_warn(f"episode {episode}'s answer")
+
+    def pending_answers(self) -> list[PendingAnswer]:
+        """A person's answers kept for :attr:`next_episode`, in the order given (empty if none).
+
+        Answers of episodes already committed are never pending (:meth:`append`
+        clears them).
+
+        Raises:
+            StoreError: For a row that cannot be read (the message names it).
+        """
+        rows = self._db.execute(
+            f"SELECT {_ANSWER_COLUMNS} FROM answers WHERE episode = ? ORDER BY position",
+            (self.next_episode,),
+        ).fetchall()
+        return [self._answer(row) for row in rows]
+
+    def _checkpoint_or_warn(self, what: str) -> None:
+        """Checkpoint for a person's answer; tell the person, in one line, when it cannot be."""
+        if self.checkpoint():
+            return
+        warnings.warn(
+            f"{self._path}: another process reading the store kept {what} from its own file "
+            f"for {_CHECKPOINT_WAIT_MS / 1000:g} s: it is committed, but only in "
+            f"{self._path.name}-wal until the next checkpoint (the next answer, the next "
+            f"episode, or the end of the run): do not remove or leave behind that file",
+            StoreWarning,
+            stacklevel=3,
+        )
 
     def checkpoint(self) -> bool:
         """Move every committed episode from the ``-wal`` file into the store's own file.
@@ -948,8 +1105,9 @@ class ExperienceStore:
 
         Returns:
             Whether every committed page reached the file (``False`` when another
-            connection's read transaction kept SQLite from copying all of them;
-            they stay in the log, as durable as before).
+            connection's read transaction, begun before the last commit, kept
+            SQLite from copying all of them for a second; they stay in the log,
+            as durable as before, and the next checkpoint copies them).
 
         Raises:
             StoreError: If the store is read-only.
@@ -962,10 +1120,13 @@ class ExperienceStore:
         # second here, not LOCK_TIMEOUT_S, so that a reader never stalls a person's run.
         db.execute(f"PRAGMA busy_timeout={_CHECKPOINT_WAIT_MS}")
         try:
-            busy, _, _ = db.execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchone()
+            busy, logged, copied = db.execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchone()
         finally:
             db.execute(f"PRAGMA busy_timeout={int(LOCK_TIMEOUT_S * 1000)}")
-        return not busy
+        # A reader of the newest snapshot lets every page be copied (and the file
+        # fsynced) but keeps the log from being emptied: busy, yet nothing is lost
+        # with the -wal file. Only pages left uncopied are.
+        return not busy or (logged >= 0 and copied == logged)
 
     # --------------------------------------------------------------- reading
     def _episode(self, row: tuple[Any, ...]) -> Episode:
@@ -1039,6 +1200,41 @@ class ExperienceStore:
             )
         except (TypeError, ValueError) as exc:
             raise StoreError(f"{what} cannot be read: {_clip(str(exc))}") from None
+
+    def _answer(self, row: tuple[Any, ...]) -> PendingAnswer:
+        episode, position, kind = row[0], row[1], row[2]
+        what = f"{self._path}: answer {position} of episode {episode}"
+        value = _json(row[3], what)
+        try:
+            if kind == "judge" and isinstance(value, bool):
+                return PendingAnswer(kind, value)
+            if kind == "permit" and value in _PERMISSIONS:
+                return PendingAnswer(kind, value)
+            if kind == "marked_wrong" and type(value) is int:
+                return PendingAnswer(kind, value)
+            if kind == "demonstrate" and isinstance(value, dict):
+                refs = value["references"]
+                if not isinstance(refs, dict):
+                    raise TypeError(f"its references are a JSON {type(refs).__name__}")
+                trajectory = Trajectory(
+                    t=_from_npy(row[4], f"{what} (t)", np.float64, 1),
+                    hand=_from_npy(row[5], f"{what} (hand)", np.float64, 2),
+                    gripper=_from_npy(row[6], f"{what} (gripper)", np.bool_, 1),
+                    references={k: np.asarray(v, float) for k, v in refs.items()},
+                )
+                intended = value["intended"]
+                return PendingAnswer(
+                    kind,
+                    Demonstration(
+                        trajectory,
+                        None if intended is None else ActionSequence.parse(intended),
+                        value["metadata"],
+                        exact=value["exact"],
+                    ),
+                )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise StoreError(f"{what} cannot be read: {_clip(str(exc))}") from None
+        raise StoreError(f"{what} is no {kind} answer ilrl writes: {_clip(str(row[3]))}")
 
     def demonstrations(self) -> Iterator[tuple[int, DemonstrationRecord]]:
         """Every stored demonstration as ``(episode number, record)``, in order."""
@@ -1170,6 +1366,9 @@ _DEMO_FIELDS = (
 )
 _DEMO_COLUMNS = ", ".join(_DEMO_FIELDS)
 _DEMO_MARKS = ", ".join("?" for _ in _DEMO_FIELDS)
+_ANSWER_FIELDS = ("episode", "position", "kind", "value", "t", "hand", "gripper")
+_ANSWER_COLUMNS = ", ".join(_ANSWER_FIELDS)
+_ANSWER_MARKS = ", ".join("?" for _ in _ANSWER_FIELDS)
 
 
 def _episode_row(ep: Episode) -> tuple[Any, ...]:
@@ -1202,3 +1401,45 @@ def _demonstration_row(ep: Episode, demo: DemonstrationRecord) -> tuple[Any, ...
         _npy(traj.gripper),
         json.dumps({k: [float(x) for x in v] for k, v in traj.references.items()}),
     )
+
+
+def _answer_row(kind: str, value: Any) -> tuple[Any, ...]:
+    """An answer's ``kind``, ``value``, ``t``, ``hand`` and ``gripper`` columns.
+
+    Raises:
+        StoreError: For an unknown kind or a value that is not of its kind.
+    """
+    if kind not in ANSWER_KINDS:
+        raise StoreError(f"{kind!r} is no kind of answer; the kinds are {', '.join(ANSWER_KINDS)}")
+    blobs: tuple[Any, ...] = (None, None, None)
+    if kind == "judge" and isinstance(value, bool | np.bool_):
+        text = json.dumps(bool(value))
+    elif kind == "permit" and str(getattr(value, "value", value)) in _PERMISSIONS:
+        text = json.dumps(str(getattr(value, "value", value)))
+    elif (
+        kind == "marked_wrong"
+        and isinstance(value, int | np.integer)
+        and not isinstance(value, bool)
+        and value >= FIRST_EPISODE
+    ):
+        text = json.dumps(int(value))
+    elif kind == "demonstrate" and isinstance(value, Demonstration):
+        traj = value.trajectory
+        try:
+            metadata = _json_object("a demonstration's metadata", value.metadata)
+        except (TypeError, ValueError) as exc:
+            raise StoreError(str(exc)) from None
+        text = json.dumps(
+            {
+                "intended": _text(value.intended),
+                "exact": value.exact,
+                "metadata": metadata,
+                "references": {k: [float(x) for x in v] for k, v in traj.references.items()},
+            },
+            sort_keys=True,
+        )
+        blobs = (_npy(traj.t), _npy(traj.hand), _npy(traj.gripper))
+    else:
+        shown = _clip(repr(value), 80)
+        raise StoreError(f"{shown} is no {kind} answer ({type(value).__name__})")
+    return (kind, text, *blobs)
