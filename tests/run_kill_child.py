@@ -13,6 +13,9 @@ until it is killed. ``POINT`` is one of:
 - ``txn:N``: inside the transaction of episode ``N``, after its rows are
   inserted and before the commit;
 - ``commit:N``: just after episode ``N`` was committed;
+- ``answer:N`` / ``answer:N:K``: just after a person's first (``K``-th) answer
+  in episode ``N`` was kept (``ExperienceStore.record_answer``), before the
+  robot acts on it;
 - ``before:OP:NAME`` / ``after:OP:NAME``: just before or after ``os.OP``
   (``link`` or ``replace``) moves a file to the name ``NAME`` in the run's
   directory: ``experience.sqlite`` (the store's creation, built at a temporary
@@ -48,6 +51,17 @@ def _hook(point: str) -> None:
             _pause(point)
 
     ExperienceStore.append = append  # type: ignore[method-assign]
+
+    real_record = ExperienceStore.record_answer
+    kept: dict[int, int] = {}
+
+    def record_answer(self, episode, kind, value):  # type: ignore[no-untyped-def]
+        real_record(self, episode, kind, value)
+        n = kept[episode] = kept.get(episode, 0) + 1
+        if point == f"answer:{episode}:{n}" or (point == f"answer:{episode}" and n == 1):
+            _pause(point)
+
+    ExperienceStore.record_answer = record_answer  # type: ignore[method-assign]
 
     def moving(op: str):  # type: ignore[no-untyped-def]
         real = getattr(os, op)

@@ -32,6 +32,14 @@ Resuming
     experiment's *name* instead of a configuration resumes with the stored
     settings.
 
+A person's answers
+    With any teacher but the scripted one, each answer is kept in the store
+    (:meth:`~ilrl.store.ExperienceStore.record_answer`) before the learner
+    acts on it, and the answers of the episode a resume starts with, if it
+    was killed after they were given, are used again instead of asking
+    (:mod:`ilrl.experiments.durable`; one line on stderr says which). So the
+    resumed run is the uninterrupted one with the same answers.
+
 Learners
     ``learner`` names the learner (:data:`ilrl.baselines.LEARNERS`): ``ilrl``
     (the default), ``paper`` (the configuration with ``[learner] preset =
@@ -62,6 +70,7 @@ import sys
 import threading
 import time
 import traceback
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -73,6 +82,7 @@ from ilrl.experiments.config import (
     ExperimentConfig,
     default_config,
 )
+from ilrl.experiments.durable import DurableTeacher, describe_answers
 from ilrl.experiments.figures import FIGURES, POLICY_MAP, POLICY_MAP_DATA
 from ilrl.experiments.summary import summarize
 from ilrl.files import (
@@ -81,7 +91,7 @@ from ilrl.files import (
     hold_directory,
     remove_stale_temporaries,
 )
-from ilrl.store import STORE_FILENAME, ExperienceStore, StoreError
+from ilrl.store import STORE_FILENAME, ExperienceStore, StoreError, StoreWarning
 
 __all__ = [
     "OUTPUT_FILES",
@@ -147,9 +157,11 @@ class _CommitFailed(Exception):
     """The store could not take an episode (a full disk, ...): no crash of the episode, which
     ran; the run stops and can continue (--resume) once the cause is removed."""
 
-    def __init__(self, reason: str, episode: int) -> None:
+    def __init__(self, reason: str, episode: int, action: str = "") -> None:
         super().__init__(reason)
         self.episode = episode
+        #: What could not be done, e.g. "commit episode 3".
+        self.action = action or f"commit episode {episode}"
 
 
 class Terminated(KeyboardInterrupt):
@@ -839,6 +851,23 @@ def run_experiment(
         raise RunError(f"the run in {out} cannot go on: {describe_os_error(exc)}") from None
 
 
+@contextlib.contextmanager
+def _store_warnings_in_one_line() -> Any:
+    """Show a :class:`~ilrl.store.StoreWarning` as the run's other warnings: one line on stderr."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("always", StoreWarning)
+        shown = warnings.showwarning
+
+        def show(message: Any, category: Any, *args: Any, **kwargs: Any) -> None:
+            if issubclass(category, StoreWarning):
+                print(f"warning: {message}", file=sys.stderr, flush=True)
+            else:
+                shown(message, category, *args, **kwargs)
+
+        warnings.showwarning = show
+        yield
+
+
 class _Signals:
     """SIGTERM as Ctrl-C: raised as :class:`Terminated` while ``armed``, else remembered."""
 
@@ -981,10 +1010,37 @@ def _run_locked(
             if teacher == "scripted":
                 teacher_obj = wrap_teacher(teacher_obj, config, seed)
 
-            # A person's answers cannot be asked again: each episode that holds one is
-            # checkpointed into the store's own file at once, so that it survives even
-            # the loss of the -wal file after a kill. Scripted answers are rerun.
+            # A person's answers cannot be asked again: each is kept in the store's own
+            # file before the robot acts on it (and the episode that holds them is
+            # checkpointed when it commits), so that neither a kill nor the loss of the
+            # -wal file after it takes one. Scripted answers are rerun.
             durable = teacher != "scripted"
+            if durable:
+                pending = store.pending_answers() if len(done) < total else []
+                if pending:
+                    print(
+                        f"episode {store.next_episode}: the answers given in it before the run "
+                        f"stopped ({describe_answers(pending)}) are used; they are not asked "
+                        f"again",
+                        file=sys.stderr,
+                    )
+
+                def record(kind: str, value: Any) -> None:
+                    t = time.perf_counter()
+                    number = store.next_episode
+                    try:
+                        store.record_answer(number, kind, value)
+                    except (OSError, sqlite3.Error) as exc:
+                        action = f"keep the answer given in episode {number}"
+                        raise _CommitFailed(describe_os_error(exc), number, action) from None
+                    timings["store"] += time.perf_counter() - t
+
+                teacher_obj = DurableTeacher(
+                    teacher_obj,
+                    record,
+                    pending,
+                    mismatch=lambda line: print(f"warning: {line}", file=sys.stderr),
+                )
 
             def commit(outcome: Any) -> None:
                 t = time.perf_counter()
@@ -1018,8 +1074,9 @@ def _run_locked(
             paced = bool(getattr(teacher_obj, "paced_by_a_person", False))
             progress_bar = _Progress(total, done, mode, desc, stream, paced)
             try:
-                for _ in range(total - len(done)):
-                    learner_obj.run_episode()
+                with _store_warnings_in_one_line():
+                    for _ in range(total - len(done)):
+                        learner_obj.run_episode()
             except TeacherQuit:
                 interrupted = "teacher quit"
             except Terminated:
@@ -1057,7 +1114,7 @@ def _run_locked(
             # The store stayed as it was (the failed transaction was rolled back);
             # outputs on that file system would fail the same way.
             raise RunError(
-                f"cannot commit episode {commit_failed.episode} to {store.path}: "
+                f"cannot {commit_failed.action} to {store.path}: "
                 f"{commit_failed}. The {n_stored} committed episodes are kept; once it is "
                 f"fixed, continue with --resume"
             )

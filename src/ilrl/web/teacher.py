@@ -357,6 +357,9 @@ class WebTeacher:
         self.timings["animation"].append(time.perf_counter() - t0)
         with self._lock:
             self.episodes.append(ep)
+            if ep.corrects is not None:
+                # A mark this console never saw (a resumed run's kept answer) is marked too.
+                self._marked.add(ep.corrects)
         self._publish(
             last={
                 "episode": ep.episode,
