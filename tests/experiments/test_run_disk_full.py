@@ -28,8 +28,8 @@ from ilrl.store import STORE_FILENAME, ExperienceStore
 ARGV = ["run", "single-box", "--episodes", "2", "--quiet", "--no-figures", "--out"]
 
 
-def run(out: Path, capsys) -> tuple[int, str]:
-    rc = main([*ARGV, str(out)])
+def run(out: Path, capsys, *more: str) -> tuple[int, str]:
+    rc = main([*ARGV, str(out), *more])
     err = capsys.readouterr().err
     assert "Traceback" not in err
     return rc, err
@@ -116,3 +116,33 @@ def test_a_full_disk_at_the_outputs(tmp_path: Path, capsys, monkeypatch):
     assert intact(out) == 2
     assert not (out / "episodes.csv").exists()  # never half of it
     no_temporaries(out)
+
+
+def test_a_full_disk_when_a_persons_answer_is_kept_stops_the_run_before_it_acts(
+    tmp_path: Path, capsys, monkeypatch
+):
+    import io
+
+    real = ExperienceStore.record_answer
+
+    def record_answer(self, episode, kind, value):
+        if episode == 2:
+            raise sqlite3.OperationalError("database or disk is full")
+        real(self, episode, kind, value)
+
+    monkeypatch.setattr(ExperienceStore, "record_answer", record_answer)
+    for name in ("DISPLAY", "WAYLAND_DISPLAY"):  # the terminal teacher: no window
+        monkeypatch.delenv(name, raising=False)
+    sequence = "grasp:start_0 displace:target_0 retract:rest"
+    monkeypatch.setattr("sys.stdin", io.StringIO(f"{sequence}\ny\n"))
+    out = tmp_path / "run"
+    rc, err = run(out, capsys, "--teacher", "terminal")
+    assert rc == 2
+    line = one_line(err)
+    assert f"cannot keep episode 2's answer in {out / STORE_FILENAME}" in line
+    assert "the disk is full" in line and "--resume" in line
+    assert intact(out) == 1  # episode 2 was not run on an answer that was not kept
+    monkeypatch.setattr(ExperienceStore, "record_answer", real)
+    monkeypatch.setattr("sys.stdin", io.StringIO("y\n"))
+    rc = main([*ARGV, str(out), "--teacher", "terminal", "--resume"])
+    assert rc == 0 and intact(out) == 2

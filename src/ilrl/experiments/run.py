@@ -160,8 +160,8 @@ class _CommitFailed(Exception):
     def __init__(self, reason: str, episode: int, action: str = "") -> None:
         super().__init__(reason)
         self.episode = episode
-        #: What could not be done, e.g. "commit episode 3".
-        self.action = action or f"commit episode {episode}"
+        #: What could not be done, up to the store's path: "commit episode 3 to".
+        self.action = action or f"commit episode {episode} to"
 
 
 class Terminated(KeyboardInterrupt):
@@ -1026,14 +1026,13 @@ def _run_locked(
                     )
 
                 def record(kind: str, value: Any) -> None:
-                    t = time.perf_counter()
+                    # Its time is the teacher's: the learner times the call that records.
                     number = store.next_episode
                     try:
                         store.record_answer(number, kind, value)
                     except (OSError, sqlite3.Error) as exc:
-                        action = f"keep the answer given in episode {number}"
+                        action = f"keep episode {number}'s answer in"
                         raise _CommitFailed(describe_os_error(exc), number, action) from None
-                    timings["store"] += time.perf_counter() - t
 
                 teacher_obj = DurableTeacher(
                     teacher_obj,
@@ -1114,7 +1113,7 @@ def _run_locked(
             # The store stayed as it was (the failed transaction was rolled back);
             # outputs on that file system would fail the same way.
             raise RunError(
-                f"cannot {commit_failed.action} to {store.path}: "
+                f"cannot {commit_failed.action} {store.path}: "
                 f"{commit_failed}. The {n_stored} committed episodes are kept; once it is "
                 f"fixed, continue with --resume"
             )
