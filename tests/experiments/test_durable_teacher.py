@@ -15,6 +15,7 @@ from ilrl.experiments import run as R
 from ilrl.experiments.durable import DurableTeacher, describe_answers
 from ilrl.motion import Trajectory
 from ilrl.store import PendingAnswer, StoreWarning
+from ilrl.tasks.contract import ContractError
 from ilrl.teaching import CountingTeacher, Permission, Question
 
 SEQ = ActionSequence.parse("grasp:start_0 displace:target_0 retract:rest")
@@ -189,3 +190,30 @@ def test_a_store_warning_is_one_line_on_stderr_during_a_run(capsys):
         with pytest.warns(UserWarning, match="other"):  # other warnings as before
             warnings.warn("other", UserWarning, stacklevel=1)
     assert capsys.readouterr().err == "warning: episode 2's answer is only in the -wal\n"
+
+
+def test_a_duck_typed_demonstration_is_kept_as_a_demonstration():
+    class Shown:
+        trajectory = demo().trajectory
+        intended = SEQ
+        exact = True
+
+    class Duck(Person):
+        def demonstrate(self, env):
+            return Shown()
+
+    kept = []
+    given = DurableTeacher(Duck(), lambda kind, value: kept.append(value)).demonstrate(None)
+    assert isinstance(given, Demonstration) and kept == [given]
+    assert given.intended == SEQ and given.exact and given.trajectory is Shown.trajectory
+
+
+def test_no_demonstration_is_never_kept_and_names_the_persons_teacher():
+    class Nothing(Person):
+        def demonstrate(self, env):
+            return "push:target_0"
+
+    kept = []
+    with pytest.raises(ContractError, match=r"^the teacher Nothing: demonstrate\(env\) must"):
+        DurableTeacher(Nothing(), lambda *a: kept.append(a)).demonstrate(None)
+    assert kept == []

@@ -28,11 +28,13 @@ that none of them answers gives ``None`` again, as it did.
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable, Sequence
 from typing import Any
 
 from ilrl.decision import Decision
 from ilrl.demonstrations import Demonstration
+from ilrl.tasks.contract import ContractError, demonstration_problem
 from ilrl.teaching import CountingTeacher, Permission, Question, judgement
 
 __all__ = ["DurableTeacher", "describe_answers"]
@@ -165,16 +167,19 @@ class DurableTeacher:
                 self._teacher.n_demonstrations += 1
             return value
         demo = self._teacher.demonstrate(env)
+        problem = demonstration_problem(demo)
+        if problem is not None:  # never kept; named as the learner would name it unwrapped
+            raise ContractError(f"the teacher {type(self._teacher).__name__}: {problem}")
         if not isinstance(demo, Demonstration):
-            try:  # a duck-typed demonstration: kept as the learner reads it
+            # A duck-typed demonstration: kept as the learner reads it. One without a
+            # Trajectory is refused by the store, loudly, as its commit would be.
+            with contextlib.suppress(TypeError, ValueError):
                 demo = Demonstration(
                     demo.trajectory,
                     demo.intended,
-                    dict(getattr(demo, "metadata", {}) or {}),
-                    exact=bool(getattr(demo, "exact", False)),
+                    dict(getattr(demo, "metadata", None) or {}),
+                    exact=getattr(demo, "exact", False) is True,
                 )
-            except (AttributeError, TypeError, ValueError):
-                return demo  # no demonstration at all: the learner says what is wrong
         self._record("demonstrate", demo)
         return demo
 
