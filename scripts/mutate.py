@@ -74,6 +74,50 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
             "tests/tasks/tabletop/test_task_policy_map.py",
         ],
     ),
+    # The tabletop task plugin's logic. Left out: the figures' styling (drawing.py,
+    # figures.py: matplotlib calls whose survivors would come by the hundred; their
+    # data are tested), its policy map (under "reports"), and _stdio.py, whose tests
+    # run PyBullet in a child process, where no mutant is active. The slowest tests
+    # (2.5 s or more each, 97 s of the 155 s) are deselected so that a run fits in
+    # an hour or two on the 2-core machine; the fast ones cover every module.
+    "tabletop": (
+        [
+            f"src/ilrl/tasks/tabletop/{name}.py"
+            for name in (
+                "__init__",
+                "bullet",
+                "console",
+                "env",
+                "executor",
+                "library",
+                "motion_profiles",
+                "planning",
+                "plugin",
+                "sceneinfo",
+                "synthetic",
+                "task",
+                "teachers",
+                "vocabulary",
+            )
+        ],
+        [
+            "tests/tasks/tabletop",
+            *(
+                f"--deselect=tests/tasks/tabletop/{test}"
+                for test in (
+                    "test_stdio.py",
+                    "test_demo_segmentation.py::test_many_teachers_many_tasks",
+                    "test_demo_segmentation.py::test_scripted_teacher_demonstrations_segment_back",
+                    "test_demo_library.py::test_shipped_default_is_build_default_seed_0",
+                    "test_demo_library.py::test_training_is_deterministic",
+                    "test_demo_env.py::test_many_plans_succeed_when_the_library_moves_the_robot",
+                    "test_demo_env.py::test_plans_succeed_when_the_library_moves_the_robot",
+                    "test_console_view.py::test_a_typed_demonstration_is_executed_as_typed",
+                    "test_workspaces.py::test_the_scripted_teachers_plan_solves_tasks_of_random",
+                )
+            ),
+        ],
+    ),
     "store": (
         ["src/ilrl/store.py"],
         [
@@ -156,6 +200,23 @@ def results(module: str) -> dict:
     return stats
 
 
+def module_of(mutant: str) -> str:
+    """The module whose files hold ``mutant`` (a mutmut name, ``ilrl.decision.x_f__mutmut_1``)."""
+    dotted = mutant.split("__mutmut_")[0]
+    best, best_len = None, -1
+    for module, (mutated, _) in MODULES.items():
+        for pattern in mutated:
+            # "src/ilrl/kernels/*" -> "ilrl.kernels.", "src/ilrl/store.py" -> "ilrl.store."
+            prefix = pattern.removeprefix("src/").removesuffix("*").removesuffix(".py")
+            prefix = prefix.replace("/", ".").removesuffix(".__init__")
+            prefix = prefix if prefix.endswith(".") else prefix + "."
+            if dotted.startswith(prefix) and len(prefix) > best_len:
+                best, best_len = module, len(prefix)
+    if best is None:
+        raise SystemExit(f"no module mutates {mutant!r}")
+    return best
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("modules", nargs="*", help=f"of {', '.join(MODULES)} (all)")
@@ -179,8 +240,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.mutants and len(modules) != 1:
         parser.error(f"--mutants needs exactly one module, got {args.modules or 'all'}")
     if args.show:
-        module = next(m for m in MODULES if args.show.startswith(f"ilrl.{m}"))
-        return mutmut(WORK / module, "show", args.show).returncode
+        return mutmut(WORK / module_of(args.show), "show", args.show).returncode
     summary = {}
     for module in modules:
         if not args.results:
