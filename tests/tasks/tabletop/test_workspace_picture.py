@@ -58,6 +58,42 @@ def test_every_place_and_the_obstacle_are_where_they_belong():
     assert workspace_map(scene, width=21, height=11) == expected
 
 
+def _grid(marks, blocked=None, width=81, height=41):
+    """The expected picture from cells counted by hand: ``marks`` (row, col) and a block."""
+    grid = [[" "] * width for _ in range(height)]
+    if blocked is not None:
+        (r0, r1), (c0, c1) = blocked
+        for r in range(r0, r1 + 1):
+            for c in range(c0, c1 + 1):
+                grid[r][c] = "#"
+    for mark, (r, c) in marks.items():
+        grid[r][c] = mark
+    border = "+" + "-" * width + "+"
+    return "\n".join([border, *("|" + "".join(g) + "|" for g in grid), border, LEGEND])
+
+
+def test_a_fine_picture_of_a_shifted_scene():
+    # Everything 1 m further along x and y: the picture covers [1, 5] x [1, 3],
+    # so on 81 x 41 cells a point lands in column round(20 (x - 1)) and row
+    # round(20 (3 - y)); the obstacle (x in [2.69, 3.31], y in [1.69, 2.31])
+    # covers columns 34-46 of rows 14-26.
+    shifted = {k: (x + 1.0, y + 1.0) for k, (x, y) in PLACES.items() if k != "start_1"}
+    scene = _Scene(shifted, Footprint((3.0, 2.0), (0.31, 0.31)))
+    marks = {"S": (1, 1), "T": (39, 79), "a": (20, 20), "b": (8, 60), "r": (32, 40)}
+    expected = _grid(marks, ((14, 26), (34, 46)))
+    assert workspace_map(scene, width=81, height=41) == expected
+
+
+def test_an_obstacle_larger_than_the_places_sets_the_extent():
+    # The obstacle spans x in [1.05, 4.95] and y in [1.05, 2.95], S and T lie
+    # inside: the picture covers [1, 5] x [1, 3], on 41 x 21 cells one per
+    # 0.1 m, and the obstacle covers every cell but the outermost ring.
+    refs = {"start_0": (2.0, 2.0), "target_0": (4.0, 1.5)}
+    scene = _Scene(refs, Footprint((3.0, 2.0), (1.95, 0.95)))
+    expected = _grid({"S": (10, 10), "T": (15, 30)}, ((1, 19), (1, 39)), width=41, height=21)
+    assert workspace_map(scene, width=41, height=21) == expected
+
+
 def test_without_an_obstacle_only_the_places_are_drawn():
     scene = _Scene(PLACES, None)
     lines = workspace_map(scene, width=21, height=11).splitlines()
