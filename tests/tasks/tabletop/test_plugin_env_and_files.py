@@ -96,3 +96,14 @@ def test_a_loaded_model_keeps_its_name(library, tmp_path):
     assert {name: m.primitive for name, m in back.models.items()} == {
         n: n for n in ("grasp", "displace", "push", "retract")
     }
+
+
+def test_help_at_the_demonstration_prompt(library):
+    env = SymbolicTabletop(None, TaskState(*CLEAR, 1, 0))
+    out = io.StringIO()
+    lift = "grasp:start_0 displace:target_0 retract:rest"
+    teacher = TerminalTeacher(io.StringIO(f"?\n{lift}\n"), out, library, picture="none")
+    assert teacher.demonstrate(env).intended == S(lift)
+    text = out.getvalue()
+    assert "or ? for help: Primitives (a step is primitive:reference" in text
+    assert "Not a valid sequence" not in text
