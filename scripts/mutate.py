@@ -78,8 +78,8 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
     # figures.py: matplotlib calls whose survivors would come by the hundred; their
     # data are tested), its policy map (under "reports"), and _stdio.py, whose tests
     # run PyBullet in a child process, where no mutant is active. The slowest tests
-    # (2.5 s or more each, 97 s of the 155 s) are deselected so that a run fits in
-    # an hour or two on the 2-core machine; the fast ones cover every module.
+    # (2.5 s or more each, 97 s of the 155 s) are deselected: a survivor runs every
+    # test that reaches it, and the fast ones reach every module.
     "tabletop": (
         [
             f"src/ilrl/tasks/tabletop/{name}.py"
