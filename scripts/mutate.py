@@ -27,6 +27,7 @@ See docs/testing.md for the scores and the equivalent mutants.
 from __future__ import annotations
 
 import argparse
+import fnmatch
 import json
 import os
 import shutil
@@ -72,6 +73,50 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
             "tests/experiments/test_summary.py",
             "tests/experiments/test_policy_map.py",
             "tests/tasks/tabletop/test_task_policy_map.py",
+        ],
+    ),
+    # The rest of the experiments package, in parts small enough to run one at a time
+    # on two cores: the configurations (pure logic, fast tests), the replays of stored
+    # episodes and of recorded answers, the runs (real episodes), the sweeps. Each part
+    # runs the tests of its own files; the slow end-to-end tests (a run killed at every
+    # point, the fuzzers, the paper preset's sweep) are left out, as every surviving
+    # mutant would rerun them for minutes.
+    "experiments-config": (
+        ["src/ilrl/experiments/config.py"],
+        [
+            "tests/experiments/test_config.py",
+            "tests/experiments/test_config_bounds.py",
+            "tests/experiments/test_config_refusals.py",
+        ],
+    ),
+    "experiments-replay": (
+        ["src/ilrl/experiments/replay.py", "src/ilrl/experiments/answers.py"],
+        [
+            "tests/experiments/test_replay.py",
+            "tests/experiments/test_answers.py",
+            "tests/experiments/test_durable_answers.py",
+        ],
+    ),
+    "experiments-runs": (
+        ["src/ilrl/experiments/run.py"],
+        [
+            "tests/experiments/test_run.py",
+            "tests/experiments/test_run_disk_full.py",
+            "tests/experiments/test_run_stored_checks.py",
+            "tests/experiments/test_durable_answers.py",
+        ],
+    ),
+    # The figures are mutated whole: unlike the reports' figures, these compute what
+    # they plot inside the plotting functions (the episodes of each row of Fig. 5, the
+    # running counts, the sweep's cells), so their styling cannot be left out alone;
+    # its survivors are to be listed as styling.
+    "experiments-sweep": (
+        ["src/ilrl/experiments/sweep.py", "src/ilrl/experiments/figures.py"],
+        [
+            "tests/experiments/test_sweep.py",
+            "tests/experiments/test_sweep_seeds.py",
+            "tests/experiments/test_sweep_figure.py",
+            "tests/experiments/test_figures.py",
         ],
     ),
     "store": (
@@ -156,6 +201,27 @@ def results(module: str) -> dict:
     return stats
 
 
+def _module_of(mutant: str) -> str:
+    """The entry of :data:`MODULES` that mutates ``mutant``'s file.
+
+    Entries are named for what they test, not for the Python module (``reports``
+    mutates ``ilrl.experiments.summary``), so the file is looked up in each
+    entry's patterns; a mutant's name is its module's dotted path, then
+    ``x_FUNCTION`` or ``xǁCLASSǁMETHOD``, then ``__mutmut_N``.
+    """
+    dotted = []
+    for part in mutant.split("."):
+        if part.startswith(("x_", "xǁ")):
+            break
+        dotted.append(part)
+    stem = "src/" + "/".join(dotted)
+    for module, (mutated, _tests) in MODULES.items():
+        for candidate in (f"{stem}.py", f"{stem}/__init__.py"):
+            if any(fnmatch.fnmatch(candidate, pattern) for pattern in mutated):
+                return module
+    raise SystemExit(f"no module of {list(MODULES)} mutates {mutant!r}")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("modules", nargs="*", help=f"of {', '.join(MODULES)} (all)")
@@ -179,8 +245,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.mutants and len(modules) != 1:
         parser.error(f"--mutants needs exactly one module, got {args.modules or 'all'}")
     if args.show:
-        module = next(m for m in MODULES if args.show.startswith(f"ilrl.{m}"))
-        return mutmut(WORK / module, "show", args.show).returncode
+        return mutmut(WORK / _module_of(args.show), "show", args.show).returncode
     summary = {}
     for module in modules:
         if not args.results:
@@ -190,11 +255,11 @@ def main(argv: list[str] | None = None) -> int:
         stats = results(module)
         summary[module] = stats
     print()
-    print(f"{'module':<12} {'mutants':>8} {'killed':>7} {'survived':>9} {'no tests':>9} score")
+    print(f"{'module':<18} {'mutants':>8} {'killed':>7} {'survived':>9} {'no tests':>9} score")
     for module, s in summary.items():
         killed = s["caught"]
         print(
-            f"{module:<12} {s['total']:>8} {killed:>7} {s['survived']:>9} "
+            f"{module:<18} {s['total']:>8} {killed:>7} {s['survived']:>9} "
             f"{len(s['no_tests']):>9}"
             f" {100 * s['score']:.1f}%"
         )
