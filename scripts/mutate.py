@@ -95,6 +95,7 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
             "tests/experiments/test_replay.py",
             "tests/experiments/test_answers.py",
             "tests/experiments/test_durable_answers.py",
+            "tests/experiments/test_answers_cells.py",
         ],
     ),
     "experiments-runs": (
