@@ -96,6 +96,7 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
             "tests/experiments/test_answers.py",
             "tests/experiments/test_durable_answers.py",
             "tests/experiments/test_answers_cells.py",
+            "tests/experiments/test_answers_envs.py",
         ],
     ),
     "experiments-runs": (
