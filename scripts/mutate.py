@@ -97,6 +97,7 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
             "tests/experiments/test_durable_answers.py",
             "tests/experiments/test_answers_cells.py",
             "tests/experiments/test_answers_envs.py",
+            "tests/experiments/test_replay_outcome.py",
         ],
     ),
     "experiments-runs": (
