@@ -99,6 +99,7 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
             "tests/experiments/test_answers_envs.py",
             "tests/experiments/test_replay_outcome.py",
             "tests/experiments/test_replay_refusals.py",
+            "tests/experiments/test_replay_store.py",
         ],
     ),
     "experiments-runs": (
