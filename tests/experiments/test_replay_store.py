@@ -104,3 +104,31 @@ def test_a_reward_that_does_not_replay_is_named_with_both_values(run: Path, tmp_
         f"{store}: episode 1 does not replay bit for bit: "
         f"reward: stored {reward + 0.25!r}, replayed {reward!r}"
     )
+
+
+def test_every_difference_is_named_a_metric_after_the_reward(run: Path, tmp_path: Path):
+    store = run / "experience.sqlite"
+    with sqlite3.connect(store) as db:
+        reward, text = db.execute(
+            "SELECT reward, metrics FROM episodes WHERE episode = 1"
+        ).fetchone()
+        metrics = json.loads(text)
+        key = next(k for k, v in metrics.items() if type(v) is float)
+        edited = {**metrics, key: metrics[key] + 1.0}
+        db.execute(
+            "UPDATE episodes SET reward = ?, metrics = ? WHERE episode = 1",
+            (reward + 0.25, json.dumps(edited, sort_keys=True)),
+        )
+    assert refusal(run, 1, tmp_path / "ep.gif") == (
+        f"{store}: episode 1 does not replay bit for bit: "
+        f"reward: stored {reward + 0.25!r}, replayed {reward!r}; "
+        f"{key}: stored {edited[key]!r}, replayed {metrics[key]!r}"
+    )
+
+
+def test_a_task_whose_env_draws_no_frames_is_named(tmp_path: Path):
+    run = tmp_path / "sorting"
+    run_experiment("sorting", run, seed=0, episodes=1, figures=False)
+    assert refusal(run, 1, tmp_path / "ep.gif") == (
+        "the 'sorting' task's env gives no frames (no render_episode)"
+    )
