@@ -87,6 +87,21 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
             "tests/test_store_edges.py",
         ],
     ),
+    # The teaching console against its fast tests: the console and its server in
+    # this process (Starlette's TestClient, a teacher in a thread), not the
+    # browser tests of tests/web/, which need Chromium and take minutes.
+    "web": (
+        ["src/ilrl/web/*"],
+        [
+            "tests/test_web_autonomy.py",
+            "tests/test_generic_view.py",
+            "tests/test_cli_public.py",
+            "tests/test_web_figure.py",
+            "tests/test_web_server.py",
+            "tests/test_web_teacher_jobs.py",
+            "tests/test_web_upload.py",
+        ],
+    ),
 }
 
 
