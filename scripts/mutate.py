@@ -89,17 +89,16 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
     ),
     # The teaching console against its fast tests: the console and its server in
     # this process (Starlette's TestClient, a teacher in a thread), not the
-    # browser tests of tests/web/, which need Chromium and take minutes.
+    # browser tests of tests/web/, which need Chromium and take minutes. A
+    # folder, so that a new test file there keeps the verdicts (a changed list
+    # of tests makes mutmut test every mutant again).
     "web": (
         ["src/ilrl/web/*"],
         [
             "tests/test_web_autonomy.py",
             "tests/test_generic_view.py",
             "tests/test_cli_public.py",
-            "tests/test_web_figure.py",
-            "tests/test_web_server.py",
-            "tests/test_web_teacher_jobs.py",
-            "tests/test_web_upload.py",
+            "tests/web_unit",
         ],
     ),
 }
