@@ -19,6 +19,9 @@ import pytest
 
 sorting = pytest.importorskip("ilrl_sorting")
 
+from test_web_teacher_jobs import LIFT, SLIDE, TASK, WAIT, CameraStation  # noqa: E402
+from test_web_teacher_jobs import ask as ask  # noqa: E402  (the fixture)
+
 from ilrl.actions import ActionSequence  # noqa: E402
 from ilrl.decision import Decision  # noqa: E402
 from ilrl.learner import EpisodeOutcome  # noqa: E402
@@ -27,8 +30,6 @@ from ilrl.teaching import Permission, Question, TeacherQuit  # noqa: E402
 from ilrl.web.refusal import Refused  # noqa: E402
 from ilrl.web.teacher import WebTeacher  # noqa: E402
 from ilrl.web.view import GenericView  # noqa: E402
-from test_web_teacher_jobs import LIFT, SLIDE, TASK, WAIT, CameraStation  # noqa: E402
-from test_web_teacher_jobs import ask as ask  # noqa: E402  (the fixture)
 
 NOT_PENDING = (
     "This question is no longer pending; nothing was changed. The page now shows the current state."
