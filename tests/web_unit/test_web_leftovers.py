@@ -1,7 +1,7 @@
 """What the console leaves behind and what it takes from the person's settings.
 
 An upload is read from a temporary folder of its own, never from the
-folder the run was started in; the figure is a 500 x 340 PNG whatever the
+folder the run was started in, and its answer's time is kept; the figure is a 500 x 340 PNG whatever the
 person's matplotlib settings say of saved figures.
 """
 
@@ -14,7 +14,7 @@ import pytest
 
 sorting = pytest.importorskip("ilrl_sorting")
 
-from test_web_teacher_jobs import LIFT, TASK  # noqa: E402
+from test_web_teacher_jobs import LIFT, TASK, WAIT  # noqa: E402
 from test_web_teacher_jobs import ask as ask  # noqa: E402  (the fixture)
 
 from ilrl.actions import ActionSequence  # noqa: E402
@@ -35,6 +35,9 @@ def test_an_upload_leaves_nothing_in_the_runs_folder(ask, tmp_path, monkeypatch)
     reply = a.run(a.teacher.job_upload(a.q["id"], "d.npz", data, None, None))
     assert reply == {"ok": True, "summary": f"trajectory d.npz, read as {LIFT}"}
     assert os.listdir(here) == []
+    # The answer's time is kept, in seconds since the question was asked.
+    (waited,) = a.teacher.timings["answer"]
+    assert 0 <= waited < WAIT
 
 
 def test_the_figure_is_a_png_of_its_own_size_whatever_the_settings(tmp_path):
