@@ -1,8 +1,9 @@
 """What the console leaves behind and what it takes from the person's settings.
 
 An upload is read from a temporary folder of its own, never from the
-folder the run was started in, and its answer's time is kept; the figure is a 500 x 340 PNG whatever the
-person's matplotlib settings say of saved figures.
+folder the run was started in, and its answer's time is kept; the figure
+is a 500 x 340 PNG whatever the person's matplotlib settings say of saved
+figures.
 """
 
 from __future__ import annotations
