@@ -181,6 +181,20 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
             "tests/test_store_edges.py",
         ],
     ),
+    # The teaching console against its fast tests: the console and its server in
+    # this process (Starlette's TestClient, a teacher in a thread), not the
+    # browser tests of tests/web/, which need Chromium and take minutes. A
+    # folder, so that a new test file there keeps the verdicts (a changed list
+    # of tests makes mutmut test every mutant again).
+    "web": (
+        ["src/ilrl/web/*"],
+        [
+            "tests/test_web_autonomy.py",
+            "tests/test_generic_view.py",
+            "tests/test_cli_public.py",
+            "tests/web_unit",
+        ],
+    ),
 }
 
 
