@@ -22,7 +22,13 @@ noise: its successes say little of states beside them.
 
 The fit is a search over a fixed grid of lengthscales and noises: it is
 deterministic, costs ``O(G n^3)`` for the ``n`` outcomes of one sequence, and
-is redone only for the sequence that gained an outcome.
+is redone only for the sequence that gained an outcome. A sequence that runs
+for weeks gathers thousands of outcomes in one class, so past ``fit_size``
+outcomes the grid is scored on ``fit_size`` of them, evenly spaced in the
+order they came (a subset-of-data fit: ``O(G fit_size^3)``), and only when the
+group has grown by an eighth since it was last scored. The GP itself always
+conditions on every outcome; while the fit stays, each new outcome extends
+its Cholesky factor (``O(n^2)``) instead of refactorising it.
 
 The posterior of a query ``(s, a)`` is that of the GP of ``a`` in ``s``'s
 class; a sequence never tried in that class has the prior ``N(0, 1)``.
@@ -78,6 +84,8 @@ class _Group:
         self.capped = False
         self.L: Tensor | None = None
         self.alpha: Tensor | None = None
+        #: How many outcomes the group had when its grid was last scored.
+        self.scored_n = 0
 
 
 class OutcomeModel(Model):
@@ -101,6 +109,8 @@ class OutcomeModel(Model):
             layout's local primitives).
         capped_lengthscale: Their lengthscale (``None``: the grid's shortest).
         capped_noise: Their noise variance (``None``: the grid's largest).
+        fit_size: The most outcomes of one group that its grid is scored on
+            (see the module's description).
 
     Example:
         >>> model = OutcomeModel(6, 12, continuous=(0, 1, 2, 3), context=(4, 5))
@@ -125,9 +135,13 @@ class OutcomeModel(Model):
         capped: Sequence[int] = (),
         capped_lengthscale: float | None = None,
         capped_noise: float | None = None,
+        fit_size: int = 256,
         dtype: torch.dtype = torch.float64,
     ) -> None:
         super().__init__()
+        if isinstance(fit_size, bool) or not isinstance(fit_size, int) or fit_size < 2:
+            raise ValueError(f"fit_size must be an int >= 2, got {fit_size!r}")
+        self.fit_size = fit_size
         if not (isinstance(lengthscale, (int, float)) and lengthscale > 0):
             raise ValueError(f"lengthscale must be a number > 0, got {lengthscale!r}")
         if not (isinstance(prior_width, (int, float)) and prior_width > 0):
@@ -250,12 +264,26 @@ class OutcomeModel(Model):
             if k not in touched:
                 touched.append(k)
         for k in touched:
-            self._score(k, self._groups[k])
+            group = self._groups[k]
+            n = group.y.shape[0]
+            # Past fit_size outcomes a few more barely move a fit on fit_size of them.
+            if n <= self.fit_size or n * 8 >= group.scored_n * 9:
+                self._score(k, group)
         self._refit()
+
+    def _fit_rows(self, n: int) -> Tensor | None:
+        """The outcomes a group of ``n`` is scored on: ``fit_size`` evenly spaced (None: all)."""
+        if n <= self.fit_size:
+            return None
+        return torch.linspace(0, n - 1, self.fit_size, dtype=torch.float64).round().long()
 
     def _score(self, key: tuple, group: _Group) -> None:
         """The group's log marginal likelihood at every grid point (``-inf`` above a cap)."""
         S, y = group.S, group.y
+        group.scored_n = y.shape[0]
+        rows = self._fit_rows(y.shape[0])
+        if rows is not None:
+            S, y = S[rows], y[rows]
         n = y.shape[0]
         sq = torch.cdist(S, S).square() if S.shape[-1] else torch.zeros(n, n, dtype=S.dtype)
         ells = torch.tensor(self.lengthscales, dtype=S.dtype)
@@ -316,8 +344,22 @@ class OutcomeModel(Model):
 
     def _factor(self, group: _Group, ell: float, noise: float) -> None:
         S, y = group.S, group.y
-        K = torch.exp(-0.5 * torch.cdist(S, S).square() / ell**2)
-        L = torch.linalg.cholesky(K + noise * torch.eye(y.shape[0], dtype=S.dtype))
+        fit = group.fit
+        done = 0 if group.L is None else group.L.shape[0]
+        if fit is not None and (fit.lengthscale, fit.noise) == (ell, noise) and 0 < done < len(y):
+            # The same fit, more outcomes: [L 0; B^T C] with L B = K12, C C^T = K22 - B^T B.
+            K12 = torch.exp(-0.5 * torch.cdist(S[:done], S[done:]).square() / ell**2)
+            K22 = torch.exp(-0.5 * torch.cdist(S[done:], S[done:]).square() / ell**2)
+            K22 = K22 + noise * torch.eye(len(y) - done, dtype=S.dtype)
+            B = torch.linalg.solve_triangular(group.L, K12, upper=False)
+            C = torch.linalg.cholesky(K22 - B.mT @ B)
+            L = group.L.new_zeros(len(y), len(y))
+            L[:done, :done] = group.L
+            L[done:, :done] = B.mT
+            L[done:, done:] = C
+        else:
+            K = torch.exp(-0.5 * torch.cdist(S, S).square() / ell**2)
+            L = torch.linalg.cholesky(K + noise * torch.eye(y.shape[0], dtype=S.dtype))
         group.L = L
         group.alpha = torch.cholesky_solve(y.unsqueeze(-1), L).squeeze(-1)
         group.fit = OutcomeFit(ell, noise, int(y.shape[0]))
