@@ -30,8 +30,14 @@ the two models episode by episode: how often eq. (4) made the same decision
 (kind, example, proposal) and the search chose the same sequence, and the
 absolute differences of the posterior mean and standard deviation over the
 search's candidates and over 256 positives per episode (eq. 4's inputs).
-*MB*: the memory of both components' factor or inverse; *peak MB*: the
-process's peak resident memory so far (all models of the run).
+*MB*: the memory of both components' factor or inverse (or, for a local
+component, its memoised local factors); *peak MB*: the process's peak resident
+memory so far (all models of the run).
+
+``--local-from N`` makes the default model predict with local GPs past ``N``
+experiences per component (``--neighbours`` each; off by default, see
+``ilrl.models.mixture.LOCAL_FROM``); ``--plot FILE.png`` draws the episode time
+against n on log axes.
 
     python benchmarks/decision.py [--sizes 150 1000 5000] [--repeats 7] [--exact-max 10000]
 """
@@ -58,7 +64,7 @@ from ilrl.actions import ActionSequence, ActionSpace, Step
 from ilrl.decision import Decision, decide
 from ilrl.extensions import Evidence, PartView
 from ilrl.models import MixtureQModel
-from ilrl.models.mixture import INVERSE_FROM
+from ilrl.models.mixture import INVERSE_FROM, LOCAL_FROM, NEIGHBOURS
 from ilrl.records import Episode
 from ilrl.tasks.layout import StateLayout
 from ilrl.tasks.tabletop.vocabulary import action_space
@@ -142,8 +148,11 @@ def model_megabytes(model: MixtureQModel) -> float:
     """The memory of both components' Cholesky factor or inverse buffer."""
     total = 0
     for gp in (model.success_gp, model.failure_gp):
-        held = gp._inverse_buffer if gp.keeps_inverse else gp._L
-        total += held.numel() * held.element_size()
+        if gp.is_local:
+            held = [entry[2] for entry in gp._local_memo.values()]  # the memoised factors
+        else:
+            held = [gp._inverse_buffer if gp.keeps_inverse else gp._L]
+        total += sum(h.numel() * h.element_size() for h in held)
     return total / 2**20
 
 
@@ -173,19 +182,22 @@ def bench(
     weighting: str = "precision",
     compare: bool = True,
     inverse_from: int | None = INVERSE_FROM,
+    local_from: int | None = LOCAL_FROM,
+    neighbours: int = NEIGHBOURS,
 ) -> tuple[dict[str, float], dict[str, float] | None]:
     space = action_space(max_length=12)
     X, Y = experiences(space, n + repeats + 1)
     t0 = time.perf_counter()
     kw = dict(state_dim=STATE_DIM, max_length=12, weighting=weighting)
-    model = MixtureQModel(X[:n], Y[:n], inverse_from=inverse_from, **kw)
+    scalable = dict(inverse_from=inverse_from, local_from=local_from, neighbours=neighbours)
+    model = MixtureQModel(X[:n], Y[:n], **scalable, **kw)
     build = time.perf_counter() - t0
     exact = None
     if compare:
-        exact = MixtureQModel(X[:n], Y[:n], inverse_from=None, **kw)
+        exact = MixtureQModel(X[:n], Y[:n], inverse_from=None, local_from=None, **kw)
     evidence = Evidence()
     layout = StateLayout(continuous=(0, 1, 2, 3), context=(4, 5), local=("push",))
-    learner_model = MixtureQModel(X[:n], Y[:n], inverse_from=inverse_from, **kw)
+    learner_model = MixtureQModel(X[:n], Y[:n], **scalable, **kw)
 
     def value(inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         with torch.no_grad():
@@ -334,6 +346,29 @@ def evidence_episode(
     evidence.record(episode, new[:STATE_DIM])
 
 
+def plot(rows: list[tuple[int, dict[str, float]]], path: str) -> None:
+    """Per-episode time against n for the default and the exact model, log-log."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 3.8), dpi=120)
+    sizes = [n for n, _ in rows]
+    ax.plot(sizes, [r["episode"] for _, r in rows], "o-", label="default model")
+    exact = [(n, r["exact"]) for n, r in rows if r["exact"] == r["exact"]]  # NaN: not run
+    if exact:
+        ax.plot(*zip(*exact, strict=True), "s--", label="Cholesky factor at every size")
+    ax.axhline(100, color="0.6", lw=0.8, ls=":")
+    ax.axhline(300, color="0.6", lw=0.8, ls=":")
+    ax.set(xscale="log", yscale="log", xlabel="experiences n", ylabel="ms per episode")
+    ax.set_title("decide + safe search + update, median", fontsize=10)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawTextHelpFormatter
@@ -353,10 +388,22 @@ def main() -> None:
         help="the default model's inverse_from (experiences per component)",
     )
     parser.add_argument(
+        "--local-from",
+        type=int,
+        default=LOCAL_FROM,
+        help="the default model's local_from (experiences per component; 0: never local)",
+    )
+    parser.add_argument(
+        "--neighbours", type=int, default=NEIGHBOURS, help="the experiences of each local GP"
+    )
+    parser.add_argument(
         "--exact-max",
         type=int,
         default=10000,
         help="compare with the Cholesky-factor model up to this n (its cost grows ~n^2.4)",
+    )
+    parser.add_argument(
+        "--plot", metavar="FILE.png", help="draw the episode time against n, log axes, here"
     )
     args = parser.parse_args()
     torch.set_num_threads(2)
@@ -383,12 +430,25 @@ def main() -> None:
     }
     print(" ".join(f"{h:>9}" for h in ("n", *columns)))
     comparisons = []
+    rows = []
     for n in args.sizes:
-        r, stats = bench(n, args.repeats, args.weighting, n <= args.exact_max, args.inverse_from)
+        r, stats = bench(
+            n,
+            args.repeats,
+            args.weighting,
+            n <= args.exact_max,
+            args.inverse_from,
+            args.local_from or None,
+            args.neighbours,
+        )
         r["rest"] = r["search"] - r["kernel"] - r["solve"]
         print(f"{n:>9} " + " ".join(f"{r[key]:>9.1f}" for key in columns.values()), flush=True)
+        rows.append((n, r))
         if stats is not None:
             comparisons.append((n, stats))
+    if args.plot:
+        plot(rows, args.plot)
+        print(f"plot: {args.plot}")
     print(
         f"candidates per search: {int(r['candidates'])}; outcome GPs (class x sequence): "
         f"{int(r['groups'])}; building them took {r['build_evidence']:.0f} ms"

@@ -14,6 +14,19 @@ triangular solve, the cost that dominates a large model's episode. The
 posterior is the exact one, to rounding; the factor is the better conditioned
 of the two, so small models keep it.
 
+From ``local_from`` training points on, the component holds no ``n x n``
+matrix at all. The posterior at a query is that of the exact GP conditioned on
+the ``neighbours`` training points that ``local_scores`` ranks highest for the
+query's ``local_key`` (for the value model: the experiences whose states are
+nearest in the state kernel to the query's state), a local GP in the sense of
+nearest-neighbour GP prediction. Each distinct key costs one ``m x m``
+factorisation (``m = neighbours``), memoised until the data change; an append
+costs ``O(d)``. The posterior at a point depends on that point alone, not on
+the batch it comes in. It is an approximation: conditioning on a subset never
+lowers the variance, and the farther data it leaves out are those the kernel
+says matter least. ``benchmarks/decision.py`` states its error against the
+exact model.
+
 Predictions are marginal (per query point), which is all that analytic
 acquisition functions and the mixture need. The cached factor is computed
 without autograd: predictions are differentiable with respect to the query
@@ -63,6 +76,13 @@ class ExactGPComponent(Module):
             with the inverse, instead of ``O(n^2 N)``.
         inverse_from: Keep the inverse instead of the Cholesky factor from
             this many training points on (``None``: never).
+        local_from: Predict with local GPs from this many training points on
+            (``None``: never); needs ``local_key`` and ``local_scores``.
+        neighbours: The training points each local GP conditions on.
+        local_key: ``X -> keys``: ``N x d`` queries to ``N x k`` rows; queries
+            with equal rows share one local GP (e.g. the state columns).
+        local_scores: ``(keys, train_X) -> scores``: ``K x k`` distinct keys to
+            ``K x n`` relevance of each training point (e.g. the state kernel).
     """
 
     def __init__(
@@ -76,11 +96,27 @@ class ExactGPComponent(Module):
         factored_cross: Callable[[Tensor, Tensor, int | None], tuple[Tensor, Tensor, Tensor] | None]
         | None = None,
         inverse_from: int | None = None,
+        local_from: int | None = None,
+        neighbours: int = 512,
+        local_key: Callable[[Tensor], Tensor] | None = None,
+        local_scores: Callable[[Tensor, Tensor], Tensor] | None = None,
     ) -> None:
         super().__init__()
         if inverse_from is not None and inverse_from < 1:
             raise ValueError(f"inverse_from must be a positive int or None, got {inverse_from}")
+        if local_from is not None and (local_key is None or local_scores is None):
+            raise ValueError("local_from needs local_key and local_scores")
+        if local_from is not None and not 1 <= neighbours <= local_from:
+            raise ValueError(
+                f"neighbours must be between 1 and local_from={local_from}, got {neighbours}"
+            )
         self.inverse_from = inverse_from
+        self.local_from = local_from
+        self.neighbours = int(neighbours)
+        self.local_key = local_key
+        self.local_scores = local_scores
+        # Local GPs of the last keys asked about, valid until the data change.
+        self._local_memo: dict[bytes, tuple] = {}
         # The inverse lives in the leading n x n block of a larger buffer, so that
         # appending a point writes one row and column instead of copying n^2.
         self._inverse_buffer: Tensor | None = None
@@ -126,11 +162,20 @@ class ExactGPComponent(Module):
         self.train_Y = train_Y.to(train_X)
         self._inverse_buffer = None
         self._groups_memo = None
+        self._local_memo = {}
         self.data_resets += 1
+        if self.is_local:
+            self._L = self._alpha = None
+            return
         with torch.no_grad():  # no data: the factor of a 0 x 0 covariance, 0 x 0
             self._L = self._cholesky(self._train_covariance(train_X))
         self._update_alpha()
         self._maybe_switch_to_inverse()
+
+    @property
+    def is_local(self) -> bool:
+        """Whether predictions come from local GPs (``local_from`` points or more)."""
+        return self.local_from is not None and self.num_train >= self.local_from
 
     def _maybe_switch_to_inverse(self) -> None:
         n = self.num_train
@@ -166,10 +211,18 @@ class ExactGPComponent(Module):
             )
         if X.shape[0] == 0:
             return
-        if self.num_train == 0:
-            self.set_train_data(X, Y)
+        if self.num_train == 0 or (
+            self.local_from is not None
+            and self.num_train < self.local_from <= self.num_train + X.shape[0]
+        ):
+            self.set_train_data(torch.cat([self.train_X, X]), torch.cat([self.train_Y, Y]))
             return
         self._groups_memo = None
+        if self.is_local:
+            self._local_memo = {}
+            self.train_X = torch.cat([self.train_X, X])
+            self.train_Y = torch.cat([self.train_Y, Y])
+            return
         if self.keeps_inverse:
             for i in range(X.shape[0]):
                 self._border_inverse(X[i : i + 1], Y[i : i + 1])
@@ -301,6 +354,120 @@ class ExactGPComponent(Module):
             self._groups_memo = (r.clone(), M, g)
         return Q @ g, ((Q @ M) * Q).sum(-1)
 
+    # ------------------------------------------------------------ local GPs
+    #: Local GPs memoised at once: one episode asks at its state and a few more.
+    _LOCAL_MEMO_SIZE = 4
+
+    def neighbourhood(self, key: Tensor) -> Tensor:
+        """The sorted indices of the training points a local GP at ``key`` (``k``) conditions on."""
+        scores = self.local_scores(key.unsqueeze(0), self.train_X)[0]
+        m = min(self.neighbours, scores.shape[0])
+        # Ties go to the earlier experience, so that the set does not depend on topk's order.
+        order = torch.argsort(-scores, stable=True)[:m]
+        return order.sort().values
+
+    @torch.no_grad()
+    def _local_gp(self, key: Tensor) -> tuple:
+        tag = key.detach().cpu().numpy().tobytes()
+        hit = self._local_memo.get(tag)
+        if hit is not None:
+            return hit
+        index = self.neighbourhood(key)
+        T = self.train_X[index]
+        if self.cross_covariance is not None:
+            K = self.cross_covariance(T, T)
+        else:
+            K = self.covar_module(T).to_dense()
+        K = 0.5 * (K + K.mT) + self.noise * torch.eye(T.shape[0], dtype=K.dtype, device=K.device)
+        L = self._cholesky(K)
+        resid = (self.train_Y[index] - self.mean).unsqueeze(-1)
+        alpha = torch.cholesky_solve(resid, L).squeeze(-1)
+        entry = (index, T, L, alpha, {})
+        if len(self._local_memo) >= self._LOCAL_MEMO_SIZE:
+            self._local_memo.pop(next(iter(self._local_memo)))
+        self._local_memo[tag] = entry
+        return entry
+
+    @torch.no_grad()
+    def predict_each(self, X: Tensor, neighbours: int) -> tuple[Tensor, Tensor, Tensor]:
+        r"""Each query's own small local GP, batched (only while :attr:`is_local`).
+
+        Query ``c`` conditions on the ``neighbours`` training points ranked
+        highest for its key, like :meth:`predict` with that many neighbours,
+        but the ``N`` factorisations run as one batch: for queries at ``N``
+        different states (eq. 4's positives) where a full neighbourhood each
+        would cost ``N`` ``m x m`` factorisations.
+
+        Args:
+            X: A ``N x d`` tensor.
+            neighbours: The training points of each query's local GP.
+
+        Returns:
+            The posterior mean and variance and the prior variance, each ``N``.
+        """
+        if not self.is_local:
+            raise RuntimeError("predict_each needs a local component (local_from points or more)")
+        prior_var = self.covar_module(X, diag=True)
+        scores = self.local_scores(self.local_key(X), self.train_X)  # N x n
+        m = min(int(neighbours), self.num_train)
+        index = torch.argsort(-scores, dim=-1, stable=True)[:, :m].sort(-1).values
+        cross = self.cross_covariance or (lambda A, B: self.covar_module(A, B).to_dense())
+        blocks = []
+        for c in range(X.shape[0]):
+            T = self.train_X[index[c]]
+            blocks.append(cross(torch.cat([X[c : c + 1], T]), T))  # (1 + m) x m
+        B = torch.stack(blocks)
+        k_x, K = B[:, 0], B[:, 1:]
+        K = 0.5 * (K + K.mT) + self.noise * torch.eye(m, dtype=K.dtype, device=K.device)
+        L = torch.linalg.cholesky(K)
+        resid = (self.train_Y[index] - self.mean).unsqueeze(-1)
+        alpha = torch.cholesky_solve(resid, L).squeeze(-1)
+        mean = self.mean + (k_x * alpha).sum(-1)
+        V = torch.linalg.solve_triangular(L, k_x.unsqueeze(-1), upper=False).squeeze(-1)
+        var = (prior_var - V.square().sum(-1)).clamp_min(0.0)
+        return mean, var, prior_var
+
+    def _local_predict(self, flat: Tensor) -> tuple[Tensor, Tensor]:
+        keys = self.local_key(flat)
+        distinct, which = torch.unique(keys, dim=0, return_inverse=True)
+        mean_part = flat.new_empty(flat.shape[0])
+        reduction = flat.new_empty(flat.shape[0])
+        fast = not torch.is_grad_enabled()
+        for j in range(distinct.shape[0]):
+            rows = torch.nonzero(which == j).reshape(-1)
+            X = flat if distinct.shape[0] == 1 else flat[rows]
+            _, T, L, alpha, groups = self._local_gp(distinct[j])
+            parts = None
+            if fast and self.factored_cross is not None and X.shape[0] > 1:
+                parts = self.factored_cross(X, T, X.shape[0] - 1)
+            if parts is not None:
+                r, Q, inv = parts
+                tag = r.numpy().tobytes() if r.device.type == "cpu" else None
+                if tag is not None and tag in groups:
+                    M, g = groups[tag]
+                else:
+                    DP = Q.new_zeros(T.shape[0], Q.shape[-1])
+                    DP[torch.arange(T.shape[0]), inv] = r
+                    B = torch.linalg.solve_triangular(L, DP, upper=False)  # m x U
+                    M, g = B.mT @ B, DP.mT @ alpha
+                    if tag is not None:
+                        groups.clear()
+                        groups[tag] = (M, g)
+                mu, red = Q @ g, ((Q @ M) * Q).sum(-1)
+            else:
+                if fast and self.cross_covariance is not None:
+                    Kxs = self.cross_covariance(X, T)
+                else:
+                    Kxs = self.covar_module(X, T).to_dense()
+                mu = Kxs @ alpha
+                V = torch.linalg.solve_triangular(L, Kxs.mT, upper=False)
+                red = V.square().sum(0)
+            if distinct.shape[0] == 1:
+                return mu, red
+            mean_part = mean_part.index_put((rows,), mu)
+            reduction = reduction.index_put((rows,), red)
+        return mean_part, reduction
+
     def _predict(self, X: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         # One 2-d kernel call over all query points: broadcasting `b x 1 x d`
         # against `n x d` inside the kernel would materialise b copies of train_X.
@@ -310,6 +477,10 @@ class ExactGPComponent(Module):
         mean = self.mean.expand_as(prior_var)
         if self.num_train == 0:
             var = prior_var
+        elif self.is_local:
+            mean_part, reduction = self._local_predict(flat)
+            mean = mean + mean_part
+            var = (prior_var - reduction).clamp_min(0.0)
         else:
             fast = not torch.is_grad_enabled()
             # The factor's variance costs O(n^2 U) against the dense O(n^2 N): factor only

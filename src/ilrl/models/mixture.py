@@ -43,7 +43,14 @@ from ilrl.kernels import StateActionKernel
 from ilrl.models.cache import SequenceKernelCache
 from ilrl.models.gp import ExactGPComponent
 
-__all__ = ["INVERSE_FROM", "WEIGHTINGS", "MixturePosterior", "MixtureQModel"]
+__all__ = [
+    "INVERSE_FROM",
+    "LOCAL_FROM",
+    "NEIGHBOURS",
+    "WEIGHTINGS",
+    "MixturePosterior",
+    "MixtureQModel",
+]
 
 #: The per-query weighting rules of :class:`MixtureQModel`.
 WEIGHTINGS = ("reduction", "precision")
@@ -52,6 +59,26 @@ WEIGHTINGS = ("reduction", "precision")
 #: Below it an episode costs little either way, the factor is the better
 #: conditioned of the two, and the learner's short runs keep the factor's arithmetic.
 INVERSE_FROM = 1000
+
+#: The experiences from which a component predicts with local GPs
+#: (``MixtureQModel(local_from=...)``, :mod:`ilrl.models.gp`); ``None``, the
+#: default: never. Measured at n = 5000 of ``benchmarks/decision.py`` (local from
+#: 2000, 512 neighbours), the local model was slower than the exact one and made
+#: the same eq. (4) decision in 9 of 10 episodes, so it is a choice for a model
+#: whose ``n x n`` inverse no longer fits in memory, not a default.
+LOCAL_FROM: int | None = None
+
+#: The experiences each local GP conditions on: those nearest the query's state.
+NEIGHBOURS = 512
+
+#: The experiences of each positive's own local GP when eq. (4) scores positives
+#: of a local model (:meth:`MixtureQModel.positive_posterior_mean`): at its own
+#: training input a mean is its reward pulled by near-copies, which are its nearest.
+POSITIVE_NEIGHBOURS = 32
+
+#: How far above its own reward a positive's mean may lie, for eq. (4)'s pruning
+#: while a component is local (no closed form bounds a local GP's mean).
+LOCAL_MEAN_SLACK = 0.1
 
 
 class MixturePosterior(Posterior):
@@ -194,6 +221,11 @@ class MixtureQModel(Model):
             instead of the Cholesky factor once it holds this many experiences
             (``None``: never); see :mod:`ilrl.models.gp`. The posterior is the
             same to rounding, and much cheaper for a large model.
+        local_from: A component predicts with local GPs once it holds this many
+            experiences (``None``: never, the exact model at every size): each
+            query's posterior conditions on the ``neighbours`` experiences
+            nearest its state. An approximation; see :mod:`ilrl.models.gp`.
+        neighbours: The experiences a local GP conditions on.
 
     Example:
         >>> model = MixtureQModel(train_X, train_Y, state_dim=6, max_length=12)
@@ -224,6 +256,8 @@ class MixtureQModel(Model):
         weighting: str = "reduction",
         fit: bool = False,
         inverse_from: int | None = INVERSE_FROM,
+        local_from: int | None = LOCAL_FROM,
+        neighbours: int = NEIGHBOURS,
     ) -> None:
         super().__init__()
         for name, value in (
@@ -282,6 +316,10 @@ class MixtureQModel(Model):
             # Predictions memoise the string-kernel values across calls (see
             # ilrl.models.cache); gradients and fitting use the kernel itself.
             cache = SequenceKernelCache(kernel.sequence_kernel)
+
+            def state_scores(states: Tensor, train: Tensor) -> Tensor:
+                return _scaled_state_rbf(covar, states, train[:, :state_dim])
+
             return ExactGPComponent(
                 covar,
                 X,
@@ -291,6 +329,10 @@ class MixtureQModel(Model):
                 cross_covariance=_memoised_cross(covar, cache),
                 factored_cross=_memoised_factored(covar, cache),
                 inverse_from=inverse_from,
+                local_from=local_from,
+                neighbours=neighbours,
+                local_key=lambda X: X[:, :state_dim],
+                local_scores=state_scores,
             )
 
         success = train_Y.squeeze(-1) > self.success_threshold
@@ -407,6 +449,11 @@ class MixtureQModel(Model):
             A ``n+`` tensor, in the order of ``success_gp.train_X``.
         """
         gp_s, gp_f = self.success_gp, self.failure_gp
+        if gp_s.is_local or gp_f.is_local:
+            # Means near a training input track its reward; the slack bounds the gap
+            # seen on the benchmark (no closed form bounds a local GP's mean).
+            top = torch.maximum(gp_s.train_Y, gp_f.mean.expand_as(gp_s.train_Y))
+            return top + LOCAL_MEAN_SLACK
         with torch.no_grad():
             mu_s = gp_s.train_Y - gp_s.noise * gp_s._alpha
             if gp_f.num_train == 0 or gp_s.num_train == 0:
@@ -445,12 +492,29 @@ class MixtureQModel(Model):
         Args:
             index: A ``k`` tensor of indices into ``success_gp.train_X``.
 
+        While a component is local, each positive's mean comes from a local GP
+        of its own ``POSITIVE_NEIGHBOURS`` nearest experiences, all at once (a
+        full neighbourhood per positive would cost one large factorisation
+        each): an approximation of the local posterior, whose effect on eq.
+        (4) ``benchmarks/decision.py`` measures.
+
         Returns:
             A ``k`` tensor equal to ``posterior(success_gp.train_X[index]).mean``
-            to rounding, or ``None`` while the success GP keeps a Cholesky
-            factor (then the posterior is as cheap).
+            to rounding (exact components), the small local GPs' means (a local
+            one), or ``None`` while the success GP keeps a Cholesky factor (then
+            the posterior is as cheap).
         """
         gp_s, gp_f = self.success_gp, self.failure_gp
+        if gp_s.is_local or gp_f.is_local:
+            X = gp_s.train_X[index]
+            with torch.no_grad():
+                stats = [
+                    gp.predict_each(X, POSITIVE_NEIGHBOURS) if gp.is_local else gp.predict(X)
+                    for gp in (gp_s, gp_f)
+                ]
+                means, variances, priors = zip(*stats, strict=True)
+                means, _, weights = self._mix(means, variances, priors)
+            return (weights * means).sum(-1)
         if not gp_s.keeps_inverse:
             return None
         with torch.no_grad():
