@@ -352,6 +352,7 @@ def plot(rows: list[tuple[int, dict[str, float]]], path: str) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     fig, ax = plt.subplots(figsize=(5.5, 3.8), dpi=120)
     sizes = [n for n, _ in rows]
@@ -359,9 +360,13 @@ def plot(rows: list[tuple[int, dict[str, float]]], path: str) -> None:
     exact = [(n, r["exact"]) for n, r in rows if r["exact"] == r["exact"]]  # NaN: not run
     if exact:
         ax.plot(*zip(*exact, strict=True), "s--", label="Cholesky factor at every size")
-    ax.axhline(100, color="0.6", lw=0.8, ls=":")
+    ax.axhline(100, color="0.6", lw=0.8, ls=":")  # the targets at 5000 and 20 000
     ax.axhline(300, color="0.6", lw=0.8, ls=":")
     ax.set(xscale="log", yscale="log", xlabel="experiences n", ylabel="ms per episode")
+    ax.set_xticks(sizes, [f"{n:,}" for n in sizes])
+    ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+    for ms in (100, 300):
+        ax.annotate(f"{ms} ms", (sizes[0], ms), fontsize=7, color="0.4", va="bottom")
     ax.set_title("decide + safe search + update, median", fontsize=10)
     ax.legend(fontsize=8)
     fig.tight_layout()
