@@ -16,29 +16,13 @@ import torch
 from gpytorch.kernels import RBFKernel, ScaleKernel
 
 from ilrl.acquisition import neighborhood_inputs
-from ilrl.actions import ActionSpace
 from ilrl.decision import decide
 from ilrl.models import MixtureQModel
 from ilrl.models.gp import ExactGPComponent
+from models.test_gp_inverse import SPACE, STATE_DIM, experiences
 
 TOL = 1e-8
-SPACE = ActionSpace(["grasp", "push", "lift"], ["a", "b", "c", "d"], max_length=5)
-STATE_DIM = 3
 KW = dict(state_dim=STATE_DIM, max_length=5, weighting="precision")
-
-
-def experiences(n: int, seed: int = 0, dtype=torch.float64) -> tuple[torch.Tensor, torch.Tensor]:
-    """Few distinct sequences in many states, 70 % successes, as a learner's data."""
-    g = torch.Generator().manual_seed(seed)
-    base = [SPACE.parse("grasp:a push:b"), SPACE.parse("grasp:c lift:d push:a")]
-    pool = base + [seq for b in base for seq in SPACE.neighbors(b)[::7]]
-    codes = SPACE.encode(pool)
-    seqs = codes[torch.randint(0, codes.shape[0], (n,), generator=g)]
-    S = torch.rand(n, STATE_DIM, generator=g, dtype=torch.float64)
-    X = torch.cat([S, seqs], -1)
-    ok = torch.rand(n, 1, generator=g, dtype=torch.float64) < 0.7
-    Y = torch.where(ok, 0.5 + 0.4 * torch.rand(n, 1, generator=g, dtype=torch.float64), -1.0)
-    return X.to(dtype), Y.to(dtype)
 
 
 def rbf_component(X, Y, **kw) -> ExactGPComponent:

@@ -442,17 +442,14 @@ class ExactGPComponent(Module):
                 parts = self.factored_cross(X, T, X.shape[0] - 1)
             if parts is not None:
                 r, Q, inv = parts
-                tag = r.numpy().tobytes() if r.device.type == "cpu" else None
-                if tag is not None and tag in groups:
-                    M, g = groups[tag]
-                else:
+                # r depends on the shared state alone, which is this local GP's key:
+                # every batch at it has the same M and g.
+                if "M" not in groups:
                     DP = Q.new_zeros(T.shape[0], Q.shape[-1])
                     DP[torch.arange(T.shape[0]), inv] = r
                     B = torch.linalg.solve_triangular(L, DP, upper=False)  # m x U
-                    M, g = B.mT @ B, DP.mT @ alpha
-                    if tag is not None:
-                        groups.clear()
-                        groups[tag] = (M, g)
+                    groups["M"], groups["g"] = B.mT @ B, DP.mT @ alpha
+                M, g = groups["M"], groups["g"]
                 mu, red = Q @ g, ((Q @ M) * Q).sum(-1)
             else:
                 if fast and self.cross_covariance is not None:
