@@ -22,10 +22,14 @@ rest of the components' predictions, mostly triangular solves) and acq+rest
 update: adding one experience to the model.
 
 The columns above are of the default model, which keeps each component's
-inverse covariance past ``INVERSE_FROM`` experiences. *exact* is the same
-episode (decide + safe search + update) of the model that keeps the Cholesky
-factor at every size (``inverse_from=None``), run on the same data and states
-in the same process, and *x* the ratio of the two. A second table compares
+inverse covariance past ``INVERSE_FROM`` experiences and brackets the
+variances of the queries at one state (``BOUND_RANK``), predicting exactly
+only those that can win. *unbounded* is the same episode (decide + safe
+search + update) of the same model without the brackets (``bound_rank=None``:
+every query predicted), *x* the ratio of the two, and *same* the fraction of
+episodes in which the two decided and chose alike. *exact* is the episode of
+the model that keeps the Cholesky factor at every size (``inverse_from=None``),
+all run on the same data and states in the same process. A second table compares
 the two models episode by episode: how often eq. (4) made the same decision
 (kind, example, proposal) and the search chose the same sequence, and the
 absolute differences of the posterior mean and standard deviation over the
@@ -130,12 +134,13 @@ class Stopwatch:
             gp.cross_covariance = self._wrap(gp.cross_covariance, "kernel")
             gp.factored_cross = self._wrap(gp.factored_cross, "kernel")
             gp.predict = self._wrap(gp.predict, "predict")
+            gp.predict_bounds = self._wrap(gp.predict_bounds, "predict")
         return self
 
     def __exit__(self, *exc) -> None:
         for gp, (cross, factored) in zip(self.gps, self.saved, strict=True):
             gp.cross_covariance, gp.factored_cross = cross, factored
-            del gp.predict  # back to the class's method
+            del gp.predict, gp.predict_bounds  # back to the class's methods
 
 
 def timed(fn, *args, **kwargs) -> float:
@@ -163,17 +168,23 @@ def brain_episode(model, space, state, long_seq, new_X, new_Y):
     decision = decide(model, space, state, positives)
     t_decide = time.perf_counter() - t0
     best_f = float(model.posterior(torch.cat([state, space.encode(long_seq)[0]])[None, None]).mean)
-    # The learner's own search: the same posterior also gives the safe set.
+    # The learner's own search: the candidates whose value bound is positive may be chosen.
     t0 = time.perf_counter()
-    candidates = neighborhood_inputs(space, state, long_seq)
-    values, mean, variance = expected_deviation_and_posterior(model, candidates, best_f)
-    bound = mean - 2.0 * variance.clamp_min(0).sqrt()
-    safe = bound > 0
-    chosen = int(values.masked_fill(~safe, float("-inf")).argmax()) if bool(safe.any()) else -1
+    acq = ExpectedDeviation(model, best_f=best_f)
+    found = optimize_neighborhood(acq, space, state, long_seq, admit=safe)
     t_safe = time.perf_counter() - t0
+    # The posterior of every candidate, for the comparison of the models (not timed).
+    candidates = neighborhood_inputs(space, state, long_seq)
+    _, mean, variance = expected_deviation_and_posterior(model, candidates, best_f)
     t_update = timed(model.add_observations, new_X, new_Y)
+    chosen = None if found is None else found[0]
     outcome = (decision.kind, decision.example_index, decision.proposal, chosen)
     return (t_decide, t_safe, t_update), outcome, (mean.reshape(-1), variance.reshape(-1))
+
+
+def safe(X: Tensor, mean: Tensor, variance: Tensor) -> Tensor:
+    """The safe set: a positive value two standard deviations down."""
+    return mean - 2.0 * variance.clamp_min(0).sqrt() > 0
 
 
 def bench(
@@ -195,6 +206,7 @@ def bench(
     exact = None
     if compare:
         exact = MixtureQModel(X[:n], Y[:n], inverse_from=None, local_from=None, **kw)
+    unbounded = MixtureQModel(X[:n], Y[:n], bound_rank=None, **scalable, **kw)
     evidence = Evidence()
     layout = StateLayout(continuous=(0, 1, 2, 3), context=(4, 5), local=("push",))
     learner_model = MixtureQModel(X[:n], Y[:n], **scalable, **kw)
@@ -213,21 +225,25 @@ def bench(
         + [Step("grasp", "start_0"), Step("push", "target_0")] * 2
         + [Step("grasp", "store_a_0"), Step("displace", "target_1"), Step("retract", "rest")]
     )
-    keys = ("episode", "exact", "evidence", "decide", "search", "safe", "update", "kernel", "solve")
+    keys = (
+        "episode",
+        "unbounded",
+        "exact",
+        "evidence",
+        "decide",
+        "search",
+        "safe",
+        "update",
+        "kernel",
+        "solve",
+    )
     rows: dict[str, list[float]] = {k: [] for k in keys}
-    same_decision = same_choice = 0
+    same_decision = same_choice = same_unbounded = 0
     errors: dict[str, list[Tensor]] = {k: [] for k in ("cand_mu", "cand_sd", "pos_mu", "pos_sd")}
     for r in range(repeats):
         state = torch.rand(
             STATE_DIM, dtype=torch.float64, generator=torch.Generator().manual_seed(r)
         )
-        best_f = float(
-            model.posterior(torch.cat([state, space.encode(long_seq)[0]])[None, None]).mean
-        )
-        acq = ExpectedDeviation(model, best_f=best_f)
-        with Stopwatch(model) as watch:
-            t_search = timed(optimize_neighborhood, acq, space, state, long_seq)
-        t_kernel, t_solve = watch.kernel, watch.predict - watch.kernel
         if exact is not None:
             # 256 positives (eq. 4's inputs, each at its own state): the dense path.
             pick = torch.randperm(
@@ -245,11 +261,13 @@ def bench(
         runs = {}
         # Alternate which model goes first, so that neither profits from the other's
         # warm caches or suffers the other's load more often.
-        for which in ("scalable", "exact") if r % 2 == 0 else ("exact", "scalable"):
-            if which == "exact" and exact is None:
+        models = {"scalable": model, "unbounded": unbounded, "exact": exact}
+        order = ("scalable", "unbounded", "exact")
+        for which in order[r % 3 :] + order[: r % 3]:
+            if models[which] is None:
                 continue
             runs[which] = brain_episode(
-                model if which == "scalable" else exact,
+                models[which],
                 space,
                 state,
                 long_seq,
@@ -257,6 +275,8 @@ def bench(
                 Y[new : new + 1],
             )
         times, outcome, moments = runs["scalable"]
+        rows["unbounded"].append(sum(runs["unbounded"][0]))
+        same_unbounded += outcome == runs["unbounded"][1]
         if exact is not None:
             times_exact, outcome_exact, moments_exact = runs["exact"]
             rows["exact"].append(sum(times_exact))
@@ -267,6 +287,15 @@ def bench(
                 (moments[1].clamp_min(0).sqrt() - moments_exact[1].clamp_min(0).sqrt()).abs()
             )
         t_decide, t_safe, t_update = times
+        # The breakdown after the episode, so that the episode pays for what the
+        # model memoises per state (the update has made the memo stale since).
+        best_f = float(
+            model.posterior(torch.cat([state, space.encode(long_seq)[0]])[None, None]).mean
+        )
+        acq = ExpectedDeviation(model, best_f=best_f)
+        with Stopwatch(model) as watch:
+            t_search = timed(optimize_neighborhood, acq, space, state, long_seq)
+        t_kernel, t_solve = watch.kernel, watch.predict - watch.kernel
         t_evidence = timed(
             evidence_episode, learner_model, evidence, space, state, X[new], Y[new, 0]
         )
@@ -279,7 +308,8 @@ def bench(
         rows["kernel"].append(t_kernel)
         rows["solve"].append(t_solve)
     out = {k: statistics.median(v) * 1e3 if v else float("nan") for k, v in rows.items()}
-    out["speedup"] = out["exact"] / out["episode"]
+    out["speedup"] = out["unbounded"] / out["episode"]
+    out["same_unbounded"] = same_unbounded / repeats
     out["build"] = build * 1e3
     out["build_evidence"] = build_evidence * 1e3
     out["candidates"] = neighborhood_inputs(space, state, long_seq).shape[0]
@@ -419,8 +449,10 @@ def main() -> None:
     # Columns: heading, and the figure of bench()'s result (acq+rest is the search's remainder).
     columns = {
         "episode": "episode",
-        "exact": "exact",
+        "unbounded": "unbounded",
         "x": "speedup",
+        "same": "same_unbounded",
+        "exact": "exact",
         "+evidence": "evidence",
         "decide": "decide",
         "search": "search",

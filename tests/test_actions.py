@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 import torch
 
-from ilrl.actions import PAD, ActionSequence, ActionSpace, Step
+from ilrl.actions import PAD, ActionSequence, ActionSpace, Step, unique_codes
 from ilrl.tasks.tabletop.vocabulary import PRIMITIVES, REFERENCES, action_space
 
 TEXT = "grasp:start_0 displace:target_0 retract:rest"
@@ -289,3 +289,25 @@ def test_a_spaces_messages_count_steps_from_1_in_its_own_vocabulary():
     with pytest.raises(ValueError) as caught:
         space.parse("  ")
     assert str(caught.value).endswith("separated by spaces, e.g. 'grasp:start_0'")
+
+
+# ------------------------------------------------------------- unique_codes
+@pytest.mark.parametrize(
+    ("n", "k", "ids"), [(5000, 24, 14), (100, 3, 2), (1, 5, 1), (700, 30, 300), (50, 2, 1)]
+)
+def test_unique_codes_equal_torch_unique_in_order(n, k, ids):
+    g = torch.Generator().manual_seed(n + k)
+    codes = torch.randint(-1, ids, (n, k), generator=g).to(torch.float64)
+    codes = torch.cat([codes, codes[: n // 3]])  # repeats, as experience has
+    expected = torch.unique(codes, dim=0, return_inverse=True)
+    got = unique_codes(codes)
+    assert torch.equal(got[0], expected[0]) and torch.equal(got[1], expected[1])
+
+
+def test_unique_codes_pass_what_is_not_an_encoding_to_torch():
+    for codes in (torch.tensor([[0.5, 1.0], [0.5, 1.0]]), torch.tensor([[-2.0], [3.0]])):
+        expected = torch.unique(codes, dim=0, return_inverse=True)
+        got = unique_codes(codes)
+        assert torch.equal(got[0], expected[0]) and torch.equal(got[1], expected[1])
+    empty = unique_codes(torch.zeros(0, 4))
+    assert empty[0].shape == (0, 4) and empty[1].shape == (0,)

@@ -23,6 +23,7 @@ __all__ = [
     "ActionSequence",
     "ActionSpace",
     "Step",
+    "unique_codes",
 ]
 
 #: The padding id of the encoding.
@@ -536,3 +537,44 @@ class ActionSpace:
             f"ActionSpace(primitives={list(self.primitives)}, "
             f"references={list(self.references)}, max_length={self.max_length})"
         )
+
+
+def unique_codes(codes: Tensor) -> tuple[Tensor, Tensor]:
+    """``torch.unique(codes, dim=0, return_inverse=True)`` for encodings, without its cost.
+
+    Rows of ids (``PAD`` or more) become a few int64 keys, the leading column
+    the most significant digit, so that sorting the keys sorts the rows as
+    ``torch.unique`` does: the result is the same, in the same order.
+    Anything else (fractions, ids below ``PAD``, a GPU tensor) goes to
+    ``torch.unique`` itself.
+
+    Args:
+        codes: A ``n x k`` tensor.
+
+    Returns:
+        The ``U x k`` distinct rows in ascending order and, per row, its index
+        among them (``n``, int64).
+    """
+    if codes.dim() != 2 or codes.device.type != "cpu" or codes.shape[0] == 0 or codes.shape[1] == 0:
+        return torch.unique(codes, dim=0, return_inverse=True)
+    values = codes.detach().numpy()
+    digits = values.astype(np.int64) - PAD
+    if not np.array_equal(digits + PAD, values) or int(digits.min()) < 0:
+        return torch.unique(codes, dim=0, return_inverse=True)
+    base = int(digits.max()) + 1
+    width = max(1, int(62 // max(1.0, np.log2(base))) if base > 1 else codes.shape[1])
+    while width > 1 and base**width >= 2**62:
+        width -= 1
+    keys = []
+    for start in range(0, digits.shape[1], width):
+        block = digits[:, start : start + width]
+        powers = base ** np.arange(block.shape[1] - 1, -1, -1, dtype=np.int64)
+        keys.append(block @ powers)
+    order = np.lexsort(keys[::-1])  # lexsort's last key is the primary one
+    sorted_keys = np.stack([k[order] for k in keys])
+    new = np.ones(order.shape[0], dtype=bool)
+    new[1:] = (sorted_keys[:, 1:] != sorted_keys[:, :-1]).any(0)
+    inverse = np.empty(order.shape[0], dtype=np.int64)
+    inverse[order] = np.cumsum(new) - 1
+    first = torch.from_numpy(order[new])
+    return codes[first], torch.from_numpy(inverse)

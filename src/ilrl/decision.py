@@ -22,7 +22,7 @@ import torch
 from botorch.models.model import Model
 from torch import Tensor
 
-from ilrl.actions import ActionSequence, ActionSpace
+from ilrl.actions import ActionSequence, ActionSpace, unique_codes
 
 __all__ = [
     "Assessment",
@@ -187,7 +187,7 @@ def _distinct_codes(positives: Tensor, state: Tensor) -> Tensor:
             f"{tuple(positives.shape)}; ask for a demonstration first"
         )
     codes = positives[:, state.shape[0] :]
-    _, inverse = torch.unique(codes, dim=0, return_inverse=True)
+    _, inverse = unique_codes(codes)
     rows = torch.arange(codes.shape[0], device=codes.device)
     first = rows.new_full((int(inverse.max()) + 1,), codes.shape[0])
     first = first.scatter_reduce(0, inverse, rows, reduce="amin").sort().values
@@ -235,7 +235,11 @@ def best_known_sequence(
         The sequence with the highest posterior mean at ``state`` (ties: the first).
     """
     codes = _distinct_codes(positives, state)
-    return space.decode(codes[int(_means_at(model, state, codes).argmax())])[0]
+    # A model may find the argmax without every variance (MixtureQModel.mean_argmax).
+    argmax = getattr(model, "mean_argmax", None)
+    if argmax is None:
+        return space.decode(codes[int(_means_at(model, state, codes).argmax())])[0]
+    return space.decode(codes[argmax(torch.cat([state.expand(codes.shape[0], -1), codes], -1))])[0]
 
 
 def decide(

@@ -18,7 +18,7 @@ from ilrl.acquisition import expected_deviation_and_posterior, neighborhood_inpu
 from ilrl.actions import ActionSpace
 from ilrl.decision import decide, known_sequence_means
 from ilrl.models import MixtureQModel
-from ilrl.models._grouped import grouped_row_sums
+from ilrl.models._grouped import grouped_column_sums, grouped_row_sums
 from ilrl.models.gp import ExactGPComponent
 
 TOL = 1e-8
@@ -103,6 +103,22 @@ def test_grouped_row_sums_equal_brute_force():
     for i in range(257):
         expected[inv[i]] += r[i] * A[i, :257]
     np.testing.assert_allclose(grouped_row_sums(A, 257, r, inv, 7), expected, atol=1e-12)
+    # Into a buffer written before: the same sums, in the buffer itself.
+    out = np.full((7, 257), 3.0)
+    assert grouped_row_sums(A, 257, r, inv, 7, out=out) is out
+    np.testing.assert_allclose(out, expected, atol=1e-12)
+    with pytest.raises(ValueError, match="C-contiguous 7 x 257"):
+        grouped_row_sums(A, 257, r, inv, 7, out=np.zeros((7, 256)))
+
+
+def test_grouped_column_sums_equal_brute_force():
+    rng = np.random.default_rng(4)
+    T = rng.standard_normal((9, 120))
+    r, inv = rng.random(120), rng.integers(0, 11, 120)
+    expected = np.zeros((9, 11))
+    for j in range(120):
+        expected[:, inv[j]] += r[j] * T[:, j]
+    np.testing.assert_allclose(grouped_column_sums(T, r, inv, 11), expected, atol=1e-12)
 
 
 def models(n: int, inverse_from: int = 40):

@@ -7,6 +7,7 @@ from ilrl.acquisition.expected_deviation import (
     ExpectedDeviation,
     expected_deviation,
     expected_deviation_and_posterior,
+    expected_deviation_bounds,
     expected_deviation_terms,
 )
 from ilrl.acquisition.neighborhood import neighborhood_inputs, optimize_neighborhood
@@ -16,6 +17,7 @@ __all__ = [
     "ExpectedDeviation",
     "expected_deviation",
     "expected_deviation_and_posterior",
+    "expected_deviation_bounds",
     "expected_deviation_terms",
     "neighborhood_inputs",
     "optimize_neighborhood",

@@ -28,6 +28,7 @@ __all__ = [
     "ExpectedDeviation",
     "expected_deviation",
     "expected_deviation_and_posterior",
+    "expected_deviation_bounds",
     "expected_deviation_terms",
 ]
 
@@ -73,6 +74,45 @@ def expected_deviation(
     """
     ei, edeg = expected_deviation_terms(mean, sigma, best_f)
     return ei - (q_max - (best_f - edeg)).square()
+
+
+def expected_deviation_bounds(
+    mean_lo: Tensor,
+    mean_hi: Tensor,
+    sigma_lo: Tensor,
+    sigma_hi: Tensor,
+    best_f: Tensor | float,
+    q_max: Tensor | float = 1.0,
+) -> tuple[Tensor, Tensor]:
+    r"""Bounds on expected deviation over a box of posteriors ``mean x sigma``.
+
+    ``EI`` grows with the mean and with ``sigma`` (its derivatives are
+    ``Phi(z)`` and ``phi(z)``); ``EDeg`` falls with the mean and grows with
+    ``sigma``; the penalty ``(q_max - best_f + EDeg)^2`` ranges over the
+    squares of that interval. So ``ED`` lies between
+    ``EI(mean_lo, sigma_lo) - max penalty`` and ``EI(mean_hi, sigma_hi) - min penalty``.
+
+    Args:
+        mean_lo, mean_hi: Bounds on the posterior means, any shape.
+        sigma_lo, sigma_hi: Bounds on the standard deviations, positive.
+        best_f: The reference value ``Q_best``.
+        q_max: The best possible value.
+
+    Returns:
+        The lower and the upper bound, of the broadcast shape.
+    """
+    ei_lo = expected_deviation_terms(mean_lo, sigma_lo, best_f)[0]
+    ei_hi = expected_deviation_terms(mean_hi, sigma_hi, best_f)[0]
+    edeg_lo = expected_deviation_terms(mean_hi, sigma_lo, best_f)[1]
+    edeg_hi = expected_deviation_terms(mean_lo, sigma_hi, best_f)[1]
+    t_lo, t_hi = q_max - best_f + edeg_lo, q_max - best_f + edeg_hi
+    most = torch.maximum(t_lo.square(), t_hi.square())
+    least = torch.where(
+        (t_lo <= 0) & (t_hi >= 0),
+        torch.zeros_like(t_lo),
+        torch.minimum(t_lo.square(), t_hi.square()),
+    )
+    return ei_lo - most, ei_hi - least
 
 
 def _finite(name: str, value: float | Tensor) -> Tensor:
@@ -142,6 +182,28 @@ class ExpectedDeviation(_ReferenceValueAcquisition):
         """Evaluate on a ``b x 1 x d`` tensor; returns a ``b`` tensor."""
         mean, sigma = self._mean_and_sigma(X)
         return expected_deviation(mean.squeeze(-1), sigma.squeeze(-1), self.best_f, self.q_max)
+
+    def bounds(self, X: Tensor) -> tuple[Tensor, ...] | None:
+        """Bounds on the values at ``X`` (``b x 1 x d``) from the model's bounds on its
+        posterior (``posterior_bounds``), or ``None`` where the model has none cheaper
+        than its posterior. Returns ``(lo, hi, mean_lo, mean_hi, var_lo, var_hi)``, each ``b``."""
+        posterior_bounds = getattr(self.model, "posterior_bounds", None)
+        if posterior_bounds is None or X.dim() != 3 or X.shape[-2] != 1:
+            return None
+        with torch.no_grad():
+            found = posterior_bounds(X[:, 0, :])
+            if found is None:
+                return None
+            mean_lo, mean_hi, var_lo, var_hi = found
+            lo, hi = expected_deviation_bounds(
+                mean_lo,
+                mean_hi,
+                var_lo.clamp_min(1e-12).sqrt(),
+                var_hi.clamp_min(1e-12).sqrt(),
+                self.best_f,
+                self.q_max,
+            )
+        return lo, hi, mean_lo, mean_hi, var_lo, var_hi
 
     def moments(self, X: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         """The values at ``X`` (``b x 1 x d``) and the posterior mean and variance they

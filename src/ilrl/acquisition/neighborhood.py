@@ -70,7 +70,13 @@ def optimize_neighborhood(
             are not repeated).
         admit: ``admit(X, mean, variance)``: which of the candidates ``X``
             (``b x 1 x d``) may be chosen, a ``b`` bool tensor, from the
-            posterior the values came from.
+            posterior the values came from; row by row, and monotone (admitted
+            at a mean and variance, admitted at a higher mean and lower variance).
+
+    When the acquisition function has ``bounds(X)`` (:class:`~ilrl.acquisition.
+    ExpectedDeviation` of a model with ``posterior_bounds``, a large
+    :class:`~ilrl.models.MixtureQModel`), only the candidates whose bounds leave
+    them a chance are evaluated exactly; the answer is the same.
         max_batch_size: Candidates evaluated per call, to bound memory.
 
     Returns:
@@ -85,6 +91,13 @@ def optimize_neighborhood(
         if codes.shape[0]:
             rows = torch.cat([state.expand(codes.shape[0], -1), codes], -1)
             X = torch.cat([X, rows.unsqueeze(-2)])
+    bounds = getattr(acq_function, "bounds", None)
+    found = bounds(X) if bounds is not None and X.shape[0] > 1 else None
+    if found is not None:
+        best = _best_within_bounds(acq_function, X, found, admit)
+        if best is None:
+            return None
+        return space.decode(X[best[0], 0, state.shape[0] :])[0], best[1]
     with torch.no_grad():
         if admit is None:
             values = torch.cat([acq_function(chunk) for chunk in X.split(max_batch_size)])
@@ -98,3 +111,45 @@ def optimize_neighborhood(
             return None
     best = int(values.argmax())
     return space.decode(X[best, 0, state.shape[0] :])[0], float(values[best])
+
+
+def _best_within_bounds(
+    acq_function: AcquisitionFunction,
+    X: Tensor,
+    bounds: tuple[Tensor, ...],
+    admit: Callable[[Tensor, Tensor, Tensor], Tensor] | None,
+) -> tuple[int, float] | None:
+    """The search's answer from bounds on every candidate and exact values for a few.
+
+    ``admit`` is row by row and monotone (see :meth:`ilrl.extensions.Part.admit`):
+    a candidate admitted at the lowest mean and highest variance of its bounds is
+    admitted whatever its posterior, one refused at the highest mean and lowest
+    variance is refused. Only the candidates that may be admitted and whose upper
+    bound reaches the best lower bound of a surely admitted one can win; they are
+    evaluated exactly, in their order, so ties still go to the earliest.
+    """
+    lo, hi, mean_lo, mean_hi, var_lo, var_hi = bounds
+    if not (torch.isfinite(lo).all() and torch.isfinite(hi).all()):
+        raise RuntimeError("the acquisition function returned non-finite bounds")
+    if admit is None:
+        sure = maybe = torch.ones(X.shape[0], dtype=torch.bool, device=X.device)
+    else:
+        sure = admit(X, mean_lo, var_hi)
+        maybe = admit(X, mean_hi, var_lo) | sure
+    floor = lo.masked_fill(~sure, float("-inf")).max()
+    index = torch.nonzero(maybe & (hi >= floor)).reshape(-1)
+    if index.shape[0] == 0:
+        return None
+    with torch.no_grad():
+        if admit is None:
+            values = acq_function(X[index])
+        else:
+            values, mean, variance = acq_function.moments(X[index])
+    if not torch.isfinite(values).all():
+        raise RuntimeError("the acquisition function returned non-finite values")
+    if admit is not None:
+        values = values.masked_fill(~admit(X[index], mean, variance), float("-inf"))
+        if not torch.isfinite(values).any():
+            return None
+    best = int(values.argmax())
+    return int(index[best]), float(values[best])

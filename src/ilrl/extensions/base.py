@@ -89,6 +89,13 @@ class LearnerPart:
     ) -> Tensor:
         """Which candidates may be executed.
 
+        Row by row, and monotone in the posterior: a candidate admitted at some
+        mean and variance is admitted at any higher mean and lower variance. The
+        search may then ask at bounds on a large model's posterior (once at the
+        lower mean and higher variance, once at the other corner) and predict
+        exactly only the candidates that can win
+        (:func:`~ilrl.acquisition.optimize_neighborhood`).
+
         Args:
             state: The current state's model features, ``d_s``.
             X: The candidates, ``b x 1 x d``.

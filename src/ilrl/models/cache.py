@@ -17,6 +17,7 @@ hyperparameters: a change of decay empties it.
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 import torch
 from torch import Tensor
@@ -34,9 +35,11 @@ class _HalfCache:
         self.index: dict[int | bytes, int] = {}
         self.base: int | None = None  # ids + 1 as digits of one int64 key, or None: bytes
         self.rows: list[np.ndarray] = []
-        self.column: dict[int, int] = {}
+        self.column = np.empty(0, dtype=np.int64)  # row id -> column position, -1: none
         self.columns: list[int] = []
         self.values = np.empty((0, 0))  # rows x columns, NaN where not computed yet
+        # Per row, the columns computed: always a prefix, as columns only get added.
+        self.done = np.empty(0, dtype=np.int64)
 
     def clear(self) -> None:
         self.__init__()
@@ -73,38 +76,41 @@ class _HalfCache:
 
     def add_columns(self, ids: np.ndarray) -> np.ndarray:
         """Make the rows ``ids`` training columns; return their column positions."""
-        for i in np.unique(ids):
-            if int(i) not in self.column:
-                self.column[int(i)] = len(self.columns)
-                self.columns.append(int(i))
-        return np.array([self.column[int(i)] for i in ids], dtype=np.int64)
+        if self.column.shape[0] < len(self.rows):
+            grown = np.full(len(self.rows), -1, dtype=np.int64)
+            grown[: self.column.shape[0]] = self.column
+            self.column = grown
+        for i in np.unique(ids[self.column[ids] < 0]).tolist():
+            self.column[i] = len(self.columns)
+            self.columns.append(i)
+        return self.column[ids]
 
-    def block(
-        self, row_ids: np.ndarray, col_pos: np.ndarray, decay: Tensor, cfg: tuple
-    ) -> np.ndarray:
-        """``K[row_ids][:, col_pos]``, computing missing entries first."""
+    def fill(self, row_ids: np.ndarray, decay: Tensor, cfg: tuple) -> None:
+        """Compute what the rows ``row_ids`` lack against the training columns."""
         n_rows, n_cols = len(self.rows), len(self.columns)
         if self.values.shape != (n_rows, n_cols):
             grown = np.full((n_rows, n_cols), np.nan)
             r, c = self.values.shape
             grown[:r, :c] = self.values
             self.values = grown
+            done = np.zeros(n_rows, dtype=np.int64)
+            done[: self.done.shape[0]] = self.done
+            self.done = done
+        # Rows asked for get every column they lack (a query row meets all the
+        # training columns sooner or later), one rectangle per prefix already done.
         rows_u = np.unique(row_ids)
-        cols_u = np.unique(col_pos)
-        sub = self.values[np.ix_(rows_u, cols_u)]
-        missing = np.isnan(sub)
-        if missing.any():
-            need_r = rows_u[missing.any(1)]
-            need_c = cols_u[missing.any(0)]
+        need = rows_u[self.done[rows_u] < n_cols]
+        max_order, normalize = cfg
+        for start in np.unique(self.done[need]).tolist():
+            need_r = need[self.done[need] == start]
             x1 = torch.as_tensor(np.stack([self.rows[i] for i in need_r]), dtype=torch.float64)
             x2 = torch.as_tensor(
-                np.stack([self.rows[self.columns[j]] for j in need_c]), dtype=torch.float64
+                np.stack([self.rows[j] for j in self.columns[start:]]), dtype=torch.float64
             )
-            max_order, normalize = cfg
             with torch.no_grad():
                 K = sequence_covariance(x1, x2, decay, max_order, normalize).numpy()
-            self.values[np.ix_(need_r, need_c)] = K
-        return self.values[np.ix_(row_ids, col_pos)]
+            self.values[need_r[:, None], np.arange(start, n_cols)[None, :]] = K
+        self.done[need] = n_cols
 
 
 class SequenceKernelCache:
@@ -155,12 +161,25 @@ class SequenceKernelCache:
             for half in self.halves:  # bound the memory; the memo refills as needed
                 half.clear()
         cfg = (self.kernel.max_order, self.kernel.normalize)
-        out = None
+        index = []
         for half, part, train, decay in zip(
             self.halves, self._split(A), self._split(A_train), self._decays(), strict=True
         ):
             half.reserve(int(max(part.max(initial=-1), train.max(initial=-1))), part.shape[1])
             cols = half.add_columns(half.ids(train))
-            K = half.block(half.ids(part), cols, decay, cfg)
-            out = K if out is None else out * K
+            rows = half.ids(part)
+            half.fill(rows, decay, cfg)
+            index.append((rows, cols))
+        (r0, c0), (r1, c1) = index
+        out = np.empty((r0.shape[0], c0.shape[0]))
+        _gathered_product(self.halves[0].values, r0, c0, self.halves[1].values, r1, c1, out)
         return torch.from_numpy(out)
+
+
+@nb.njit(cache=True, nogil=True, parallel=True)
+def _gathered_product(V0, r0, c0, V1, r1, c1, out):  # pragma: no cover - compiled
+    # out[i, j] = V0[r0[i], c0[j]] * V1[r1[i], c1[j]]: both halves' lookups in one pass.
+    for i in nb.prange(out.shape[0]):
+        a, b = r0[i], r1[i]
+        for j in range(out.shape[1]):
+            out[i, j] = V0[a, c0[j]] * V1[b, c1[j]]

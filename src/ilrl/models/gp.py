@@ -46,7 +46,8 @@ from linear_operator.utils.cholesky import psd_safe_cholesky
 from torch import Tensor
 from torch.nn import Module
 
-from ilrl.models._grouped import grouped_row_sums
+from ilrl.models._grouped import grouped_column_sums, grouped_row_sums
+from ilrl.models._lowrank import pivoted_cholesky
 
 __all__ = ["ExactGPComponent"]
 
@@ -121,6 +122,8 @@ class ExactGPComponent(Module):
         # appending a point writes one row and column instead of copying n^2.
         self._inverse_buffer: Tensor | None = None
         self._groups_memo: tuple | None = None
+        # Scratch for the group sums of the inverse, kept: a fresh one costs page faults.
+        self._groups_workspace = np.empty(0)
         #: Calls of set_train_data so far: between two, the data only grow (append).
         self.data_resets = 0
         self.cross_covariance = cross_covariance
@@ -332,27 +335,72 @@ class ExactGPComponent(Module):
         # variance reduction is diag(Q M Q^T) with M = P^T D_r W D_r P (U x U). M and g
         # depend on the state (through r) and the data only, so the searches of one
         # episode, all at the current state, share them.
+        M, g, _ = self._group_products(r, Q.shape[-1], inv)
+        return Q @ g, ((Q @ M) * Q).sum(-1)
+
+    def _group_products(self, r: Tensor, U: int, inv: Tensor) -> tuple[Tensor, Tensor, dict]:
+        # M and g of _factored_inverse, memoised per state, with a dict for what derives
+        # from them (the pivoted factors of predict_bounds).
         memo = self._groups_memo
         if memo is not None and memo[0].shape == r.shape and torch.equal(memo[0], r):
-            M, g = memo[1], memo[2]
+            return memo[1], memo[2], memo[3]
+        n = self.num_train
+        buffer = self._inverse_buffer
+        if buffer.device.type == "cpu" and buffer.dtype == torch.float64:
+            weights, groups = r.numpy(), inv.numpy().astype(np.int64)
+            if self._groups_workspace.shape[0] < U * n:
+                self._groups_workspace = np.empty(U * n + U * n // 4)
+            T = self._groups_workspace[: U * n].reshape(U, n)
+            grouped_row_sums(buffer.numpy(), n, weights, groups, U, out=T)
+            M = torch.from_numpy(grouped_column_sums(T, weights, groups, U))
         else:
-            n, U = self.num_train, Q.shape[-1]
-            buffer = self._inverse_buffer
-            if buffer.device.type == "cpu":
-                T = grouped_row_sums(
-                    buffer.numpy(),
-                    n,
-                    r.to(buffer.dtype).numpy(),
-                    inv.numpy().astype(np.int64),
-                    U,
-                )
-                T = torch.from_numpy(T).to(buffer.dtype)
-            else:
-                T = buffer.new_zeros(U, n).index_add_(0, inv, self.inverse * r[:, None])
+            T = buffer.new_zeros(U, n).index_add_(0, inv, self.inverse * r[:, None])
             M = T.new_zeros(U, U).index_add_(1, inv, T * r)
-            g = r.new_zeros(U).index_add_(0, inv, r * self._alpha)
-            self._groups_memo = (r.clone(), M, g)
-        return Q @ g, ((Q @ M) * Q).sum(-1)
+        g = r.new_zeros(U).index_add_(0, inv, r * self._alpha)
+        self._groups_memo = (r.clone(), M, g, {})
+        return M, g, self._groups_memo[3]
+
+    @torch.no_grad()
+    def predict_bounds(self, X: Tensor, rank: int) -> tuple[Tensor, Tensor, Tensor, Tensor] | None:
+        r"""The exact posterior mean and bounds on the variance at ``X``, cheaply, or ``None``.
+
+        For ``N`` queries that share one state, with the inverse kept, the
+        variance reduction is ``q_c^T M q_c`` (``M``: ``U x U``, positive
+        semi-definite; see :meth:`_factored_inverse`), ``O(N U^2)`` in all. A
+        pivoted Cholesky factor of rank ``R``, ``M = L L^T + E``, gives
+        ``q^T L L^T q <= q^T M q <= q^T L L^T q + (sum_u |q_u| sqrt(E_uu))^2``
+        (``E`` is positive semi-definite, so ``|E_uv| <= sqrt(E_uu E_vv)``) in
+        ``O(N U R)``, widened on both sides by the rounding of the exact sum
+        (``4 U eps (sum_u |q_u| sqrt(M_uu))^2``).
+
+        Args:
+            X: A ``N x d`` tensor.
+            rank: The largest rank ``R`` of the pivoted factor.
+
+        Returns:
+            The posterior mean, a lower and an upper bound on the posterior
+            variance, and the prior variance, each ``N``; ``None`` where there
+            is no such form (a factor kept, queries at several states, no data):
+            then :meth:`predict` costs no more.
+        """
+        if not (self.keeps_inverse and not self.is_local and self.factored_cross is not None):
+            return None
+        parts = self.factored_cross(X, self.train_X, None)
+        if parts is None:
+            return None
+        r, Q, inv = parts
+        M, g, derived = self._group_products(r, Q.shape[-1], inv)
+        if rank not in derived:
+            derived[rank] = _pivoted_cholesky(M, rank)
+        L, residual, rounding = derived[rank]
+        prior = self.covar_module(X, diag=True)
+        absQ = Q.abs()
+        low = (Q @ L).square().sum(-1)
+        slack = (absQ @ rounding).square()
+        gap = (absQ @ residual.sqrt()).square()
+        var_hi = (prior - low + slack).clamp_min(0.0)
+        var_lo = (prior - low - gap - slack).clamp_min(0.0)
+        return self.mean + Q @ g, var_lo, var_hi, prior
 
     # ------------------------------------------------------------ local GPs
     #: Local GPs memoised at once: one episode asks at its state and a few more.
@@ -504,3 +552,14 @@ class ExactGPComponent(Module):
             mean = mean + mean_part
             var = (prior_var - reduction).clamp_min(0.0)
         return mean.reshape(batch), var.reshape(batch), prior_var.reshape(batch)
+
+
+def _pivoted_cholesky(M: Tensor, rank: int) -> tuple[Tensor, Tensor, Tensor]:
+    """The pivoted factor of ``M`` for :meth:`ExactGPComponent.predict_bounds`: ``L``
+    (``U x k``), the remainder's diagonal (``U``) and the rounding scale
+    ``sqrt(4 U eps M_uu)`` (``U``): the factor's and the exact sum's rounding are of its order."""
+    L, remaining = pivoted_cholesky(M.detach().cpu().numpy(), rank)
+    eps = torch.finfo(M.dtype).eps
+    rounding = (4 * M.shape[0] * eps * M.diagonal().clamp_min(0.0)).sqrt()
+    as_m = dict(dtype=M.dtype, device=M.device)
+    return torch.from_numpy(L).to(**as_m), torch.from_numpy(remaining).to(**as_m), rounding

@@ -39,11 +39,13 @@ from botorch.posteriors import Posterior
 from gpytorch.kernels import ScaleKernel
 from torch import Tensor
 
+from ilrl.actions import unique_codes
 from ilrl.kernels import StateActionKernel
 from ilrl.models.cache import SequenceKernelCache
 from ilrl.models.gp import ExactGPComponent
 
 __all__ = [
+    "BOUND_RANK",
     "INVERSE_FROM",
     "LOCAL_FROM",
     "NEIGHBOURS",
@@ -67,6 +69,13 @@ INVERSE_FROM = 1000
 #: the same eq. (4) decision in 9 of 10 episodes, so it is a choice for a model
 #: whose ``n x n`` inverse no longer fits in memory, not a default.
 LOCAL_FROM: int | None = None
+
+#: The rank of the pivoted factors behind :meth:`MixtureQModel.posterior_bounds`
+#: (``MixtureQModel(bound_rank=...)``). At the decision benchmark's n = 5000 a rank
+#: of 256 leaves one or two of its 1186 candidates to evaluate exactly; 96 left
+#: nearly all (the expected deviation needs tighter variances than the argmax of
+#: the mean, for which 96 left one).
+BOUND_RANK = 256
 
 #: The experiences each local GP conditions on: those nearest the query's state.
 NEIGHBOURS = 512
@@ -181,7 +190,7 @@ def _memoised_factored(covar: ScaleKernel, cache: SequenceKernelCache):
             return None
         if groups[0] is not train_X:
             groups[0] = train_X
-            groups[1] = torch.unique(train_X[:, d:], dim=0, return_inverse=True)
+            groups[1] = unique_codes(train_X[:, d:])
         seqs, inv = groups[1]
         if max_groups is not None and seqs.shape[0] > max_groups:
             return None  # no saving over the dense path
@@ -226,6 +235,8 @@ class MixtureQModel(Model):
             query's posterior conditions on the ``neighbours`` experiences
             nearest its state. An approximation; see :mod:`ilrl.models.gp`.
         neighbours: The experiences a local GP conditions on.
+        bound_rank: The rank behind :meth:`posterior_bounds` (``None``: no
+            bounds; searches and :meth:`mean_argmax` then predict every query).
 
     Example:
         >>> model = MixtureQModel(train_X, train_Y, state_dim=6, max_length=12)
@@ -258,8 +269,12 @@ class MixtureQModel(Model):
         inverse_from: int | None = INVERSE_FROM,
         local_from: int | None = LOCAL_FROM,
         neighbours: int = NEIGHBOURS,
+        bound_rank: int | None = BOUND_RANK,
     ) -> None:
         super().__init__()
+        if bound_rank is not None and (isinstance(bound_rank, bool) or bound_rank < 1):
+            raise ValueError(f"bound_rank must be a positive int or None, got {bound_rank!r}")
+        self.bound_rank = bound_rank
         for name, value in (
             ("prior_mean", prior_mean),
             ("success_threshold", success_threshold),
@@ -467,17 +482,30 @@ class MixtureQModel(Model):
         if not (gp_s.keeps_inverse or gp_f.keeps_inverse):
             return gp_f.cross_covariance(gp_s.train_X, gp_f.train_X) @ gp_f._alpha
         # A large model: the n+ x n- cross-covariance costs more than the rest of
-        # eq. (4), and between two failures only new positives need rows. The
-        # failure GP's alpha is a new tensor whenever its data change; the success
-        # GP's rows only grow between resets of its data.
+        # eq. (4), and the data only grow between resets, so it is kept and grown by
+        # the new rows and columns (in a buffer with spare room both ways); the
+        # failure GP's alpha is a new tensor whenever its data change.
+        n_s, n_f = gp_s.num_train, gp_f.num_train
+        resets = (gp_s.data_resets, gp_f.data_resets)
         memo = self._positive_memo
-        if memo is not None and memo[0] is gp_f._alpha and memo[1] == gp_s.data_resets:
-            done = memo[2].shape[0]
-            new = gp_f.cross_covariance(gp_s.train_X[done:], gp_f.train_X) @ gp_f._alpha
-            part = torch.cat([memo[2], new])
-        else:
-            part = gp_f.cross_covariance(gp_s.train_X, gp_f.train_X) @ gp_f._alpha
-        self._positive_memo = (gp_f._alpha, gp_s.data_resets, part)
+        if memo is None or memo["resets"] != resets:
+            memo = {"resets": resets, "K": None, "rows": 0, "cols": 0, "alpha": None}
+            self._positive_memo = memo
+        elif memo["alpha"] is gp_f._alpha and memo["rows"] == n_s:
+            return memo["part"]
+        K, rows, cols = memo["K"], memo["rows"], memo["cols"]
+        if K is None or K.shape[0] < n_s or K.shape[1] < n_f:
+            grown = gp_s.train_X.new_empty(n_s + max(64, n_s // 4), n_f + max(64, n_f // 4))
+            if K is not None:
+                grown[:rows, :cols] = K[:rows, :cols]
+            K = grown
+        cross = gp_f.cross_covariance
+        if cols < n_f and rows:
+            K[:rows, cols:n_f] = cross(gp_s.train_X[:rows], gp_f.train_X[cols:])
+        if rows < n_s:
+            K[rows:n_s, :n_f] = cross(gp_s.train_X[rows:], gp_f.train_X)
+        part = K[:n_s, :n_f] @ gp_f._alpha
+        memo.update(K=K, rows=n_s, cols=n_f, alpha=gp_f._alpha, part=part)
         return part
 
     def positive_posterior_mean(self, index: Tensor) -> Tensor | None:
@@ -540,6 +568,106 @@ class MixtureQModel(Model):
         w = self.prior_weights * (torch.stack(reductions, -1) + self._eps)
         w = w / w.sum(-1, keepdim=True)
         return torch.stack(means, -1), torch.stack(variances, -1), w
+
+    def posterior_bounds(self, X: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor] | None:
+        r"""Bounds on the posterior mean and variance at ``X``, without every variance.
+
+        For ``N`` queries at one state a large component's variances cost
+        ``O(N U^2)``; :meth:`~ilrl.models.gp.ExactGPComponent.predict_bounds`
+        brackets them in ``O(N U R)`` (``R``: ``bound_rank``) and gives
+        the exact component means. The weight ``w_s`` grows with the success
+        component's variance reduction and shrinks with the failure
+        component's, so it lies between its values at the brackets' corners.
+        The mean ``mu_f + w_s (mu_s - mu_f)`` is monotone in ``w_s``; the
+        variance ``w_s a + (1 - w_s) b - mu^2`` (``a, b``: the components'
+        second moments) is concave in ``w_s`` and grows with each component's
+        variance, so its range over the bracket is at the ends or the vertex.
+        The bounds are widened by ``1e-12`` relative to cover rounding.
+
+        Args:
+            X: A ``N x d`` tensor.
+
+        Returns:
+            Lower and upper bounds on the mean, then on the variance, each
+            ``N``; ``None`` when neither component has a cheaper bracket than
+            its exact posterior (:meth:`posterior` then costs no more), or
+            ``bound_rank`` is ``None``.
+        """
+        if X.dim() != 2 or X.shape[-1] != self.input_dim:
+            raise ValueError(f"X must be N x {self.input_dim}, got {tuple(X.shape)}")
+        return None if self.bound_rank is None else self._bounds(X, self.bound_rank)
+
+    def _bounds(self, X: Tensor, rank: int) -> tuple[Tensor, Tensor, Tensor, Tensor] | None:
+        with torch.no_grad():
+            gps = (self.success_gp, self.failure_gp)
+            found = [gp.predict_bounds(X, rank) for gp in gps]
+            if all(f is None for f in found):
+                return None
+            for c, gp in enumerate(gps):
+                if found[c] is None:
+                    mean, var, prior = gp.predict(X)
+                    found[c] = (mean, var, var, prior)
+            (mu_s, lo_s, hi_s, prior_s), (mu_f, lo_f, hi_f, prior_f) = found
+            means, priors = (mu_s, mu_f), (prior_s, prior_f)
+            w_most = self._mix(means, (lo_s, hi_f), priors)[2][..., 0]
+            w_least = self._mix(means, (hi_s, lo_f), priors)[2][..., 0]
+            gap = mu_s - mu_f
+            rising = gap > 0
+            mean_hi = mu_f + torch.where(rising, w_most, w_least) * gap
+            mean_lo = mu_f + torch.where(rising, w_least, w_most) * gap
+
+            def variance(w: Tensor, var_s: Tensor, var_f: Tensor) -> Tensor:
+                return (
+                    w * (var_s + mu_s.square())
+                    + (1 - w) * (var_f + mu_f.square())
+                    - (mu_f + w * gap).square()
+                )
+
+            # The vertex of the concave parabola in w, where it lies inside the bracket.
+            a, b = hi_s + mu_s.square(), hi_f + mu_f.square()
+            safe_gap = torch.where(gap == 0, torch.ones_like(gap), gap)
+            vertex = ((a - b) / (2 * safe_gap) - mu_f) / safe_gap
+            w_top = torch.where(gap == 0, w_least, vertex.clamp(w_least, w_most))
+            var_hi = torch.maximum(
+                variance(w_top, hi_s, hi_f),
+                torch.maximum(variance(w_least, hi_s, hi_f), variance(w_most, hi_s, hi_f)),
+            )
+            var_lo = torch.minimum(variance(w_least, lo_s, lo_f), variance(w_most, lo_s, lo_f))
+            scale = 1e-12 * (1 + torch.maximum(mu_s.abs(), mu_f.abs()))
+            return (
+                mean_lo - scale,
+                mean_hi + scale,
+                (var_lo - scale * (1 + prior_s + prior_f)).clamp_min(0.0),
+                var_hi + scale * (1 + prior_s + prior_f),
+            )
+
+    def mean_argmax(self, X: Tensor) -> int:
+        r"""The index of the highest posterior mean among ``X``, exactly, with few variances.
+
+        The queries whose mean's upper bound (:meth:`posterior_bounds`, at a
+        quarter of ``bound_rank``: the mean depends on the variances only
+        through the weights, and needs less) reaches the best lower bound are
+        the only ones that can be highest; only those are predicted exactly. The result is that of
+        ``posterior(X.unsqueeze(-2)).mean.argmax()`` (ties: the first).
+
+        Args:
+            X: A ``N x d`` tensor (``N >= 1``).
+
+        Returns:
+            The index into ``X``.
+        """
+        if X.dim() != 2 or X.shape[0] == 0 or X.shape[-1] != self.input_dim:
+            raise ValueError(f"X must be N x {self.input_dim} with N >= 1, got {tuple(X.shape)}")
+        with torch.no_grad():
+            bounds = None if self.bound_rank is None else self._bounds(X, -(-self.bound_rank // 4))
+            if bounds is None:
+                return int(self.posterior(X.unsqueeze(-2)).mean.reshape(-1).argmax())
+            lower, upper = bounds[:2]
+            contenders = torch.nonzero(upper >= lower.max()).reshape(-1)
+            if contenders.shape[0] == 1:
+                return int(contenders[0])
+            exact = self.posterior(X[contenders].unsqueeze(-2)).mean.reshape(-1)
+        return int(contenders[int(exact.argmax())])
 
     def components(self, X: Tensor) -> tuple[Tensor, Tensor, Tensor]:
         r"""Component means, variances and weights at ``X``.
