@@ -9,6 +9,8 @@ over that.
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 import torch
@@ -18,7 +20,7 @@ from ilrl.acquisition import expected_deviation_and_posterior, neighborhood_inpu
 from ilrl.actions import ActionSpace
 from ilrl.decision import decide, known_sequence_means
 from ilrl.models import MixtureQModel
-from ilrl.models._grouped import grouped_column_sums, grouped_row_sums
+from ilrl.models._grouped import grouped_products
 from ilrl.models.gp import ExactGPComponent
 
 TOL = 1e-8
@@ -95,30 +97,19 @@ def test_set_train_data_past_the_threshold_keeps_the_inverse_and_resets():
         ExactGPComponent(rbf(), X, Y, inverse_from=0)
 
 
-def test_grouped_row_sums_equal_brute_force():
+def test_grouped_products_equal_brute_force_in_its_order():
     rng = np.random.default_rng(3)
-    A = rng.standard_normal((300, 300))  # only the leading 257 x 257 block is read
+    A = rng.standard_normal((300, 300))
+    A = A + A.T  # only the leading 257 x 257 block is read
     r, inv = rng.random(257), rng.integers(0, 7, 257)
-    expected = np.zeros((7, 257))
+    T = np.zeros((7, 257))
     for i in range(257):
-        expected[inv[i]] += r[i] * A[i, :257]
-    np.testing.assert_allclose(grouped_row_sums(A, 257, r, inv, 7), expected, atol=1e-12)
-    # Into a buffer written before: the same sums, in the buffer itself.
-    out = np.full((7, 257), 3.0)
-    assert grouped_row_sums(A, 257, r, inv, 7, out=out) is out
-    np.testing.assert_allclose(out, expected, atol=1e-12)
-    with pytest.raises(ValueError, match="C-contiguous 7 x 257"):
-        grouped_row_sums(A, 257, r, inv, 7, out=np.zeros((7, 256)))
-
-
-def test_grouped_column_sums_equal_brute_force():
-    rng = np.random.default_rng(4)
-    T = rng.standard_normal((9, 120))
-    r, inv = rng.random(120), rng.integers(0, 11, 120)
-    expected = np.zeros((9, 11))
-    for j in range(120):
+        T[inv[i]] += r[i] * A[i, :257]
+    expected = np.zeros((7, 7))
+    for j in range(257):
         expected[:, inv[j]] += r[j] * T[:, j]
-    np.testing.assert_allclose(grouped_column_sums(T, r, inv, 11), expected, atol=1e-12)
+    # The same sums in the same order: equal bit for bit.
+    assert np.array_equal(grouped_products(A, 257, r, inv, 7), expected)
 
 
 def models(n: int, inverse_from: int = 40):
@@ -209,3 +200,37 @@ def test_conditioning_and_refitting_keep_the_inverse_exact():
     with torch.no_grad():
         c = conditioned.posterior(Xq)
     assert torch.allclose(c.mean, b.mean, atol=TOL, rtol=0)
+
+
+def test_rank_one_terms_kept_aside_change_no_prediction():
+    # Appends keep their b b^T / s aside (up to _PENDING) instead of updating all n^2
+    # entries; every reader includes them, and adding them to the stored inverse
+    # changes predictions by rounding only.
+    fast, exact, X, Y = models(100)
+    new_X, new_Y = experiences(60, seed=7)
+    gp = fast.success_gp
+    state = torch.full((STATE_DIM,), 0.45, dtype=torch.float64)
+    Xq = neighborhood_inputs(SPACE, state, SPACE.decode(X[0, STATE_DIM:])[0])[:, 0]
+    several = X[100:130]  # many states: the dense path
+    seen = []
+    for step in range(60):
+        ok = new_Y[step, 0] > 0
+        for model in (fast, exact):
+            model.add_observations(new_X[step : step + 1], new_Y[step : step + 1])
+        if not ok:
+            continue
+        seen.append(len(gp._pending))
+        before = [gp.predict(Xq), gp.predict(several), gp.inverse_diagonal().clone()]
+        bounds = gp.predict_bounds(Xq, 8)
+        twin = copy.deepcopy(gp)
+        twin._flush()
+        assert twin._pending == []
+        after = [twin.predict(Xq), twin.predict(several), twin.inverse_diagonal()]
+        for p, q in zip(before[:2], after[:2], strict=True):
+            for a, b in zip(p, q, strict=True):
+                assert torch.allclose(a, b, atol=TOL, rtol=0)
+        assert torch.allclose(before[2], after[2], atol=TOL * 1e4, rtol=1e-10)
+        # The brute-force posterior of the exact model is inside the brackets.
+        _, var, _ = exact.success_gp.predict(Xq)
+        assert bool((bounds[1] <= var + TOL).all() and (var <= bounds[2] + TOL).all())
+    assert (max(seen) >= 2 and 0 in seen) or 1 in seen

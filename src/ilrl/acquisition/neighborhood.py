@@ -118,6 +118,7 @@ def _best_within_bounds(
     X: Tensor,
     bounds: tuple[Tensor, ...],
     admit: Callable[[Tensor, Tensor, Tensor], Tensor] | None,
+    chunk: int = 64,
 ) -> tuple[int, float] | None:
     """The search's answer from bounds on every candidate and exact values for a few.
 
@@ -125,8 +126,10 @@ def _best_within_bounds(
     a candidate admitted at the lowest mean and highest variance of its bounds is
     admitted whatever its posterior, one refused at the highest mean and lowest
     variance is refused. Only the candidates that may be admitted and whose upper
-    bound reaches the best lower bound of a surely admitted one can win; they are
-    evaluated exactly, in their order, so ties still go to the earliest.
+    bound reaches the best lower bound of a surely admitted one can win. They are
+    evaluated exactly, ``chunk`` at a time in the order of their upper bounds,
+    until no upper bound left reaches the best exact value; ties go to the
+    earliest candidate, as in the plain search.
     """
     lo, hi, mean_lo, mean_hi, var_lo, var_hi = bounds
     if not (torch.isfinite(lo).all() and torch.isfinite(hi).all()):
@@ -138,18 +141,23 @@ def _best_within_bounds(
         maybe = admit(X, mean_hi, var_lo) | sure
     floor = lo.masked_fill(~sure, float("-inf")).max()
     index = torch.nonzero(maybe & (hi >= floor)).reshape(-1)
-    if index.shape[0] == 0:
+    index = index[torch.argsort(-hi[index], stable=True)]
+    best_i, best = -1, float("-inf")
+    for part in index.split(chunk):
+        if best_i >= 0 and float(hi[part[0]]) < best:
+            break
+        with torch.no_grad():
+            if admit is None:
+                values = acq_function(X[part])
+            else:
+                values, mean, variance = acq_function.moments(X[part])
+        if not torch.isfinite(values).all():
+            raise RuntimeError("the acquisition function returned non-finite values")
+        if admit is not None:
+            values = values.masked_fill(~admit(X[part], mean, variance), float("-inf"))
+        for i, v in zip(part.tolist(), values.tolist(), strict=True):
+            if v > best or (v == best and best_i >= 0 and i < best_i):
+                best_i, best = i, v
+    if best_i < 0:
         return None
-    with torch.no_grad():
-        if admit is None:
-            values = acq_function(X[index])
-        else:
-            values, mean, variance = acq_function.moments(X[index])
-    if not torch.isfinite(values).all():
-        raise RuntimeError("the acquisition function returned non-finite values")
-    if admit is not None:
-        values = values.masked_fill(~admit(X[index], mean, variance), float("-inf"))
-        if not torch.isfinite(values).any():
-            return None
-    best = int(values.argmax())
-    return int(index[best]), float(values[best])
+    return best_i, best

@@ -1,14 +1,13 @@
-r"""Compiled group sums over the rows of a dense matrix (private).
+r"""Compiled group sums of a dense symmetric matrix (private).
 
 The inverse-mode variance of :class:`~ilrl.models.gp.ExactGPComponent` needs
-``T = P^T D_r A`` for a ``n x n`` matrix ``A``, a weight ``r_i`` per row and a
-group ``inv_i`` per row (``P`` the ``n x U`` indicator), then ``M = T D_r P``.
-As a sparse-dense product through PyTorch that is several times slower than
-this one pass over ``A``: each thread owns a block of columns, so the rows
-are summed into ``T`` without atomics and the inner loop runs over contiguous
-memory. ``T`` (``U x n``) can be large: writing into a buffer that was
-written before saves the page faults of a fresh one, which cost as much as
-the pass itself.
+``M = P^T D_r A D_r P`` for the ``n x n`` inverse ``A``, a weight ``r_i`` and
+a group ``inv_i`` per row (``P`` the ``n x U`` indicator). Through PyTorch
+that is a sparse-dense product several times slower than one pass over ``A``,
+and it materialises the ``U x n`` intermediate ``P^T D_r A``. Here each thread
+owns whole groups ``h`` of columns of ``M`` and reads their rows of ``A``
+(contiguous: ``A`` is symmetric), summing each row into a ``U``-vector by group
+and that vector into its column of ``M``: no atomics, no intermediate.
 """
 
 from __future__ import annotations
@@ -16,78 +15,48 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-__all__ = ["grouped_column_sums", "grouped_row_sums"]
-
-_BLOCK = 256
+__all__ = ["grouped_products"]
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
-def _grouped_row_sums(A, n, r, inv, out):  # pragma: no cover - compiled
-    n_blocks = (n + _BLOCK - 1) // _BLOCK
-    for b in nb.prange(n_blocks):
-        lo = b * _BLOCK
-        hi = min(n, lo + _BLOCK)
-        for i in range(n):
-            g = inv[i]
-            ri = r[i]
-            for j in range(lo, hi):
-                out[g, j] += ri * A[i, j]
+def _grouped_products(A, n, r, inv, order, starts, out):  # pragma: no cover - compiled
+    U = out.shape[0]
+    for h in nb.prange(U):
+        acc = np.zeros(U)
+        column = np.empty(U)
+        for t in range(starts[h], starts[h + 1]):
+            j = order[t]
+            column[:] = 0.0
+            for i in range(n):  # row j of the symmetric A is its column j
+                column[inv[i]] += r[i] * A[j, i]
+            rj = r[j]
+            for g in range(U):
+                acc[g] += rj * column[g]
+        for g in range(U):
+            out[g, h] = acc[g]
 
 
-def grouped_row_sums(
-    A: np.ndarray,
-    n: int,
-    r: np.ndarray,
-    inv: np.ndarray,
-    groups: int,
-    out: np.ndarray | None = None,
+def grouped_products(
+    A: np.ndarray, n: int, r: np.ndarray, inv: np.ndarray, groups: int
 ) -> np.ndarray:
-    """``T[g, j] = sum_{i < n, inv_i = g} r_i A[i, j]`` for ``j < n``.
+    """``M = P^T D_r A D_r P`` for a symmetric ``A``, without the ``U x n`` intermediate.
+
+    ``M[g, h] = sum_{j: inv_j = h} r_j T[g, j]`` with
+    ``T[g, j] = sum_{i: inv_i = g} r_i A[i, j]``, each sum over ascending rows.
 
     Args:
-        A: A C-contiguous float64 array with at least ``n`` rows and columns
-            (the leading ``n x n`` block is read).
+        A: A C-contiguous float64 array whose leading ``n x n`` block is symmetric.
         n: The size of the block.
-        r: ``n`` float64 row weights.
+        r: ``n`` float64 weights.
         inv: ``n`` int64 group indices in ``[0, groups)``.
-        groups: ``U``, the number of groups.
-        out: A C-contiguous ``U x n`` float64 array to write ``T`` into
-            (``None``: a new one).
+        groups: ``U``.
 
     Returns:
-        The ``U x n`` float64 array ``T`` (``out`` itself when given).
+        The ``U x U`` float64 array ``M``.
     """
-    if out is None:
-        out = np.zeros((groups, n))
-    else:
-        if out.shape != (groups, n) or not out.flags.c_contiguous:
-            raise ValueError(f"out must be a C-contiguous {groups} x {n} array, got {out.shape}")
-        out.fill(0.0)
-    _grouped_row_sums(A, n, np.ascontiguousarray(r), np.ascontiguousarray(inv), out)
-    return out
-
-
-@nb.njit(cache=True, nogil=True, parallel=True)
-def _grouped_column_sums(T, r, inv, out):  # pragma: no cover - compiled
-    for g in nb.prange(T.shape[0]):
-        for j in range(T.shape[1]):
-            out[g, inv[j]] += r[j] * T[g, j]
-
-
-def grouped_column_sums(T: np.ndarray, r: np.ndarray, inv: np.ndarray, groups: int) -> np.ndarray:
-    """``M[g, h] = sum_{j: inv_j = h} r_j T[g, j]``: the columns of ``T`` summed by group.
-
-    Args:
-        T: A C-contiguous ``m x n`` float64 array.
-        r: ``n`` float64 column weights.
-        inv: ``n`` int64 group indices in ``[0, groups)``.
-        groups: ``U``, the number of groups.
-
-    Returns:
-        The ``m x U`` float64 array ``M``.
-    """
-    out = np.zeros((T.shape[0], groups))
-    _grouped_column_sums(
-        np.ascontiguousarray(T), np.ascontiguousarray(r), np.ascontiguousarray(inv), out
-    )
+    inv = np.ascontiguousarray(inv[:n])
+    order = np.argsort(inv, kind="stable")
+    starts = np.searchsorted(inv[order], np.arange(groups + 1))
+    out = np.empty((groups, groups))
+    _grouped_products(A, n, np.ascontiguousarray(r), inv, order, starts, out)
     return out

@@ -34,6 +34,8 @@ class _HalfCache:
     def __init__(self) -> None:
         self.index: dict[int | bytes, int] = {}
         self.base: int | None = None  # ids + 1 as digits of one int64 key, or None: bytes
+        empty = np.empty(0, dtype=np.int64)
+        self.sorted_keys = (empty, empty)  # the int64 keys and their ids (base set)
         self.rows: list[np.ndarray] = []
         self.column = np.empty(0, dtype=np.int64)  # row id -> column position, -1: none
         self.columns: list[int] = []
@@ -48,6 +50,8 @@ class _HalfCache:
         """The row id of each row of ``A`` (``m x L`` int64), registering new rows."""
         keys = self._keys(A)
         uniq, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+        if self.base is not None:
+            return self._int_ids(A, uniq, first)[inverse.reshape(-1)]
         ids = np.empty(len(uniq), dtype=np.int64)
         for i, (key, j) in enumerate(zip(uniq.tolist(), first.tolist(), strict=True)):
             found = self.index.get(key)
@@ -57,6 +61,21 @@ class _HalfCache:
                 self.rows.append(A[j])
             ids[i] = found
         return ids[inverse.reshape(-1)]
+
+    def _int_ids(self, A: np.ndarray, uniq: np.ndarray, first: np.ndarray) -> np.ndarray:
+        # The int64 keys seen so far, sorted, with their ids: a lookup is a search.
+        known, known_ids = self.sorted_keys
+        pos = np.searchsorted(known, uniq).clip(max=max(known.shape[0] - 1, 0))
+        found = known[pos] == uniq if known.shape[0] else np.zeros(uniq.shape[0], dtype=bool)
+        ids = np.where(found, known_ids[pos] if known.shape[0] else 0, -1)
+        new = np.flatnonzero(~found)
+        if new.shape[0]:
+            ids[new] = np.arange(len(self.rows), len(self.rows) + new.shape[0])
+            self.rows.extend(A[j] for j in first[new].tolist())
+            keys = np.concatenate([known, uniq[new]])
+            order = np.argsort(keys, kind="stable")
+            self.sorted_keys = (keys[order], np.concatenate([known_ids, ids[new]])[order])
+        return ids
 
     def reserve(self, max_id: int, width: int) -> None:
         """Choose (once) how rows become keys: the ids + 1 as digits of one int64 when
@@ -128,6 +147,9 @@ class SequenceKernelCache:
         self.max_rows = max_rows
         self.halves = (_HalfCache(), _HalfCache())
         self._key: tuple | None = None
+        # The column positions of the last training tensor, kept with it (so its
+        # identity stays its own) until the memo is emptied.
+        self._train: tuple | None = None
 
     def _decays(self) -> tuple[Tensor, Tensor]:
         k = self.kernel
@@ -141,9 +163,13 @@ class SequenceKernelCache:
         decays = self._decays()
         key = (float(decays[0]), float(decays[1]), self.kernel.max_order, self.kernel.normalize)
         if key != self._key:
-            for half in self.halves:
-                half.clear()
+            self._clear()
             self._key = key
+
+    def _clear(self) -> None:
+        for half in self.halves:
+            half.clear()
+        self._train = None
 
     def _split(self, A: Tensor) -> tuple[np.ndarray, np.ndarray]:
         L = self.kernel.max_length
@@ -158,19 +184,33 @@ class SequenceKernelCache:
         """
         self._check_key()
         if sum(len(h.rows) for h in self.halves) > self.max_rows:
-            for half in self.halves:  # bound the memory; the memo refills as needed
-                half.clear()
+            self._clear()  # bound the memory; the memo refills as needed
         cfg = (self.kernel.max_order, self.kernel.normalize)
         index = []
-        for half, part, train, decay in zip(
-            self.halves, self._split(A), self._split(A_train), self._decays(), strict=True
+        known = self._train[1] if self._train is not None and self._train[0] is A_train else None
+        bases = [half.base for half in self.halves]
+        train_parts = self._split(A_train) if known is None else (None, None)
+        for h, (half, part, decay) in enumerate(
+            zip(self.halves, self._split(A), self._decays(), strict=True)
         ):
-            half.reserve(int(max(part.max(initial=-1), train.max(initial=-1))), part.shape[1])
-            cols = half.add_columns(half.ids(train))
+            train = train_parts[h]
+            top = (
+                part.max(initial=-1)
+                if train is None
+                else max(part.max(initial=-1), train.max(initial=-1))
+            )
+            half.reserve(int(top), part.shape[1])
+            if known is not None and half.base == bases[h] and len(half.columns):
+                cols = known[h]
+            else:
+                if train is None:
+                    train = self._split(A_train)[h]
+                cols = half.add_columns(half.ids(train))
             rows = half.ids(part)
             half.fill(rows, decay, cfg)
             index.append((rows, cols))
         (r0, c0), (r1, c1) = index
+        self._train = (A_train, (c0, c1))
         out = np.empty((r0.shape[0], c0.shape[0]))
         _gathered_product(self.halves[0].values, r0, c0, self.halves[1].values, r1, c1, out)
         return torch.from_numpy(out)

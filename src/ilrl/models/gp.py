@@ -46,7 +46,7 @@ from linear_operator.utils.cholesky import psd_safe_cholesky
 from torch import Tensor
 from torch.nn import Module
 
-from ilrl.models._grouped import grouped_column_sums, grouped_row_sums
+from ilrl.models._grouped import grouped_products
 from ilrl.models._lowrank import pivoted_cholesky
 
 __all__ = ["ExactGPComponent"]
@@ -121,9 +121,8 @@ class ExactGPComponent(Module):
         # The inverse lives in the leading n x n block of a larger buffer, so that
         # appending a point writes one row and column instead of copying n^2.
         self._inverse_buffer: Tensor | None = None
+        self._pending: list[tuple[Tensor, Tensor]] = []
         self._groups_memo: tuple | None = None
-        # Scratch for the group sums of the inverse, kept: a fresh one costs page faults.
-        self._groups_workspace = np.empty(0)
         #: Calls of set_train_data so far: between two, the data only grow (append).
         self.data_resets = 0
         self.cross_covariance = cross_covariance
@@ -150,8 +149,51 @@ class ExactGPComponent(Module):
         """``(K + noise I)^{-1}``, ``n x n`` (a view; only when :attr:`keeps_inverse`)."""
         if self._inverse_buffer is None:
             raise RuntimeError("this component keeps a Cholesky factor, not the inverse")
+        self._flush()
         n = self.num_train
         return self._inverse_buffer[:n, :n]
+
+    # An append's rank-one term b b^T / s of the inverse is kept aside, up to this
+    # many, and added to the stored inverse in one blocked product: applied at
+    # once it would read and write all n^2 entries for every append.
+    _PENDING = 16
+
+    def _stored(self) -> Tensor:
+        # The stored inverse, without the terms kept aside (n x n view).
+        n = self.num_train
+        return self._inverse_buffer[:n, :n]
+
+    def _aside(self) -> Tensor | None:
+        # The kept terms as E (n x k) with inverse = stored + E E^T; None: none.
+        if not self._pending:
+            return None
+        n = self.num_train
+        E = self._inverse_buffer.new_zeros(n, len(self._pending))
+        for p, (b, scale) in enumerate(self._pending):
+            E[: b.shape[0], p] = b * scale
+        return E
+
+    def _flush(self) -> None:
+        E = self._aside()
+        if E is None:
+            return
+        stored = self._stored()
+        with torch.no_grad():
+            for start in range(0, E.shape[0], 512):
+                stored[start : start + 512] += E[start : start + 512] @ E.mT
+        self._pending = []
+
+    def inverse_diagonal(self) -> Tensor:
+        """The diagonal of :attr:`inverse`, ``n`` (without applying the kept terms)."""
+        diagonal = self._stored().diagonal()
+        E = self._aside()
+        return diagonal if E is None else diagonal + E.square().sum(-1)
+
+    def _inverse_times(self, K: Tensor) -> Tensor:
+        # inverse @ K for K (n x m), the kept terms included.
+        out = self._stored() @ K
+        E = self._aside()
+        return out if E is None else out + E @ (E.mT @ K)
 
     def set_train_data(self, train_X: Tensor, train_Y: Tensor) -> None:
         """Replace the training data and refactorise from scratch (``O(n^3)``)."""
@@ -164,6 +206,7 @@ class ExactGPComponent(Module):
         self.train_X = train_X
         self.train_Y = train_Y.to(train_X)
         self._inverse_buffer = None
+        self._pending = []
         self._groups_memo = None
         self._local_memo = {}
         self.data_resets += 1
@@ -259,16 +302,16 @@ class ExactGPComponent(Module):
         else:
             k = self.covar_module(x, self.train_X).to_dense()[0]
         c = self.covar_module(x, diag=True)[0] + self.noise
-        inverse = self.inverse
-        b = inverse @ k
+        b = self._inverse_times(k.unsqueeze(-1)).squeeze(-1)
         s = torch.maximum(c - k @ b, self.noise)
         gain = (y[0] - self.mean - k @ self._alpha) / s
         if self._inverse_buffer.shape[0] < n + 1:
-            grown = inverse.new_zeros(self._capacity(n + 1), self._capacity(n + 1))
-            grown[:n, :n] = inverse
+            stored = self._stored()
+            grown = stored.new_zeros(self._capacity(n + 1), self._capacity(n + 1))
+            grown[:n, :n] = stored
             self._inverse_buffer = grown
-            inverse = self.inverse
-        inverse.addr_(b, b, alpha=float(1.0 / s))
+        # The leading block gains b b^T / s: kept aside (see _PENDING).
+        self._pending.append((b, (1.0 / s).sqrt()))
         self._inverse_buffer[n, :n] = -b / s
         self._inverse_buffer[:n, n] = -b / s
         self._inverse_buffer[n, n] = 1.0 / s
@@ -276,6 +319,8 @@ class ExactGPComponent(Module):
         self._alpha = torch.cat([self._alpha - gain * b, gain.reshape(1)])
         self.train_X = torch.cat([self.train_X, x])
         self.train_Y = torch.cat([self.train_Y, y])
+        if len(self._pending) >= self._PENDING:
+            self._flush()
 
     def _train_covariance(self, X: Tensor) -> Tensor:
         K = self.covar_module(X).to_dense()
@@ -347,15 +392,15 @@ class ExactGPComponent(Module):
         n = self.num_train
         buffer = self._inverse_buffer
         if buffer.device.type == "cpu" and buffer.dtype == torch.float64:
-            weights, groups = r.numpy(), inv.numpy().astype(np.int64)
-            if self._groups_workspace.shape[0] < U * n:
-                self._groups_workspace = np.empty(U * n + U * n // 4)
-            T = self._groups_workspace[: U * n].reshape(U, n)
-            grouped_row_sums(buffer.numpy(), n, weights, groups, U, out=T)
-            M = torch.from_numpy(grouped_column_sums(T, weights, groups, U))
+            groups = inv.numpy().astype(np.int64)
+            M = torch.from_numpy(grouped_products(buffer.numpy(), n, r.numpy(), groups, U))
         else:
-            T = buffer.new_zeros(U, n).index_add_(0, inv, self.inverse * r[:, None])
+            T = buffer.new_zeros(U, n).index_add_(0, inv, self._stored() * r[:, None])
             M = T.new_zeros(U, U).index_add_(1, inv, T * r)
+        E = self._aside()
+        if E is not None:  # P^T D_r (E E^T) D_r P = G G^T
+            G = E.new_zeros(U, E.shape[1]).index_add_(0, inv, E * r[:, None])
+            M = M + G @ G.mT
         g = r.new_zeros(U).index_add_(0, inv, r * self._alpha)
         self._groups_memo = (r.clone(), M, g, {})
         return M, g, self._groups_memo[3]
@@ -545,7 +590,7 @@ class ExactGPComponent(Module):
                     Kxs = self.covar_module(flat, self.train_X).to_dense()  # N x n
                 mean_part = Kxs @ self._alpha
                 if self.keeps_inverse:
-                    reduction = ((Kxs @ self.inverse) * Kxs).sum(-1)
+                    reduction = (self._inverse_times(Kxs.mT).mT * Kxs).sum(-1)
                 else:
                     V = torch.linalg.solve_triangular(self._L, Kxs.mT, upper=False)
                     reduction = V.square().sum(0)

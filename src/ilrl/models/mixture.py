@@ -163,9 +163,15 @@ def _memoised_cross(covar: ScaleKernel, cache: SequenceKernelCache):
     kernel: StateActionKernel = covar.base_kernel
     d = kernel.state_dim
 
+    # The training tensor's sequence columns, one view per tensor: the cache
+    # recognises a training set by its identity.
+    last: list = [None, None]
+
     def cross(X: Tensor, train_X: Tensor) -> Tensor:
+        if last[0] is not train_X:
+            last[0], last[1] = train_X, train_X[:, d:]
         k_state = _scaled_state_rbf(covar, X[:, :d], train_X[:, :d])
-        return (k_state * cache.cross(X[:, d:], train_X[:, d:])).to(X.dtype)
+        return (k_state * cache.cross(X[:, d:], last[1])).to(X.dtype)
 
     return cross
 
@@ -186,7 +192,7 @@ def _memoised_factored(covar: ScaleKernel, cache: SequenceKernelCache):
     def factored(
         X: Tensor, train_X: Tensor, max_groups: int | None = None
     ) -> tuple[Tensor, Tensor, Tensor] | None:
-        if X.shape[0] < 2 or not bool((X[:, :d] == X[:1, :d]).all()):
+        if X.shape[0] == 0 or not bool((X[:, :d] == X[:1, :d]).all()):
             return None
         if groups[0] is not train_X:
             groups[0] = train_X
@@ -549,7 +555,7 @@ class MixtureQModel(Model):
             X = gp_s.train_X[index]
             noise = gp_s.noise
             mu_s = gp_s.train_Y[index] - noise * gp_s._alpha[index]
-            var_s = (noise - noise.square() * gp_s.inverse.diagonal()[index]).clamp_min(0.0)
+            var_s = (noise - noise.square() * gp_s.inverse_diagonal()[index]).clamp_min(0.0)
             prior_s = gp_s.covar_module(X, diag=True)
             mu_f, var_f, prior_f = gp_f.predict(X)
             means, _, weights = self._mix((mu_s, mu_f), (var_s, var_f), (prior_s, prior_f))
