@@ -206,7 +206,7 @@ def test_rank_one_terms_kept_aside_change_no_prediction():
     # Appends keep their b b^T / s aside (up to _PENDING) instead of updating all n^2
     # entries; every reader includes them, and adding them to the stored inverse
     # changes predictions by rounding only.
-    fast, exact, X, Y = models(100)
+    fast, exact, X, _ = models(100)
     new_X, new_Y = experiences(60, seed=7)
     gp = fast.success_gp
     state = torch.full((STATE_DIM,), 0.45, dtype=torch.float64)
