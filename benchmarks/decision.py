@@ -49,6 +49,7 @@ against n on log axes.
 from __future__ import annotations
 
 import argparse
+import json
 import random
 import resource
 import statistics
@@ -386,7 +387,10 @@ def plot(rows: list[tuple[int, dict[str, float]]], path: str) -> None:
 
     fig, ax = plt.subplots(figsize=(5.5, 3.8), dpi=120)
     sizes = [n for n, _ in rows]
-    ax.plot(sizes, [r["episode"] for _, r in rows], "o-", label="default model")
+    ax.plot(sizes, [r["episode"] for _, r in rows], "o-", label="default model (brackets)")
+    ax.plot(
+        sizes, [r["unbounded"] for _, r in rows], "^-.", label="the same, every query predicted"
+    )
     exact = [(n, r["exact"]) for n, r in rows if r["exact"] == r["exact"]]  # NaN: not run
     if exact:
         ax.plot(*zip(*exact, strict=True), "s--", label="Cholesky factor at every size")
@@ -440,6 +444,7 @@ def main() -> None:
     parser.add_argument(
         "--plot", metavar="FILE.png", help="draw the episode time against n, log axes, here"
     )
+    parser.add_argument("--json", metavar="FILE.json", help="write the table's figures here")
     args = parser.parse_args()
     torch.set_num_threads(2)
     print(
@@ -486,6 +491,10 @@ def main() -> None:
     if args.plot:
         plot(rows, args.plot)
         print(f"plot: {args.plot}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({str(n): r for n, r in rows}, f, indent=1)
+        print(f"results: {args.json}")
     print(
         f"candidates per search: {int(r['candidates'])}; outcome GPs (class x sequence): "
         f"{int(r['groups'])}; building them took {r['build_evidence']:.0f} ms"

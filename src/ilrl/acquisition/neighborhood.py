@@ -58,6 +58,12 @@ def optimize_neighborhood(
 
     Ties go to the earliest candidate, so ``start_sequence`` wins a tie.
 
+    When the acquisition function has ``bounds(X)``
+    (:class:`~ilrl.acquisition.expected_deviation.ExpectedDeviation` of a model
+    with ``posterior_bounds``, a large :class:`~ilrl.models.mixture.MixtureQModel`),
+    only the candidates whose bounds leave them a chance are evaluated exactly;
+    the answer is the same.
+
     Args:
         acq_function: An acquisition function taking ``b x 1 x d`` inputs; with
             ``admit``, one with ``moments(X) -> (values, mean, variance)``, such as
@@ -73,10 +79,6 @@ def optimize_neighborhood(
             posterior the values came from; row by row, and monotone (admitted
             at a mean and variance, admitted at a higher mean and lower variance).
 
-    When the acquisition function has ``bounds(X)`` (:class:`~ilrl.acquisition.
-    ExpectedDeviation` of a model with ``posterior_bounds``, a large
-    :class:`~ilrl.models.MixtureQModel`), only the candidates whose bounds leave
-    them a chance are evaluated exactly; the answer is the same.
         max_batch_size: Candidates evaluated per call, to bound memory.
 
     Returns:
@@ -122,7 +124,7 @@ def _best_within_bounds(
 ) -> tuple[int, float] | None:
     """The search's answer from bounds on every candidate and exact values for a few.
 
-    ``admit`` is row by row and monotone (see :meth:`ilrl.extensions.Part.admit`):
+    ``admit`` is row by row and monotone (see :meth:`ilrl.extensions.base.Part.admit`):
     a candidate admitted at the lowest mean and highest variance of its bounds is
     admitted whatever its posterior, one refused at the highest mean and lowest
     variance is refused. Only the candidates that may be admitted and whose upper

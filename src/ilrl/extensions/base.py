@@ -94,7 +94,7 @@ class LearnerPart:
         search may then ask at bounds on a large model's posterior (once at the
         lower mean and higher variance, once at the other corner) and predict
         exactly only the candidates that can win
-        (:func:`~ilrl.acquisition.optimize_neighborhood`).
+        (:func:`~ilrl.acquisition.neighborhood.optimize_neighborhood`).
 
         Args:
             state: The current state's model features, ``d_s``.
