@@ -253,3 +253,18 @@ def test_the_failure_mean_at_positives_grows_with_the_data():
             direct = gp_f.cross_covariance(gp_s.train_X, gp_f.train_X) @ gp_f._alpha
             assert torch.allclose(m._failure_mean_part_at_positives(), direct, rtol=0, atol=1e-10)
     assert m._positive_memo["rows"] > 80 + 64 and m._positive_memo["cols"] > 64
+
+
+def test_one_query_uses_the_memoised_products_of_its_state_and_leaves_them():
+    m = model()
+    gp = m.success_gp
+    X = candidates(m, state(0))
+    gp.predict(X)  # builds M at state 0
+    held = gp._groups_memo
+    plain = copy.deepcopy(gp)
+    plain._groups_memo = None  # the dense row for a single query
+    for one in (X[3:4], candidates(m, state(1))[5:6]):
+        got, want = gp.predict(one), plain.predict(one)
+        for a, b in zip(got, want, strict=True):
+            assert torch.allclose(a, b, rtol=0, atol=1e-10)
+        assert gp._groups_memo is held  # a query at another state did not evict it

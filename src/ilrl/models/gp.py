@@ -383,11 +383,15 @@ class ExactGPComponent(Module):
         M, g, _ = self._group_products(r, Q.shape[-1], inv)
         return Q @ g, ((Q @ M) * Q).sum(-1)
 
+    def _holds_products(self, r: Tensor) -> bool:
+        memo = self._groups_memo
+        return memo is not None and memo[0].shape == r.shape and torch.equal(memo[0], r)
+
     def _group_products(self, r: Tensor, U: int, inv: Tensor) -> tuple[Tensor, Tensor, dict]:
         # M and g of _factored_inverse, memoised per state, with a dict for what derives
         # from them (the pivoted factors of predict_bounds).
-        memo = self._groups_memo
-        if memo is not None and memo[0].shape == r.shape and torch.equal(memo[0], r):
+        if self._holds_products(r):
+            memo = self._groups_memo
             return memo[1], memo[2], memo[3]
         n = self.num_train
         buffer = self._inverse_buffer
@@ -581,6 +585,10 @@ class ExactGPComponent(Module):
                 if fast and self.factored_cross
                 else None
             )
+            if parts is not None and flat.shape[0] == 1 and not self._holds_products(parts[0]):
+                # One query at a state of its own: the dense row costs less than
+                # building M there (and would evict the episode's M from the memo).
+                parts = None
             if parts is not None:
                 mean_part, reduction = self._factored(*parts)
             else:

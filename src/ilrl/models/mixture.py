@@ -664,6 +664,8 @@ class MixtureQModel(Model):
         """
         if X.dim() != 2 or X.shape[0] == 0 or X.shape[-1] != self.input_dim:
             raise ValueError(f"X must be N x {self.input_dim} with N >= 1, got {tuple(X.shape)}")
+        if X.shape[0] == 1:
+            return 0
         with torch.no_grad():
             bounds = None if self.bound_rank is None else self._bounds(X, -(-self.bound_rank // 4))
             if bounds is None:
