@@ -450,6 +450,22 @@ def test_an_npz_that_is_no_trajectory_is_named_by_its_label_not_the_temporary_pa
     assert a.pending()
 
 
+def test_a_motion_read_as_no_sequence_is_named_by_its_label_not_the_temporary_file(ask, tmp_path):
+    from ilrl.demonstrations import Demonstration, save_demonstration
+    from ilrl.motion import Trajectory
+
+    a = ask("demonstrate")
+    # The hand standing still for two samples: a trajectory, but no sequence of the task.
+    still = Trajectory(t=np.array([0.0, 0.1]), hand=np.zeros((2, 3)), gripper=np.zeros(2, bool))
+    path = save_demonstration(tmp_path / "d.npz", Demonstration(still, None, {}))
+    data = base64.b64encode(path.read_bytes()).decode()
+    error = refused(a, a.teacher.job_upload(a.q["id"], "still.npz", data, None, None))
+    message = str(error)
+    assert message.startswith("still.npz is no usable trajectory: still.npz")
+    assert "upload.npz" not in message and "ilrl-upload-" not in message
+    assert a.pending()
+
+
 def test_what_the_person_says_is_checked_as_typed_text(ask, tmp_path):
     a = ask("demonstrate")
     data = saved(tmp_path, LIFT)

@@ -746,7 +746,9 @@ class WebTeacher:
                 try:
                     demo, segmented = self.view.read_file(self._env, path)
                 except ValueError as error:
+                    # A reader may name the file by its path or by its base name.
                     message = str(error).replace(path, label)
+                    message = message.replace(os.path.basename(path), label)
                     raise Refused(f"{label} is no usable trajectory: {message}") from None
             stated = None
             if isinstance(said, str) and said.strip():
