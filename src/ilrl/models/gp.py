@@ -12,7 +12,12 @@ variance of ``N`` queries which share one state and fall into ``U`` training
 sequence groups ``O(n^2 + N U^2)`` instead of the factor's ``O(n^2 U)``
 triangular solve, the cost that dominates a large model's episode. The
 posterior is the exact one, to rounding; the factor is the better conditioned
-of the two, so small models keep it.
+of the two, so small models keep it. Each append's rank-one term of the
+inverse is kept aside, up to ``_PENDING`` of them, and every reader adds them
+in, so an append does not rewrite all ``n^2`` entries.
+:meth:`~ilrl.models.gp.ExactGPComponent.predict_bounds` brackets the variances of queries at
+one state from a pivoted factor of their group matrix, for callers that need
+only which query wins (:meth:`ilrl.models.mixture.MixtureQModel.posterior_bounds`).
 
 From ``local_from`` training points on, the component holds no ``n x n``
 matrix at all. The posterior at a query is that of the exact GP conditioned on
