@@ -220,7 +220,7 @@ def fsync_directory(directory: str | os.PathLike[str]) -> None:
 def remove_stale_temporaries(directory: str | os.PathLike[str]) -> list[Path]:
     """Delete the temporary files a killed writer left in ``directory``; returns them.
 
-    Only names of :func:`atomic_output`'s form (``.NAME.XXXXXXXX.tmp``)
+    Only names of :func:`atomic_output`'s form (``.NAME.<8 random characters>.tmp``)
     are touched, and only regular files, never links.
     """
     removed = []

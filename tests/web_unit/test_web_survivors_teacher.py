@@ -25,11 +25,12 @@ sorting = pytest.importorskip("ilrl_sorting")
 from test_web_asking import learner as learner  # noqa: E402  (the fixture)
 from test_web_teacher_jobs import LIFT, SLIDE, TASK, WAIT, CameraStation  # noqa: E402
 from test_web_teacher_jobs import ask as ask  # noqa: E402  (the fixture)
-from test_web_teacher_state import episode  # noqa: E402
+from test_web_teacher_state import _ask as _demonstrate  # noqa: E402
+from test_web_teacher_state import _question, episode  # noqa: E402
 
 from ilrl.actions import ActionSequence  # noqa: E402
 from ilrl.learner import EpisodeOutcome  # noqa: E402
-from ilrl.teaching import Permission, TeacherQuit, Vocabulary  # noqa: E402
+from ilrl.teaching import Permission, Vocabulary  # noqa: E402
 from ilrl.web.teacher import WebTeacher, check_steps  # noqa: E402
 from ilrl.web.view import GenericView  # noqa: E402
 
@@ -192,20 +193,3 @@ def make_teacher():
     yield build
     for t in made:
         t.server.stop()
-
-
-def _demonstrate(t: WebTeacher, env: Any) -> Any:
-    try:
-        return t.demonstrate(env)
-    except TeacherQuit as quit_:
-        return quit_
-
-
-def _question(t: WebTeacher) -> dict[str, Any]:
-    deadline = time.monotonic() + WAIT
-    while time.monotonic() < deadline:
-        q = t.snapshot()["question"]
-        if q is not None:
-            return q
-        time.sleep(0.005)
-    raise AssertionError("no question")
