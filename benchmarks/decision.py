@@ -157,7 +157,7 @@ def model_megabytes(model: MixtureQModel) -> float:
         if gp.is_local:
             held = [entry[2] for entry in gp._local_memo.values()]  # the memoised factors
         else:
-            held = [gp._inverse_buffer if gp.keeps_inverse else gp._L]
+            held = [gp._store.buffer if gp.keeps_inverse else gp._L]
         total += sum(h.numel() * h.element_size() for h in held)
     return total / 2**20
 

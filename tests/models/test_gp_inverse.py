@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import copy
 
-import numpy as np
 import pytest
 import torch
 from gpytorch.kernels import RBFKernel, ScaleKernel
@@ -20,7 +19,6 @@ from ilrl.acquisition import expected_deviation_and_posterior, neighborhood_inpu
 from ilrl.actions import ActionSpace
 from ilrl.decision import decide, known_sequence_means
 from ilrl.models import MixtureQModel
-from ilrl.models._grouped import grouped_products
 from ilrl.models.gp import ExactGPComponent
 
 TOL = 1e-8
@@ -73,7 +71,7 @@ def test_bordered_inverse_matches_brute_force_and_the_factor(k, noise):
         factor.append(X[i : i + k], Y[i : i + k])
         assert inverse.keeps_inverse == (inverse.num_train >= 20)
     # 180 appends outgrow the buffer's spare rows more than once.
-    assert inverse.num_train == 200 and inverse._inverse_buffer.shape[0] < 250
+    assert inverse.num_train == 200 and inverse._store.buffer.shape[0] < 250
     ref_mu, ref_var = brute_force(inverse.covar_module, X, Y, Xs.reshape(-1, 2), 0.2, noise)
     mu, var, _ = inverse.predict(Xs)
     assert torch.allclose(mu.reshape(-1), ref_mu, atol=TOL, rtol=0)
@@ -97,25 +95,10 @@ def test_set_train_data_past_the_threshold_keeps_the_inverse_and_resets():
         ExactGPComponent(rbf(), X, Y, inverse_from=0)
 
 
-def test_grouped_products_equal_brute_force_in_its_order():
-    rng = np.random.default_rng(3)
-    A = rng.standard_normal((300, 300))
-    A = A + A.T  # only the leading 257 x 257 block is read
-    r, inv = rng.random(257), rng.integers(0, 7, 257)
-    T = np.zeros((7, 257))
-    for i in range(257):
-        T[inv[i]] += r[i] * A[i, :257]
-    expected = np.zeros((7, 7))
-    for j in range(257):
-        expected[:, inv[j]] += r[j] * T[:, j]
-    # The same sums in the same order: equal bit for bit.
-    assert np.array_equal(grouped_products(A, 257, r, inv, 7), expected)
-
-
-def models(n: int, inverse_from: int = 40):
+def models(n: int, inverse_from: int = 40, packed_from: int | None = None):
     X, Y = experiences(n + 30)
     kw = dict(state_dim=STATE_DIM, max_length=SPACE.max_length, weighting="precision")
-    fast = MixtureQModel(X[:n], Y[:n], inverse_from=inverse_from, **kw)
+    fast = MixtureQModel(X[:n], Y[:n], inverse_from=inverse_from, packed_from=packed_from, **kw)
     exact = MixtureQModel(X[:n], Y[:n], inverse_from=None, **kw)
     return fast, exact, X, Y
 
@@ -131,12 +114,16 @@ def test_below_the_threshold_the_model_is_the_factor_bit_for_bit():
     assert torch.equal(a.mean, b.mean) and torch.equal(a.variance, b.variance)
 
 
-def test_mixture_with_the_inverse_equals_the_factor_episode_by_episode():
+@pytest.mark.parametrize("packed_from", [None, 53])
+def test_mixture_with_the_inverse_equals_the_factor_episode_by_episode(packed_from):
     # decide + the neighbourhood search + update, as the learner runs them: the
     # same decisions and picks, and posteriors equal to rounding, through the
-    # factored (one state), dense (many states) and gradient paths.
-    fast, exact, X, Y = models(150)
+    # factored (one state), dense (many states) and gradient paths. Packed from 53,
+    # the success GP is built packed and the failure GP is packed on the way.
+    fast, exact, X, Y = models(150, packed_from=packed_from)
     assert fast.success_gp.keeps_inverse and fast.failure_gp.keeps_inverse
+    assert fast.success_gp.keeps_packed == (packed_from is not None)
+    assert not fast.failure_gp.keeps_packed and fast.failure_gp.num_train == 50
     n = 150
     for episode in range(15):
         state = torch.rand(
@@ -151,19 +138,23 @@ def test_mixture_with_the_inverse_equals_the_factor_episode_by_episode():
             values, mean, var = expected_deviation_and_posterior(model, X_c, 0.5)
             with torch.no_grad():
                 dense = model.posterior(positives[::3].unsqueeze(-2))
-            grad = model.posterior(X_c[:40].clone().requires_grad_(True))
-            results.append((a, seqs, means, values, mean, var, dense, grad))
+            X_g = X_c[:40].clone().requires_grad_(True)
+            grad = model.posterior(X_g)
+            (grad.mean.sum() + grad.variance.sum()).backward()
+            results.append((a, seqs, means, values, mean, var, dense, grad, X_g.grad))
             model.add_observations(
                 X[n + episode : n + episode + 1], Y[n + episode : n + episode + 1]
             )
-        (a1, s1, m1, v1, mu1, var1, d1, g1), (a2, s2, m2, v2, mu2, var2, d2, g2) = results
+        (a1, s1, m1, v1, mu1, var1, d1, g1, x1), (a2, s2, m2, v2, mu2, var2, d2, g2, x2) = results
         assert (a1.kind, a1.example_index, a1.proposal) == (a2.kind, a2.example_index, a2.proposal)
         assert s1 == s2 and int(v1.argmax()) == int(v2.argmax())
-        for p, q in ((m1, m2), (v1, v2), (mu1, mu2), (var1, var2)):
+        for p, q in ((m1, m2), (v1, v2), (mu1, mu2), (var1, var2), (x1, x2)):
             assert torch.allclose(p, q, atol=TOL, rtol=0)
         for p, q in ((d1, d2), (g1, g2)):
             assert torch.allclose(p.mean.detach(), q.mean.detach(), atol=TOL, rtol=0)
             assert torch.allclose(p.variance.detach(), q.variance.detach(), atol=TOL, rtol=0)
+    if packed_from is not None:
+        assert fast.failure_gp.keeps_packed
 
 
 def test_positive_posteriors_from_the_data_equal_the_posterior():

@@ -74,7 +74,7 @@ def test_a_local_gp_is_the_exact_gp_of_its_neighbourhood(dtype) -> None:
     X = torch.rand(200, 2, generator=g, dtype=torch.float64).to(dtype)
     Y = torch.sin(6 * X[:, 0]) + X[:, 1]
     gp = rbf_component(X, Y, local_from=100, neighbours=40)
-    assert gp.is_local and gp._L is None and gp._inverse_buffer is None
+    assert gp.is_local and gp._L is None and gp._store is None
     Q = torch.rand(7, 2, generator=g, dtype=torch.float64).to(dtype)
     with torch.no_grad():
         mean, var, _ = gp.predict(Q)

@@ -7,7 +7,13 @@ by the new rows costs ``O(n^2 k)`` and gives the same posterior to rounding
 
 From ``inverse_from`` training points on, the component keeps the inverse
 ``(K + noise I)^{-1}`` itself instead of the factor, extended by bordering
-(also ``O(n^2 k)``, in place in a buffer with spare capacity). That makes the
+(also ``O(n^2 k)``, in place in a buffer with spare capacity). From
+``packed_from`` points on it keeps the inverse's packed lower triangle
+(``ilrl.models._inverse``): half the memory of the square and half the
+bytes read by the passes that dominate a large model's episode, while
+products with many columns pay for unpacking. Built from scratch at that
+size, the covariance is filled, factorised, inverted and packed in one
+``n x n`` array, so that the build never holds two. That makes the
 variance of ``N`` queries which share one state and fall into ``U`` training
 sequence groups ``O(n^2 + N U^2)`` instead of the factor's ``O(n^2 U)``
 triangular solve, the cost that dominates a large model's episode. The
@@ -47,14 +53,26 @@ from collections.abc import Callable
 import numpy as np
 import torch
 from gpytorch.kernels import Kernel
+from linear_operator import settings as linalg_settings
 from linear_operator.utils.cholesky import psd_safe_cholesky
+from linear_operator.utils.errors import NotPSDError
+from linear_operator.utils.warnings import NumericalWarning
 from torch import Tensor
 from torch.nn import Module
 
-from ilrl.models._grouped import grouped_products
+from ilrl.models import _packed
+from ilrl.models._inverse import DenseInverse, PackedInverse
 from ilrl.models._lowrank import pivoted_cholesky
 
-__all__ = ["ExactGPComponent"]
+__all__ = ["PACKED_FROM", "ExactGPComponent"]
+
+#: The training points from which a component keeps its inverse packed
+#: (``ExactGPComponent(packed_from=...)``). Below it the square costs at most
+#: 512 MB in float64, and BLAS's products on it need no unpacking.
+PACKED_FROM = 8192
+
+#: The jittered factorisations tried before a covariance is refused as not positive definite.
+_JITTER_TRIES = 8
 
 
 class ExactGPComponent(Module):
@@ -82,6 +100,8 @@ class ExactGPComponent(Module):
             with the inverse, instead of ``O(n^2 N)``.
         inverse_from: Keep the inverse instead of the Cholesky factor from
             this many training points on (``None``: never).
+        packed_from: Keep the inverse as its packed lower triangle from this
+            many training points on (``None``: never).
         local_from: Predict with local GPs from this many training points on
             (``None``: never); needs ``local_key`` and ``local_scores``.
         neighbours: The training points each local GP conditions on.
@@ -102,14 +122,16 @@ class ExactGPComponent(Module):
         factored_cross: Callable[[Tensor, Tensor, int | None], tuple[Tensor, Tensor, Tensor] | None]
         | None = None,
         inverse_from: int | None = None,
+        packed_from: int | None = PACKED_FROM,
         local_from: int | None = None,
         neighbours: int = 512,
         local_key: Callable[[Tensor], Tensor] | None = None,
         local_scores: Callable[[Tensor, Tensor], Tensor] | None = None,
     ) -> None:
         super().__init__()
-        if inverse_from is not None and inverse_from < 1:
-            raise ValueError(f"inverse_from must be a positive int or None, got {inverse_from}")
+        for name, value in (("inverse_from", inverse_from), ("packed_from", packed_from)):
+            if value is not None and value < 1:
+                raise ValueError(f"{name} must be a positive int or None, got {value}")
         if local_from is not None and (local_key is None or local_scores is None):
             raise ValueError("local_from needs local_key and local_scores")
         if local_from is not None and not 1 <= neighbours <= local_from:
@@ -117,15 +139,15 @@ class ExactGPComponent(Module):
                 f"neighbours must be between 1 and local_from={local_from}, got {neighbours}"
             )
         self.inverse_from = inverse_from
+        self.packed_from = packed_from
         self.local_from = local_from
         self.neighbours = int(neighbours)
         self.local_key = local_key
         self.local_scores = local_scores
         # Local GPs of the last keys asked about, valid until the data change.
         self._local_memo: dict[bytes, tuple] = {}
-        # The inverse lives in the leading n x n block of a larger buffer, so that
-        # appending a point writes one row and column instead of copying n^2.
-        self._inverse_buffer: Tensor | None = None
+        # The inverse, dense or packed (ilrl.models._inverse), with room for more rows.
+        self._store: DenseInverse | PackedInverse | None = None
         self._pending: list[tuple[Tensor, Tensor]] = []
         self._groups_memo: tuple | None = None
         #: Calls of set_train_data so far: between two, the data only grow (append).
@@ -147,33 +169,32 @@ class ExactGPComponent(Module):
     @property
     def keeps_inverse(self) -> bool:
         """Whether the component holds ``(K + noise I)^{-1}`` rather than its Cholesky factor."""
-        return self._inverse_buffer is not None
+        return self._store is not None
+
+    @property
+    def keeps_packed(self) -> bool:
+        """Whether the inverse is kept as its packed lower triangle."""
+        return isinstance(self._store, PackedInverse)
 
     @property
     def inverse(self) -> Tensor:
-        """``(K + noise I)^{-1}``, ``n x n`` (a view; only when :attr:`keeps_inverse`)."""
-        if self._inverse_buffer is None:
+        """``(K + noise I)^{-1}``, ``n x n`` (a copy; only when :attr:`keeps_inverse`)."""
+        if self._store is None:
             raise RuntimeError("this component keeps a Cholesky factor, not the inverse")
         self._flush()
-        n = self.num_train
-        return self._inverse_buffer[:n, :n]
+        return self._store.dense(self.num_train)
 
     # An append's rank-one term b b^T / s of the inverse is kept aside, up to this
     # many, and added to the stored inverse in one blocked product: applied at
     # once it would read and write all n^2 entries for every append.
     _PENDING = 16
 
-    def _stored(self) -> Tensor:
-        # The stored inverse, without the terms kept aside (n x n view).
-        n = self.num_train
-        return self._inverse_buffer[:n, :n]
-
     def _aside(self) -> Tensor | None:
         # The kept terms as E (n x k) with inverse = stored + E E^T; None: none.
         if not self._pending:
             return None
         n = self.num_train
-        E = self._inverse_buffer.new_zeros(n, len(self._pending))
+        E = self.train_X.new_zeros(n, len(self._pending))
         for p, (b, scale) in enumerate(self._pending):
             E[: b.shape[0], p] = b * scale
         return E
@@ -182,21 +203,19 @@ class ExactGPComponent(Module):
         E = self._aside()
         if E is None:
             return
-        stored = self._stored()
         with torch.no_grad():
-            for start in range(0, E.shape[0], 512):
-                stored[start : start + 512] += E[start : start + 512] @ E.mT
+            self._store.add_outer(self.num_train, E)
         self._pending = []
 
     def inverse_diagonal(self) -> Tensor:
         """The diagonal of :attr:`inverse`, ``n`` (without applying the kept terms)."""
-        diagonal = self._stored().diagonal()
+        diagonal = self._store.diagonal(self.num_train)
         E = self._aside()
         return diagonal if E is None else diagonal + E.square().sum(-1)
 
     def _inverse_times(self, K: Tensor) -> Tensor:
-        # inverse @ K for K (n x m), the kept terms included.
-        out = self._stored() @ K
+        # inverse @ K for K (n x m), the kept terms included; differentiable in K.
+        out = self._store.times(self.num_train, K)
         E = self._aside()
         return out if E is None else out + E @ (E.mT @ K)
 
@@ -210,13 +229,18 @@ class ExactGPComponent(Module):
             )
         self.train_X = train_X
         self.train_Y = train_Y.to(train_X)
-        self._inverse_buffer = None
+        self._store = None
         self._pending = []
         self._groups_memo = None
         self._local_memo = {}
         self.data_resets += 1
         if self.is_local:
             self._L = self._alpha = None
+            return
+        if self._packs(self.num_train):
+            self._L = None
+            self._build_packed()
+            self._update_alpha()
             return
         with torch.no_grad():  # no data: the factor of a 0 x 0 covariance, 0 x 0
             self._L = self._cholesky(self._train_covariance(train_X))
@@ -237,15 +261,59 @@ class ExactGPComponent(Module):
             # symmetric. Dropping the factor first keeps two n x n arrays at most.
             inverse = torch.cholesky_inverse(self._L)
             self._L = None
-            buffer = inverse.new_zeros(self._capacity(n), self._capacity(n))
-            buffer[:n, :n] = inverse
+            self._store = DenseInverse(inverse)
             del inverse
-        self._inverse_buffer = buffer
+        self._maybe_pack()
 
-    @staticmethod
-    def _capacity(n: int) -> int:
-        # 25 % spare rows: a copy of the buffer every ~n/4 appends, O(n) amortised.
-        return n + max(64, n // 4)
+    def _packs(self, n: int) -> bool:
+        packed_from, inverse_from = self.packed_from, self.inverse_from
+        return None not in (packed_from, inverse_from) and n >= max(packed_from, inverse_from)
+
+    def _maybe_pack(self) -> None:
+        if self._packs(self.num_train) and isinstance(self._store, DenseInverse):
+            self._flush()
+            self._store = PackedInverse.from_dense(self._store, self.num_train)
+
+    @torch.no_grad()
+    def _build_packed(self) -> None:
+        # The covariance in one n x n array, by blocks of rows; factorised, inverted
+        # and packed in it; then the array shrunk to the packed rows and their room.
+        X, n = self.train_X, self.num_train
+        dtype = torch.empty((), dtype=X.dtype).numpy().dtype
+        square = np.empty((n, n), dtype=dtype)
+        for start in range(0, n, 1024):
+            rows = X[start : start + 1024]
+            if self.cross_covariance is not None:
+                block = self.cross_covariance(rows, X)
+            else:
+                block = self.covar_module(rows, X).to_dense()
+            square[start : start + 1024] = block.numpy()
+        diagonal = np.diagonal(square).copy() + float(self.noise)
+        # psd_safe_cholesky's jitter schedule, in place.
+        tries = _JITTER_TRIES
+        jitter = 0.0
+        for attempt in range(tries + 1):
+            np.fill_diagonal(square, diagonal + jitter)
+            info = _packed.factor_inverse_in_place(square)
+            if info == 0:
+                break
+            if attempt == tries:
+                raise NotPSDError(
+                    f"the training covariance is not positive definite even with {jitter:.1e} "
+                    f"added to its diagonal; use a larger noise"
+                )
+            # The strict upper triangle still holds the covariance: restore the lower.
+            lower = np.tril_indices(n, -1)
+            square[lower] = square.T[lower]
+            jitter = linalg_settings.cholesky_jitter.value(X.dtype) * 10.0**attempt
+            warnings.warn(
+                f"the training covariance is nearly singular (duplicate or almost identical "
+                f"experiences); added jitter of {jitter:.1e} to the diagonal. Predictions "
+                f"stay usable; consider a larger noise.",
+                category=NumericalWarning,
+                stacklevel=4,
+            )
+        self._store = PackedInverse.from_square_in_place(square)
 
     def append(self, X: Tensor, Y: Tensor) -> None:
         r"""Add ``k`` observations by extending the factor or the inverse (``O(n^2 k)``).
@@ -310,22 +378,16 @@ class ExactGPComponent(Module):
         b = self._inverse_times(k.unsqueeze(-1)).squeeze(-1)
         s = torch.maximum(c - k @ b, self.noise)
         gain = (y[0] - self.mean - k @ self._alpha) / s
-        if self._inverse_buffer.shape[0] < n + 1:
-            stored = self._stored()
-            grown = stored.new_zeros(self._capacity(n + 1), self._capacity(n + 1))
-            grown[:n, :n] = stored
-            self._inverse_buffer = grown
         # The leading block gains b b^T / s: kept aside (see _PENDING).
         self._pending.append((b, (1.0 / s).sqrt()))
-        self._inverse_buffer[n, :n] = -b / s
-        self._inverse_buffer[:n, n] = -b / s
-        self._inverse_buffer[n, n] = 1.0 / s
+        self._store.append_row(n, -b / s, 1.0 / s)
         # The same block formula applied to the residuals: O(n) instead of a matvec.
         self._alpha = torch.cat([self._alpha - gain * b, gain.reshape(1)])
         self.train_X = torch.cat([self.train_X, x])
         self.train_Y = torch.cat([self.train_Y, y])
         if len(self._pending) >= self._PENDING:
             self._flush()
+        self._maybe_pack()
 
     def _train_covariance(self, X: Tensor) -> Tensor:
         K = self.covar_module(X).to_dense()
@@ -334,7 +396,7 @@ class ExactGPComponent(Module):
     def _cholesky(self, K: Tensor) -> Tensor:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            L = psd_safe_cholesky(K, max_tries=8)
+            L = psd_safe_cholesky(K, max_tries=_JITTER_TRIES)
         for w in caught:
             warnings.warn(
                 f"the training covariance is nearly singular (duplicate or almost identical "
@@ -348,7 +410,7 @@ class ExactGPComponent(Module):
         resid = (self.train_Y - self.mean).unsqueeze(-1)
         with torch.no_grad():
             if self.keeps_inverse:
-                self._alpha = (self.inverse @ resid).squeeze(-1)
+                self._alpha = self._inverse_times(resid).squeeze(-1)
             else:
                 self._alpha = torch.cholesky_solve(resid, self._L).squeeze(-1)
 
@@ -399,13 +461,9 @@ class ExactGPComponent(Module):
             memo = self._groups_memo
             return memo[1], memo[2], memo[3]
         n = self.num_train
-        buffer = self._inverse_buffer
-        if buffer.device.type == "cpu" and buffer.dtype == torch.float64:
-            groups = inv.numpy().astype(np.int64)
-            M = torch.from_numpy(grouped_products(buffer.numpy(), n, r.numpy(), groups, U))
-        else:
-            T = buffer.new_zeros(U, n).index_add_(0, inv, self._stored() * r[:, None])
-            M = T.new_zeros(U, U).index_add_(1, inv, T * r)
+        groups = inv.numpy().astype(np.int64)
+        M = self._store.grouped(n, r.numpy(), groups, U)
+        M = torch.from_numpy(M).to(r.dtype)
         E = self._aside()
         if E is not None:  # P^T D_r (E E^T) D_r P = G G^T
             G = E.new_zeros(U, E.shape[1]).index_add_(0, inv, E * r[:, None])

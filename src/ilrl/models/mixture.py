@@ -42,7 +42,7 @@ from torch import Tensor
 from ilrl.actions import unique_codes
 from ilrl.kernels import StateActionKernel
 from ilrl.models.cache import SequenceKernelCache
-from ilrl.models.gp import ExactGPComponent
+from ilrl.models.gp import PACKED_FROM, ExactGPComponent
 
 __all__ = [
     "BOUND_RANK",
@@ -236,6 +236,9 @@ class MixtureQModel(Model):
             instead of the Cholesky factor once it holds this many experiences
             (``None``: never); see :mod:`ilrl.models.gp`. The posterior is the
             same to rounding, and much cheaper for a large model.
+        packed_from: A component keeps that inverse as its packed lower
+            triangle, in half the memory, once it holds this many experiences
+            (``None``: never; see :mod:`ilrl.models.gp`).
         local_from: A component predicts with local GPs once it holds this many
             experiences (``None``: never, the exact model at every size): each
             query's posterior conditions on the ``neighbours`` experiences
@@ -273,6 +276,7 @@ class MixtureQModel(Model):
         weighting: str = "reduction",
         fit: bool = False,
         inverse_from: int | None = INVERSE_FROM,
+        packed_from: int | None = PACKED_FROM,
         local_from: int | None = LOCAL_FROM,
         neighbours: int = NEIGHBOURS,
         bound_rank: int | None = BOUND_RANK,
@@ -350,6 +354,7 @@ class MixtureQModel(Model):
                 cross_covariance=_memoised_cross(covar, cache),
                 factored_cross=_memoised_factored(covar, cache),
                 inverse_from=inverse_from,
+                packed_from=packed_from,
                 local_from=local_from,
                 neighbours=neighbours,
                 local_key=lambda X: X[:, :state_dim],
