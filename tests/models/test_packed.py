@@ -165,8 +165,8 @@ def test_a_component_packed_on_the_way_and_grown_equals_the_factor():
         if i % 37 == 0 or i == 219:  # the packed buffer has grown past its room twice by then
             for a, b in zip(packed.predict(Xs)[:2], factor.predict(Xs)[:2], strict=True):
                 assert torch.allclose(a, b, atol=1e-8, rtol=0)
-    dense = torch.linalg.inv(kernel(X).to_dense() + 1e-3 * torch.eye(220, dtype=torch.float64))
-    assert torch.allclose(packed.inverse, dense, atol=1e-6 * float(dense.abs().max()), rtol=0)
-    assert torch.allclose(
-        packed.inverse_diagonal(), dense.diagonal(), atol=1e-6 * dense.abs().max()
-    )
+    with torch.no_grad():
+        dense = torch.linalg.inv(kernel(X).to_dense() + 1e-3 * torch.eye(220, dtype=torch.float64))
+    scale = 1e-6 * float(dense.abs().max())
+    assert torch.allclose(packed.inverse, dense, atol=scale, rtol=0)
+    assert torch.allclose(packed.inverse_diagonal(), dense.diagonal(), atol=scale, rtol=0)
