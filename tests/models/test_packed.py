@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from ilrl.models import _packed
+from ilrl.models._grouped import grouped_products as dense_grouped_products
 from ilrl.models.gp import ExactGPComponent
 
 
@@ -170,3 +171,75 @@ def test_a_component_packed_on_the_way_and_grown_equals_the_factor():
     scale = 1e-6 * float(dense.abs().max())
     assert torch.allclose(packed.inverse, dense, atol=scale, rtol=0)
     assert torch.allclose(packed.inverse_diagonal(), dense.diagonal(), atol=scale, rtol=0)
+
+
+def test_the_dense_group_products_equal_brute_force_in_their_order():
+    rng = np.random.default_rng(3)
+    A = rng.standard_normal((300, 300))
+    A = A + A.T  # only the leading 257 x 257 block is read
+    r, inv = rng.random(257), rng.integers(0, 7, 257)
+    T = np.zeros((7, 257))
+    for i in range(257):
+        T[inv[i]] += r[i] * A[i, :257]
+    expected = np.zeros((7, 7))
+    for j in range(257):
+        expected[:, inv[j]] += r[j] * T[:, j]
+    # The same sums in the same order: equal bit for bit.
+    assert np.array_equal(dense_grouped_products(A, 257, r, inv, 7), expected)
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 33, 100])
+def test_mirror_upper_copies_the_upper_triangle_onto_the_lower(n):
+    rng = np.random.default_rng(n)
+    square = rng.standard_normal((n, n))
+    expected = np.triu(square) + np.triu(square, 1).T
+    _packed.mirror_upper(square)
+    assert np.array_equal(square, expected)
+
+
+def test_a_build_from_scratch_refuses_a_covariance_with_nan():
+    from gpytorch.kernels import RBFKernel
+    from linear_operator.utils.errors import NanError
+
+    X = torch.tensor([[0.1], [float("nan")]], dtype=torch.float64)
+    with pytest.raises(NanError, match="non-finite"):
+        ExactGPComponent(
+            RBFKernel().double(),
+            X,
+            torch.zeros(2, dtype=torch.float64),
+            inverse_from=1,
+            packed_from=1,
+        )
+
+
+def packed_component(n: int = 30):
+    from gpytorch.kernels import RBFKernel
+
+    g = torch.Generator().manual_seed(n)
+    X = torch.rand(n + 20, 2, generator=g, dtype=torch.float64)
+    Y = X.sum(-1).sin()
+    kernel = RBFKernel().double()
+    gp = ExactGPComponent(kernel, X[:n], Y[:n], noise=1e-2, inverse_from=1, packed_from=1)
+    assert gp.keeps_packed
+    return gp, X, Y
+
+
+def test_the_packed_product_is_differentiable_twice():
+    gp = packed_component()[0]
+    K = torch.rand(30, 3, dtype=torch.float64, requires_grad=True)
+
+    def product(K):
+        return gp._inverse_times(K)
+
+    assert torch.autograd.gradcheck(product, (K,))
+    assert torch.autograd.gradgradcheck(product, (K,))
+
+
+def test_a_graph_saved_before_the_inverse_changes_refuses_its_backward():
+    gp, X, Y = packed_component()
+    Xq = torch.rand(4, 2, dtype=torch.float64, requires_grad=True)
+    var = gp.predict(Xq)[1]
+    for i in range(30, 30 + gp._PENDING):  # enough appends to add the kept terms in
+        gp.append(X[i : i + 1], Y[i : i + 1])
+    with pytest.raises(RuntimeError, match="modified by an inplace operation"):
+        var.sum().backward()

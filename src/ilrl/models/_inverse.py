@@ -110,7 +110,7 @@ class PackedInverse:
         return torch.from_numpy(_packed.full_rows(self._rows(n), n, 0, n))
 
     def times(self, n: int, K: Tensor) -> Tensor:
-        return _PackedTimes.apply(self._rows(n), K)
+        return _PackedTimes.apply(self.buffer[: _packed.offset(n)], K)
 
     def diagonal(self, n: int) -> Tensor:
         return torch.from_numpy(_packed.diagonal(self._rows(n), n))
@@ -123,6 +123,9 @@ class PackedInverse:
         for start in range(0, n, 512):
             block = E[start : start + 512] @ E[: start + 512].mT
             _packed.add_lower(rows, start, block.numpy())
+        # Written through NumPy: an in-place no-op through torch moves the buffer's
+        # version, so that a graph saved before refuses its backward, as the square's does.
+        self.buffer[:0].add_(0.0)
 
     def append_row(self, n: int, row: Tensor, corner: Tensor) -> None:
         at = _packed.offset(n)
@@ -136,14 +139,14 @@ class PackedInverse:
 
 class _PackedTimes(torch.autograd.Function):
     # W K for the packed symmetric W (a constant) and K (n x m): W^T = W, so the
-    # gradient towards K is W times the output's.
+    # gradient towards K is W times the output's (itself differentiable).
     @staticmethod
-    def forward(ctx, packed: np.ndarray, K: Tensor) -> Tensor:
-        ctx.packed = packed
-        out = _packed.symmetric_times(packed, K.shape[0], K.detach().numpy())
+    def forward(ctx, packed: Tensor, K: Tensor) -> Tensor:
+        ctx.save_for_backward(packed)
+        out = _packed.symmetric_times(packed.numpy(), K.shape[0], K.detach().numpy())
         return torch.from_numpy(out).to(K)
 
     @staticmethod
     def backward(ctx, grad: Tensor) -> tuple[None, Tensor]:
-        out = _packed.symmetric_times(ctx.packed, grad.shape[0], grad.numpy())
-        return None, torch.from_numpy(out).to(grad)
+        (packed,) = ctx.saved_tensors
+        return None, _PackedTimes.apply(packed, grad)

@@ -24,6 +24,7 @@ __all__ = [
     "factor_inverse_in_place",
     "full_rows",
     "grouped_products",
+    "mirror_upper",
     "offset",
     "pack_in_place",
     "symmetric_times",
@@ -80,12 +81,29 @@ def factor_inverse_in_place(square: np.ndarray) -> int:
     factor = lapack.get_lapack_funcs("potrf", (fortran,))
     invert = lapack.get_lapack_funcs("potri", (fortran,))
     c, info = factor(fortran, lower=0, clean=0, overwrite_a=1)
+    if info < 0:  # pragma: no cover - the arguments are ours
+        raise RuntimeError(f"LAPACK potrf refused argument {-info}")
     if info != 0:
         return int(info)
     if not np.shares_memory(c, square):  # pragma: no cover - LAPACK's wrappers copy no F-array
         raise RuntimeError("LAPACK copied the covariance: it must be float C-contiguous")
     _, info = invert(c, lower=0, overwrite_c=1)
     return int(info)
+
+
+@nb.njit(cache=True, nogil=True)
+def _mirror_upper(A, tile):  # pragma: no cover - compiled
+    n = A.shape[0]
+    for it in range(0, n, tile):
+        for jt in range(0, it + 1, tile):
+            for i in range(it, min(it + tile, n)):
+                for j in range(jt, min(jt + tile, i)):
+                    A[i, j] = A[j, i]
+
+
+def mirror_upper(square: np.ndarray) -> None:
+    """Copy the strict upper triangle of a square array onto its lower one, in place."""
+    _mirror_upper(square, _TILE)
 
 
 def symmetric_times(packed: np.ndarray, n: int, X: np.ndarray) -> np.ndarray:
@@ -185,14 +203,15 @@ def grouped_products(
     and half the diagonal terms, and ``M = T + T^T``.
 
     Args:
-        packed: The packed triangle (float64).
+        packed: The packed triangle.
         n: The rows of ``W``.
         r: ``n`` float64 weights.
         inv: ``n`` int64 group indices in ``[0, groups)``.
         groups: ``U``.
 
     Returns:
-        The symmetric ``U x U`` float64 array ``M``.
+        The symmetric ``U x U`` float64 array ``M`` (summed in float64 whatever
+        the triangle's float type).
     """
     inv = np.ascontiguousarray(inv[:n])
     order = np.argsort(inv, kind="stable")

@@ -55,7 +55,7 @@ import torch
 from gpytorch.kernels import Kernel
 from linear_operator import settings as linalg_settings
 from linear_operator.utils.cholesky import psd_safe_cholesky
-from linear_operator.utils.errors import NotPSDError
+from linear_operator.utils.errors import NanError, NotPSDError
 from linear_operator.utils.warnings import NumericalWarning
 from torch import Tensor
 from torch.nn import Module
@@ -101,7 +101,8 @@ class ExactGPComponent(Module):
         inverse_from: Keep the inverse instead of the Cholesky factor from
             this many training points on (``None``: never).
         packed_from: Keep the inverse as its packed lower triangle from this
-            many training points on (``None``: never).
+            many training points on, once the inverse is kept (so from
+            ``max(inverse_from, packed_from)``; ``None``: never).
         local_from: Predict with local GPs from this many training points on
             (``None``: never); needs ``local_key`` and ``local_scores``.
         neighbours: The training points each local GP conditions on.
@@ -288,6 +289,8 @@ class ExactGPComponent(Module):
             else:
                 block = self.covar_module(rows, X).to_dense()
             square[start : start + 1024] = block.numpy()
+        if not np.isfinite(square).all():
+            raise NanError("the training covariance has non-finite entries")
         diagonal = np.diagonal(square).copy() + float(self.noise)
         # psd_safe_cholesky's jitter schedule, in place.
         tries = _JITTER_TRIES
@@ -303,8 +306,7 @@ class ExactGPComponent(Module):
                     f"added to its diagonal; use a larger noise"
                 )
             # The strict upper triangle still holds the covariance: restore the lower.
-            lower = np.tril_indices(n, -1)
-            square[lower] = square.T[lower]
+            _packed.mirror_upper(square)
             jitter = linalg_settings.cholesky_jitter.value(X.dtype) * 10.0**attempt
             warnings.warn(
                 f"the training covariance is nearly singular (duplicate or almost identical "
