@@ -176,16 +176,17 @@ def test_a_component_packed_on_the_way_and_grown_equals_the_factor():
 def test_the_dense_group_products_equal_brute_force_in_their_order():
     rng = np.random.default_rng(3)
     A = rng.standard_normal((300, 300))
-    A = A + A.T  # only the leading 257 x 257 block is read
+    A = A + A.T  # only the leading 257 x 257 block is read, and its lower triangle
+    A[np.triu_indices(300, 1)] = np.nan
     r, inv = rng.random(257), rng.integers(0, 7, 257)
-    T = np.zeros((7, 257))
-    for i in range(257):
-        T[inv[i]] += r[i] * A[i, :257]
-    expected = np.zeros((7, 7))
-    for j in range(257):
-        expected[:, inv[j]] += r[j] * T[:, j]
+    T = np.zeros((7, 7))
+    for h in range(7):
+        for i in np.nonzero(inv == h)[0]:
+            for j in range(i):
+                T[h, inv[j]] += r[i] * r[j] * A[i, j]
+            T[h, h] += 0.5 * r[i] * r[i] * A[i, i]
     # The same sums in the same order: equal bit for bit.
-    assert np.array_equal(dense_grouped_products(A, 257, r, inv, 7), expected)
+    assert np.array_equal(dense_grouped_products(A, 257, r, inv, 7), T + T.T)
 
 
 @pytest.mark.parametrize("n", [0, 1, 2, 33, 100])

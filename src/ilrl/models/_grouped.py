@@ -4,10 +4,12 @@ The inverse-mode variance of :class:`~ilrl.models.gp.ExactGPComponent` needs
 ``M = P^T D_r A D_r P`` for the ``n x n`` inverse ``A``, a weight ``r_i`` and
 a group ``inv_i`` per row (``P`` the ``n x U`` indicator). Through PyTorch
 that is a sparse-dense product several times slower than one pass over ``A``,
-and it materialises the ``U x n`` intermediate ``P^T D_r A``. Here each thread
-owns whole groups ``h`` of columns of ``M`` and reads their rows of ``A``
-(contiguous: ``A`` is symmetric), summing each row into a ``U``-vector by group
-and that vector into its column of ``M``: no atomics, no intermediate.
+and it materialises the ``U x n`` intermediate ``P^T D_r A``. Here one pass
+reads the lower triangle only (``A`` is symmetric): ``T[g_i, g_j]`` sums
+``r_i r_j A_ij`` over ``j < i`` and half the diagonal terms, and
+``M = T + T^T``. Each thread owns whole groups ``h`` (the rows ``T[h]``), so
+no two threads write one entry and every sum runs in one order whatever the
+number of threads.
 """
 
 from __future__ import annotations
@@ -19,44 +21,40 @@ __all__ = ["grouped_products"]
 
 
 @nb.njit(cache=True, nogil=True, parallel=True)
-def _grouped_products(A, n, r, inv, order, starts, out):  # pragma: no cover - compiled
-    U = out.shape[0]
-    for h in nb.prange(U):
-        acc = np.zeros(U)
-        column = np.empty(U)
+def _grouped_products(A, r, inv, order, starts, T):  # pragma: no cover - compiled
+    for h in nb.prange(T.shape[0]):
+        row = T[h]
         for t in range(starts[h], starts[h + 1]):
-            j = order[t]
-            column[:] = 0.0
-            for i in range(n):  # row j of the symmetric A is its column j
-                column[inv[i]] += r[i] * A[j, i]
-            rj = r[j]
-            for g in range(U):
-                acc[g] += rj * column[g]
-        for g in range(U):
-            out[g, h] = acc[g]
+            i = order[t]
+            ri = r[i]
+            Ai = A[i]
+            for j in range(i):
+                row[inv[j]] += ri * r[j] * Ai[j]
+            row[h] += 0.5 * ri * ri * Ai[i]
 
 
 def grouped_products(
     A: np.ndarray, n: int, r: np.ndarray, inv: np.ndarray, groups: int
 ) -> np.ndarray:
-    """``M = P^T D_r A D_r P`` for a symmetric ``A``, without the ``U x n`` intermediate.
+    """``M = P^T D_r A D_r P`` for a symmetric ``A``, from its lower triangle.
 
-    ``M[g, h] = sum_{j: inv_j = h} r_j T[g, j]`` with
-    ``T[g, j] = sum_{i: inv_i = g} r_i A[i, j]``, each sum over ascending rows.
+    ``M = T + T^T`` with ``T[h, g] = sum_{i: inv_i = h} sum_{j < i: inv_j = g}
+    r_i r_j A[i, j]``, plus ``r_i^2 A[i, i] / 2`` at ``T[h, h]``; the rows ``i``
+    of a group in ascending order, then the columns ``j``.
 
     Args:
-        A: A C-contiguous float64 array whose leading ``n x n`` block is symmetric.
+        A: A float array whose leading ``n x n`` block is symmetric (rows contiguous).
         n: The size of the block.
         r: ``n`` float64 weights.
         inv: ``n`` int64 group indices in ``[0, groups)``.
         groups: ``U``.
 
     Returns:
-        The ``U x U`` float64 array ``M``.
+        The symmetric ``U x U`` float64 array ``M``.
     """
     inv = np.ascontiguousarray(inv[:n])
     order = np.argsort(inv, kind="stable")
     starts = np.searchsorted(inv[order], np.arange(groups + 1))
-    out = np.empty((groups, groups))
-    _grouped_products(A, n, np.ascontiguousarray(r), inv, order, starts, out)
-    return out
+    T = np.zeros((groups, groups))
+    _grouped_products(A, np.ascontiguousarray(r[:n]), inv, order, starts, T)
+    return T + T.T
