@@ -9,42 +9,27 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_the_decision_benchmark_runs_at_a_small_size():
+def run(script: str, *args: str) -> str:
     done = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "benchmarks" / "decision.py"),
-            "--sizes",
-            "40",
-            "--repeats",
-            "1",
-        ],
+        [sys.executable, str(ROOT / "benchmarks" / script), *args],
         capture_output=True,
         text=True,
         timeout=300,
         cwd=ROOT,
     )
     assert done.returncode == 0, done.stderr
-    rows = [line.split() for line in done.stdout.splitlines()]
+    return done.stdout
+
+
+def test_the_decision_benchmark_runs_at_a_small_size():
+    rows = [
+        line.split() for line in run("decision.py", "--sizes", "40", "--repeats", "1").splitlines()
+    ]
     # the table's row for n = 40: a median for every column
     row = next(r for r in rows if r and r[0] == "40")
     assert len(row) > 5
 
 
 def test_the_large_model_benchmark_runs_at_a_small_size():
-    done = subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "benchmarks" / "large_model.py"),
-            "--n",
-            "60",
-            "--repeats",
-            "2",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        cwd=ROOT,
-    )
-    assert done.returncode == 0, done.stderr
-    assert done.stdout.startswith("n=60: episode ") and "outcomes " in done.stdout
+    out = run("large_model.py", "--n", "60", "--repeats", "2")
+    assert out.startswith("n=60: episode ") and "outcomes " in out

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from ilrl.models import _packed
-from ilrl.models._grouped import grouped_products as dense_grouped_products
+from ilrl.models._grouped import grouped_products
 from ilrl.models.gp import ExactGPComponent
 
 
@@ -82,6 +82,13 @@ def test_full_rows_equal_the_dense_rows(n):
         assert np.array_equal(_packed.full_rows(P, i1, i0, i1), W[i0:i1, :i1])
 
 
+def test_row_starts_are_the_offsets():
+    assert (
+        _packed.row_starts(5).tolist() == [_packed.offset(i) for i in range(5)] == [0, 1, 3, 6, 10]
+    )
+    assert _packed.row_starts(0).shape == (0,)
+
+
 def test_add_lower_and_diagonal_against_dense():
     rng = np.random.default_rng(4)
     n = 50
@@ -107,7 +114,7 @@ def test_grouped_products_equal_the_dense_product(groups):
     P = np.zeros((n, groups))
     P[np.arange(n), inv] = r
     expected = P.T @ W @ P
-    got = _packed.grouped_products(packed_of(W, room=9), n, r, inv, groups)
+    got = grouped_products(packed_of(W, room=9), _packed.row_starts(n), r, inv, groups)
     assert np.array_equal(got, got.T)
     assert np.allclose(got, expected, rtol=0, atol=tol(np.float64, np.abs(W).max() * n))
 
@@ -125,7 +132,7 @@ def test_grouped_products_do_not_depend_on_the_threads():
     try:
         for threads in (1, before):
             numba.set_num_threads(threads)
-            results.append(_packed.grouped_products(P, n, r, inv, 30))
+            results.append(grouped_products(P, _packed.row_starts(n), r, inv, 30))
     finally:
         numba.set_num_threads(before)
     assert np.array_equal(results[0], results[1])
@@ -185,8 +192,12 @@ def test_the_dense_group_products_equal_brute_force_in_their_order():
             for j in range(i):
                 T[h, inv[j]] += r[i] * r[j] * A[i, j]
             T[h, h] += 0.5 * r[i] * r[i] * A[i, i]
-    # The same sums in the same order: equal bit for bit.
-    assert np.array_equal(dense_grouped_products(A, 257, r, inv, 7), T + T.T)
+    # The same sums in the same order: equal bit for bit, from the square's rows
+    # (stride 300) and from the packed triangle.
+    square_rows = np.arange(257) * 300
+    assert np.array_equal(grouped_products(A.reshape(-1), square_rows, r, inv, 7), T + T.T)
+    packed = packed_of(np.where(np.isnan(A), 0.0, A)[:257, :257])
+    assert np.array_equal(grouped_products(packed, _packed.row_starts(257), r, inv, 7), T + T.T)
 
 
 @pytest.mark.parametrize("n", [0, 1, 2, 33, 100])

@@ -55,7 +55,8 @@ class DenseInverse:
         return self.view(n).diagonal()
 
     def grouped(self, n: int, r: np.ndarray, inv: np.ndarray, groups: int) -> np.ndarray:
-        return grouped_products(self.buffer.numpy(), n, r, inv, groups)
+        rows = np.arange(n, dtype=np.int64) * self.buffer.shape[1]
+        return grouped_products(self.buffer.numpy().reshape(-1), rows, r, inv, groups)
 
     def add_outer(self, n: int, E: Tensor) -> None:
         view = self.view(n)
@@ -116,7 +117,7 @@ class PackedInverse:
         return torch.from_numpy(_packed.diagonal(self._rows(n), n))
 
     def grouped(self, n: int, r: np.ndarray, inv: np.ndarray, groups: int) -> np.ndarray:
-        return _packed.grouped_products(self._rows(n), n, r, inv, groups)
+        return grouped_products(self._rows(n), _packed.row_starts(n), r, inv, groups)
 
     def add_outer(self, n: int, E: Tensor) -> None:
         rows = self._rows(n)

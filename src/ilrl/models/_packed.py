@@ -7,8 +7,8 @@ half the memory of the square, and every pass over it (the products below)
 reads half the bytes. Appending a row writes at the end of the array, so the
 rows already stored never move.
 
-The compiled group products give each thread whole groups, so that every sum
-runs in one order whatever the number of threads.
+The group products over the triangle are :mod:`ilrl.models._grouped`'s, which
+take where each row starts.
 """
 
 from __future__ import annotations
@@ -23,10 +23,10 @@ __all__ = [
     "diagonal",
     "factor_inverse_in_place",
     "full_rows",
-    "grouped_products",
     "mirror_upper",
     "offset",
     "pack_in_place",
+    "row_starts",
     "symmetric_times",
 ]
 
@@ -36,10 +36,15 @@ def offset(i: int) -> int:
     return i * (i + 1) // 2
 
 
+def row_starts(n: int) -> np.ndarray:
+    """Where rows ``0 .. n - 1`` start, ``n`` int64."""
+    i = np.arange(n, dtype=np.int64)
+    return i * (i + 1) // 2
+
+
 def diagonal(packed: np.ndarray, n: int) -> np.ndarray:
     """The diagonal, ``n`` (a copy)."""
-    i = np.arange(n, dtype=np.int64)
-    return packed[i * (i + 3) // 2]
+    return packed[row_starts(n) + np.arange(n, dtype=np.int64)]
 
 
 @nb.njit(cache=True, nogil=True)
@@ -176,46 +181,3 @@ def _add_lower(P, i0, T):  # pragma: no cover - compiled
 def add_lower(packed: np.ndarray, i0: int, T: np.ndarray) -> None:
     """Add the lower part of ``T`` (rows ``i0 ..``, columns from 0) into the packed rows."""
     _add_lower(packed, i0, np.ascontiguousarray(T))
-
-
-@nb.njit(cache=True, nogil=True, parallel=True)
-def _grouped(P, r, inv, order, starts, T):  # pragma: no cover - compiled
-    # Each iteration owns the row T[h] of one group: no two threads write one entry,
-    # and every sum runs in the same order whatever the number of threads.
-    for h in nb.prange(T.shape[0]):
-        row = T[h]
-        for t in range(starts[h], starts[h + 1]):
-            i = order[t]
-            o = i * (i + 1) // 2
-            ri = r[i]
-            for j in range(i):
-                row[inv[j]] += ri * r[j] * P[o + j]
-            row[h] += 0.5 * ri * ri * P[o + i]
-
-
-def grouped_products(
-    packed: np.ndarray, n: int, r: np.ndarray, inv: np.ndarray, groups: int
-) -> np.ndarray:
-    """``M = P^T D_r W D_r P`` (``U x U``) for the packed ``n x n`` symmetric ``W``.
-
-    ``P`` is the ``n x U`` indicator of the groups ``inv``. Each entry of the
-    triangle is read once: ``T[g_i, g_j]`` sums ``r_i r_j W_ij`` over ``j < i``
-    and half the diagonal terms, and ``M = T + T^T``.
-
-    Args:
-        packed: The packed triangle.
-        n: The rows of ``W``.
-        r: ``n`` float64 weights.
-        inv: ``n`` int64 group indices in ``[0, groups)``.
-        groups: ``U``.
-
-    Returns:
-        The symmetric ``U x U`` float64 array ``M`` (summed in float64 whatever
-        the triangle's float type).
-    """
-    inv = np.ascontiguousarray(inv[:n])
-    order = np.argsort(inv, kind="stable")
-    starts = np.searchsorted(inv[order], np.arange(groups + 1))
-    T = np.zeros((groups, groups))
-    _grouped(packed, np.ascontiguousarray(r), inv, order, starts, T)
-    return T + T.T

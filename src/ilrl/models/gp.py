@@ -7,18 +7,18 @@ by the new rows costs ``O(n^2 k)`` and gives the same posterior to rounding
 
 From ``inverse_from`` training points on, the component keeps the inverse
 ``(K + noise I)^{-1}`` itself instead of the factor, extended by bordering
-(also ``O(n^2 k)``, in place in a buffer with spare capacity). From
-``packed_from`` points on it keeps the inverse's packed lower triangle
-(``ilrl.models._inverse``): half the memory of the square and half the
-bytes read by the passes that dominate a large model's episode, while
-products with many columns pay for unpacking. Built from scratch at that
-size, the covariance is filled, factorised, inverted and packed in one
-``n x n`` array, so that the build never holds two. That makes the
+(also ``O(n^2 k)``, in place in a buffer with spare capacity). That makes the
 variance of ``N`` queries which share one state and fall into ``U`` training
 sequence groups ``O(n^2 + N U^2)`` instead of the factor's ``O(n^2 U)``
 triangular solve, the cost that dominates a large model's episode. The
 posterior is the exact one, to rounding; the factor is the better conditioned
-of the two, so small models keep it. Each append's rank-one term of the
+of the two, so small models keep it. From ``packed_from`` points on the
+component keeps the inverse's packed lower triangle
+(``ilrl.models._inverse``): half the memory of the square and half the bytes
+read by the passes over it, while products with many columns pay for
+unpacking. Built from scratch at that size, the covariance is filled,
+factorised, inverted and packed in one ``n x n`` array, so that the build
+never holds two. Each append's rank-one term of the
 inverse is kept aside, up to ``_PENDING`` of them, and every reader adds them
 in, so an append does not rewrite all ``n^2`` entries.
 :meth:`~ilrl.models.gp.ExactGPComponent.predict_bounds` brackets the variances of queries at
