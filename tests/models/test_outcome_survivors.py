@@ -222,3 +222,22 @@ def test_posterior_signature_keeps_botorchs_defaults():
     theirs = inspect.signature(Model.posterior).parameters
     for name in ("output_indices", "observation_noise", "posterior_transform"):
         assert ours[name].default is theirs[name].default, name
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"observation_noise": True}, "observation_noise=False"),
+        ({"observation_noise": torch.ones(1, 1)}, "observation_noise=False"),
+        ({"posterior_transform": object()}, "posterior_transform=None"),
+        ({"output_indices": [1]}, r"output_indices=\[1\]"),
+    ],
+)
+def test_posterior_refuses_what_it_does_not_model(kwargs, match):
+    from botorch.exceptions.errors import UnsupportedError
+
+    m = model()
+    X = torch.zeros(1, 1, m.input_dim, dtype=m.dtype_)
+    with pytest.raises(UnsupportedError, match=match):
+        m.posterior(X, **kwargs)
+    assert m.posterior(X, output_indices=[0]).mean.shape == (1, 1, 1)

@@ -41,6 +41,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import torch
+from botorch.exceptions.errors import UnsupportedError
 from botorch.models.model import Model
 from torch import Tensor
 
@@ -392,7 +393,23 @@ class OutcomeModel(Model):
         posterior_transform: object = None,
         **kwargs: object,
     ) -> MixturePosterior:
-        """The outcome's posterior at ``X`` (``batch x q x d``), ``batch x q x 1`` moments."""
+        """The outcome's posterior at ``X`` (``batch x q x d``), ``batch x q x 1`` moments.
+
+        The posterior of the outcome itself: each GP's noise is fitted per group
+        and an untried row has none, so ``observation_noise`` is refused, as are
+        ``output_indices`` other than ``[0]`` and a ``posterior_transform``.
+        """
+        if observation_noise is not False:
+            raise UnsupportedError(
+                "OutcomeModel.posterior gives the outcome without observation noise; "
+                "pass observation_noise=False"
+            )
+        if posterior_transform is not None:
+            raise UnsupportedError("OutcomeModel has one output; pass posterior_transform=None")
+        if output_indices not in (None, [0]):
+            raise UnsupportedError(
+                f"OutcomeModel has one output; got output_indices={output_indices}"
+            )
         if X.dim() < 2 or X.shape[-1] != self.input_dim:
             raise ValueError(f"X must be ... x q x {self.input_dim}, got {tuple(X.shape)}")
         mean, var = self.predict(X)
