@@ -201,11 +201,6 @@ def test_a_model_without_context_features_fits_one_class():
     np.testing.assert_allclose(table, expected, rtol=1e-12, atol=1e-10)
 
 
-@pytest.mark.xfail(
-    raises=RuntimeError,
-    strict=True,
-    reason="defect: group_index calls torch.unique(dim=0) on the n x 0 context of context=()",
-)
 def test_a_model_without_context_features_predicts_like_a_dense_gp():
     m = OutcomeModel(2, 1, continuous=(0, 1))
     S = np.array([[0.1, 0.2], [0.4, 0.1], [0.3, 0.7]])
@@ -338,3 +333,19 @@ def test_add_refuses_inputs_that_are_not_k_by_d_with_the_exact_message(X):
     message = f"X must be k x {D}, got {tuple(X.shape)}"
     with pytest.raises(ValueError, match=f"^{re.escape(message)}$"):
         model().add(X, torch.ones(1))
+
+
+def test_a_model_whose_groups_are_all_capped_fits_them_at_the_cautious_point():
+    m = OutcomeModel(
+        2,
+        1,
+        continuous=(0, 1),
+        lengthscale=0.25,  # not on the grid: the median while every group is capped
+        lengthscales=(0.1, 0.3, 0.7),
+        capped=(2,),
+        capped_lengthscale=0.3,
+    )
+    X = torch.tensor([[0.1, 0.2, 2.0, 1.0], [0.5, 0.5, 2.0, 1.0]], dtype=torch.float64)
+    m.add(X, torch.tensor([1.0, -1.0], dtype=torch.float64))
+    fit = m.fit_of(X[0])
+    assert (fit.lengthscale, fit.noise, m.median) == (0.3, max(m.noises), 0.25)

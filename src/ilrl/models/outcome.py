@@ -217,7 +217,10 @@ class OutcomeModel(Model):
         c = len(self.context)
         ctx, codes = flat[:, self.context], flat[:, self.state_dim :]
         # Queries come in few task classes (one, in a search): match the class first.
-        classes, inverse = torch.unique(ctx, dim=0, return_inverse=True)
+        if c:
+            classes, inverse = torch.unique(ctx, dim=0, return_inverse=True)
+        else:  # no context features: every row is of the one class
+            classes, inverse = ctx[:1], torch.zeros(flat.shape[0], dtype=torch.long)
         for j, cls in enumerate(classes):
             keys = torch.nonzero((self._key_rows[:, :c] == cls).all(-1)).reshape(-1)
             if keys.numel() == 0:
@@ -331,7 +334,12 @@ class OutcomeModel(Model):
             total = total + self._log_prior(self.lengthscale)
             median = self.lengthscales[_first_max(total)]
         self.median = median
-        prior = priors[self.lengthscales.index(median)]
+        # With no group fitted freely the median is `lengthscale`, which a custom
+        # grid need not hold.
+        if median in self.lengthscales:
+            prior = priors[self.lengthscales.index(median)]
+        else:
+            prior = self._log_prior(median)
         scores = (tables + prior.reshape(1, -1, 1)).flatten(1)
         for g, flat in zip(groups, _first_max(scores, dim=-1).tolist(), strict=True):
             i, j = divmod(flat, len(self.noises))
