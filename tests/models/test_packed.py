@@ -255,3 +255,37 @@ def test_a_graph_saved_before_the_inverse_changes_refuses_its_backward():
         gp.append(X[i : i + 1], Y[i : i + 1])
     with pytest.raises(RuntimeError, match="modified by an inplace operation"):
         var.sum().backward()
+
+
+@pytest.mark.parametrize("store", ["packed", "dense"])
+def test_add_outer_past_one_block_of_rows_equals_the_dense_sum(store):
+    # 1100 rows: three blocks of 512 rows, the last one short.
+    from ilrl.models._inverse import DenseInverse, PackedInverse
+
+    rng = np.random.default_rng(8)
+    n = 1100
+    W = rng.standard_normal((n, n))
+    W = W + W.T
+    E = torch.from_numpy(rng.standard_normal((n, 3)))
+    dense = DenseInverse(torch.from_numpy(W.copy()))
+    inverse = dense if store == "dense" else PackedInverse.from_dense(dense, n)
+    inverse.add_outer(n, E)
+    expected = W + (E @ E.mT).numpy()
+    got = inverse.dense(n).numpy()
+    assert np.allclose(np.tril(got), np.tril(expected), rtol=0, atol=1e-12)
+
+
+def test_the_inverse_of_a_square_store_is_a_copy_of_the_dense_inverse():
+    from gpytorch.kernels import RBFKernel
+
+    g = torch.Generator().manual_seed(4)
+    X = torch.rand(40, 2, generator=g, dtype=torch.float64)
+    kernel = RBFKernel().double()
+    gp = ExactGPComponent(kernel, X, X.sum(-1), noise=1e-2, inverse_from=1)
+    assert gp.keeps_inverse and not gp.keeps_packed
+    with torch.no_grad():
+        dense = torch.linalg.inv(kernel(X).to_dense() + 1e-2 * torch.eye(40, dtype=torch.float64))
+    copy = gp.inverse
+    assert torch.allclose(copy, dense, atol=1e-9 * float(dense.abs().max()), rtol=0)
+    copy.zero_()  # a copy: the component's own inverse is untouched
+    assert torch.allclose(gp.inverse, dense, atol=1e-9 * float(dense.abs().max()), rtol=0)
