@@ -155,10 +155,12 @@ def model_megabytes(model: MixtureQModel) -> float:
     total = 0
     for gp in (model.success_gp, model.failure_gp):
         if gp.is_local:
-            held = [entry[2] for entry in gp._local_memo.values()]  # the memoised factors
+            factors = [entry[2] for entry in gp._local_memo.values()]  # the memoised factors
+            total += sum(f.numel() * f.element_size() for f in factors)
+        elif gp.keeps_inverse:
+            total += gp._store.nbytes
         else:
-            held = [gp._store.buffer if gp.keeps_inverse else gp._L]
-        total += sum(h.numel() * h.element_size() for h in held)
+            total += gp._L.numel() * gp._L.element_size()
     return total / 2**20
 
 

@@ -186,12 +186,18 @@ def dense_posterior(S, y, Sq, ell, noise):
     return Ks @ np.linalg.solve(K, y), 1 - np.einsum("ij,ji->i", Ks, np.linalg.solve(K, Ks.T))
 
 
-def test_a_model_without_context_features_fits_one_class():
+def context_free_model():
+    # Two continuous features, no context: three outcomes of one sequence.
     m = OutcomeModel(2, 1, continuous=(0, 1))
     S = np.array([[0.1, 0.2], [0.4, 0.1], [0.3, 0.7]])
     y = np.array([1.0, -1.0, 1.0])
     X = torch.cat([torch.as_tensor(S), torch.full((3, 2), 1.0, dtype=torch.float64)], -1)
     m.add(X, torch.as_tensor(y))
+    return m, S, y, X
+
+
+def test_a_model_without_context_features_fits_one_class():
+    m, S, y, X = context_free_model()
     fit = m.fit_of(X[0])
     median, fits = np_fit(m, [(S, y, False)])
     assert (m.median, (fit.lengthscale, fit.noise)) == (median, fits[0])
@@ -202,11 +208,7 @@ def test_a_model_without_context_features_fits_one_class():
 
 
 def test_a_model_without_context_features_predicts_like_a_dense_gp():
-    m = OutcomeModel(2, 1, continuous=(0, 1))
-    S = np.array([[0.1, 0.2], [0.4, 0.1], [0.3, 0.7]])
-    y = np.array([1.0, -1.0, 1.0])
-    X = torch.cat([torch.as_tensor(S), torch.full((3, 2), 1.0, dtype=torch.float64)], -1)
-    m.add(X, torch.as_tensor(y))
+    m, S, y, X = context_free_model()
     fit = m.fit_of(X[0])
     mean, var = m.predict(X[:2])
     ref_mean, ref_var = dense_posterior(S, y, S[:2], fit.lengthscale, fit.noise)

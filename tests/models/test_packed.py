@@ -57,9 +57,9 @@ def packed_of(W: np.ndarray, room: int = 0) -> np.ndarray:
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
 @pytest.mark.parametrize("n", [1, 2, 70, 300])
 @pytest.mark.parametrize("m", [1, 2, 9])
-@pytest.mark.parametrize("square", [1 << 24, 300])  # one dense copy, and blocks of rows
-def test_symmetric_times_equals_the_dense_product(n, m, dtype, square, monkeypatch):
-    monkeypatch.setattr(_packed, "_SQUARE", square)
+@pytest.mark.parametrize("block", [1 << 24, 300])  # one dense copy, and blocks of rows
+def test_symmetric_times_equals_the_dense_product(n, m, dtype, block, monkeypatch):
+    monkeypatch.setattr(_packed, "_BLOCK", block)
     rng = np.random.default_rng(7 * n + m)
     W = spd(n, rng, dtype)
     W = (W + W.T) / 2

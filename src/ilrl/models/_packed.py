@@ -116,25 +116,24 @@ def symmetric_times(packed: np.ndarray, n: int, X: np.ndarray) -> np.ndarray:
 
     One column goes through BLAS's packed product (``spmv``: the packed lower
     triangle by rows is its upper one by columns). More go through BLAS's
-    dense product: on the whole square while it is small (``_SQUARE`` entries),
-    else on blocks of whole rows (:func:`full_rows`), one at a time.
+    dense product on blocks of whole rows (:func:`full_rows`) of ``_BLOCK``
+    entries at most, one at a time (one block: the whole square, while it is
+    small).
     """
     X = np.ascontiguousarray(X)
     if X.shape[1] == 1:
         spmv = blas.get_blas_funcs("spmv", (packed, X))
         return spmv(n, 1.0, packed, X[:, 0], lower=0)[:, None]
-    if n * n <= _SQUARE:
-        return full_rows(packed, n, 0, n) @ X
     out = np.empty((n, X.shape[1]), dtype=np.result_type(packed, X))
-    block = max(1, _SQUARE // 16 // n)
+    block = max(1, _BLOCK // max(n, 1))
     for i0 in range(0, n, block):
         i1 = min(i0 + block, n)
         out[i0:i1] = full_rows(packed, n, i0, i1) @ X
     return out
 
 
-#: The entries of the dense copies in :func:`symmetric_times` (128 MB in float64).
-_SQUARE = 1 << 24
+#: The entries of a block of rows in :func:`symmetric_times` (128 MB in float64).
+_BLOCK = 1 << 24
 
 
 @nb.njit(cache=True, nogil=True)

@@ -293,14 +293,13 @@ class ExactGPComponent(Module):
             raise NanError("the training covariance has non-finite entries")
         diagonal = np.diagonal(square).copy() + float(self.noise)
         # psd_safe_cholesky's jitter schedule, in place.
-        tries = _JITTER_TRIES
         jitter = 0.0
-        for attempt in range(tries + 1):
+        for attempt in range(_JITTER_TRIES + 1):
             np.fill_diagonal(square, diagonal + jitter)
             info = _packed.factor_inverse_in_place(square)
             if info == 0:
                 break
-            if attempt == tries:
+            if attempt == _JITTER_TRIES:
                 raise NotPSDError(
                     f"the training covariance is not positive definite even with {jitter:.1e} "
                     f"added to its diagonal; use a larger noise"
