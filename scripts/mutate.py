@@ -152,6 +152,7 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
             "tests/experiments/test_run.py",
             "tests/experiments/test_run_disk_full.py",
             "tests/experiments/test_run_stored_checks.py",
+            "tests/experiments/test_run_parts.py",
             "tests/experiments/test_durable_answers.py",
         ],
     ),
