@@ -18,6 +18,7 @@ from ilrl.experiments.run import (
     RunError,
     Terminated,
     _crash_message,
+    _nothing_to_resume,
     _Progress,
     _Signals,
     _web_teacher,
@@ -48,14 +49,18 @@ def test_a_task_without_a_view_gets_the_generic_console_with_the_runs_segmenter_
 ):
     history = (SimpleNamespace(corrects=None),)
     address = tmp_path / "console.json"
-    req = request(options={"port": 0, "host": "127.0.0.1"}, history=history, address=address)
+    env = object()
+    options = {"port": 0, "host": "localhost"}
+    req = request(env=env, options=options, history=history, address=address)
     teacher = _web_teacher(SimpleNamespace(view=None), req)
     try:
+        assert teacher.env is env
         assert type(teacher.view) is GenericView
         assert teacher.view.segmenter is req.segmenter and teacher.view.seed == 7
         assert teacher.output is req.output
         assert teacher.episodes == list(history)
-        assert teacher.server.host == "127.0.0.1" and teacher.server.port > 0
+        # the options reach the console: the host asked for, a free port (not the default 8000)
+        assert teacher.server.host == "localhost" and teacher.server.port not in (0, 8000)
         # the address file keeps the port and token the console listens with
         kept = json.loads(address.read_text(encoding="utf-8"))
         assert kept == {"port": teacher.server.port, "token": teacher.server.token}
@@ -145,9 +150,9 @@ def test_sigterm_is_raised_while_armed_and_remembered_once_disarmed():
     with pytest.raises(Terminated):
         handler(15, None)
     # the first signal disarms: a second is only remembered, not raised mid-cleanup
-    assert not handler.armed and not handler.pending
+    assert handler.armed is False and handler.pending is False
     handler(15, None)
-    assert handler.pending and not handler.armed
+    assert handler.pending is True and handler.armed is False
 
 
 def test_a_run_crash_is_a_run_error_that_names_its_episode():
@@ -173,3 +178,18 @@ def test_the_crash_message_names_the_error_where_it_was_raised_and_what_to_do(tm
 def test_the_crash_message_of_an_error_without_text_or_traceback():
     message = _crash_message(KeyError(), 1, 0, Path("out"))
     assert message.startswith("episode 1 crashed: KeyError: . The 0 committed episodes")
+
+
+def test_nothing_to_resume_names_the_missing_store_and_a_missing_folder(tmp_path: Path):
+    with pytest.raises(RunError) as info:
+        _nothing_to_resume(tmp_path)
+    assert str(info.value) == (
+        f"nothing to resume: {tmp_path} holds no experience.sqlite; start the run without --resume"
+    )
+    missing = tmp_path / "nowhere"
+    with pytest.raises(RunError) as info:
+        _nothing_to_resume(missing)
+    assert str(info.value) == (
+        f"nothing to resume: {missing} holds no experience.sqlite ({missing} does not exist); "
+        f"start the run without --resume"
+    )
