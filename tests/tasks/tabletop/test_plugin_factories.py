@@ -105,3 +105,56 @@ def test_figures_and_policy_map_are_the_tabletops():
         plugin.policy_map(None, _Table(3), [], None, [1], grid=1)
     with pytest.raises(ValueError, match="1 to 2 boxes in this run, got 3"):
         plugin.policy_map(None, _Table(2), [], None, [1], n_boxes=3)
+
+
+def _own_library():
+    from ilrl.tasks.tabletop import PrimitiveLibrary
+
+    return PrimitiveLibrary.default().replace(tempo=2.0)  # not the shared default
+
+
+def _free_port():
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_each_factory_passes_its_own_library_not_the_default():
+    own = _own_library()
+    assert plugin.make_view(own, 2).library is own
+    terminal = plugin.make_teacher(TeacherRequest("terminal", None, own, seed=1))
+    assert terminal.library is own and terminal.view.library is own
+
+
+def test_the_web_teacher_gets_the_env_library_and_port_asked_for():
+    pytest.importorskip("ilrl.web")
+    from types import SimpleNamespace
+
+    from ilrl.tasks.tabletop.synthetic import SymbolicTabletop
+
+    own, env, port = _own_library(), SymbolicTabletop(seed=0), _free_port()
+    with pytest.raises(ValueError) as info:
+        plugin.make_teacher(
+            TeacherRequest("web", env, own, seed=0, options={"size": 1, "port": 0, "colour": 2})
+        )
+    assert str(info.value) == "the web teacher takes host and port, not colour, size"
+    # A request without an address (any object with the request's other fields)
+    # keeps the console's port and token nowhere.
+    request = SimpleNamespace(
+        kind="web",
+        env=env,
+        segmenter=own,
+        seed=6,
+        output=io.StringIO(),
+        history=(),
+        options={"host": "127.0.0.1", "port": port},
+    )
+    teacher = plugin.make_teacher(request)
+    try:
+        assert teacher.env is env
+        assert teacher.view.library is own and teacher.view.seed == 6
+        assert teacher.server.port == port
+    finally:
+        teacher.close()
