@@ -15,7 +15,10 @@ crashes, over all mutants) and lists the survivors.
     python scripts/mutate.py --show ilrl.decision.x_decide__mutmut_3  # one mutant's diff
     python scripts/mutate.py models --max-children 2                   # two mutants at a time
     python scripts/mutate.py models --mutants 'ilrl.models.gp.*'       # re-test some mutants
+    python scripts/mutate.py models --suspicious                       # re-test the suspicious
 
+``--suspicious`` re-tests the mutants whose last verdict is "suspicious" (one
+module at a time; see :data:`SPAWNED` for why a forked run gave many).
 ``--mutants`` takes mutmut's names or shell patterns (one module at a time):
 mutmut re-tests the matching mutants whatever their last verdict, e.g. the
 survivors after a new test. The score it prints afterwards may count only
@@ -199,6 +202,16 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
 }
 
 
+#: Modules whose mutants each run in a fresh interpreter (mutmut's "spawn"), not in
+#: a fork of mutmut's own process, which has imported torch and numba. Forked, a
+#: mutant of these modules whose test fails is often reported killed by SIGTERM
+#: (exit -15, "suspicious") instead of failed: 204 of the 370 mutants of `decision`
+#: on 2026-12-25, while the same mutants, spawned, fail their tests (exit 1).
+#: Spawning costs about 5 s of imports per mutant; the other modules' tests fork
+#: cleanly and keep the default.
+SPAWNED = {"kernels", "models", "acquisition", "decision", "learner", "extensions"}
+
+
 def _toml_list(items: list[str]) -> str:
     return "[" + ", ".join(json.dumps(i) for i in items) + "]"
 
@@ -224,6 +237,8 @@ pytest_add_cli_args_test_selection = {_toml_list(tests)}
 pytest_add_cli_args = ["-p", "no:randomly", "-p", "no:cacheprovider", "-q"]
 use_git_change_detection = false
 """
+    if module in SPAWNED:
+        pyproject += 'process_isolation = "spawn"\n'
     (work / "pyproject.toml").write_text(pyproject)
     return work
 
@@ -255,6 +270,9 @@ def results(module: str) -> dict:
     ]
     stats["no_tests"] = [
         line.split(":")[0].strip() for line in listing.splitlines() if "no tests" in line
+    ]
+    stats["suspicious"] = [
+        line.split(":")[0].strip() for line in listing.splitlines() if "suspicious" in line
     ]
     tested = stats["total"] - stats.get("skipped", 0)
     # A mutant whose tests time out or crash the interpreter (a segfault: e.g. a
@@ -297,6 +315,11 @@ def main(argv: list[str] | None = None) -> int:
         default=[],
         help="re-test only these mutants (names or shell patterns; one module)",
     )
+    parser.add_argument(
+        "--suspicious",
+        action="store_true",
+        help="re-test only the mutants whose last verdict is suspicious (one module)",
+    )
     parser.add_argument("--results", action="store_true", help="report only, run nothing")
     parser.add_argument("--show", metavar="MUTANT", help="print one mutant's diff")
     args = parser.parse_args(argv)
@@ -306,16 +329,27 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"unknown module(s) {unknown}; choose from {list(MODULES)}")
     if args.max_children < 1:
         parser.error(f"--max-children must be at least 1, got {args.max_children}")
-    if args.mutants and len(modules) != 1:
-        parser.error(f"--mutants needs exactly one module, got {args.modules or 'all'}")
+    if (args.mutants or args.suspicious) and len(modules) != 1:
+        parser.error(
+            f"--mutants and --suspicious need exactly one module, got {args.modules or 'all'}"
+        )
+    if args.mutants and args.suspicious:
+        parser.error("give --mutants or --suspicious, not both")
     if args.show:
         return mutmut(WORK / _module_of(args.show), "show", args.show).returncode
     summary = {}
     for module in modules:
         if not args.results:
+            chosen = args.mutants
+            if args.suspicious:
+                chosen = results(module)["suspicious"]
+                if not chosen:
+                    print(f"== {module}: no suspicious mutant to re-test", flush=True)
+                    summary[module] = results(module)
+                    continue
             work = prepare(module)
             print(f"== {module}: mutmut run in {work.relative_to(ROOT)}", flush=True)
-            mutmut(work, "run", "--max-children", str(args.max_children), *args.mutants)
+            mutmut(work, "run", "--max-children", str(args.max_children), *chosen)
         stats = results(module)
         summary[module] = stats
     print()

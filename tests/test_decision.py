@@ -263,3 +263,21 @@ def test_decide_in_float32():
     from ilrl.decision import best_known_sequence
 
     assert best_known_sequence(model, SPACE, state, X) == PUSH
+
+
+def test_known_sequence_means_are_each_distinct_sequence_in_first_seen_order_at_the_state():
+    third = SPACE.parse("grasp:c lift:a")
+    seqs = [PUSH, LIFT, PUSH, third, LIFT]
+    X = inputs([[0.1, 0.2], [0.3, 0.4], [0.5, 0.6], [0.7, 0.8], [0.9, 0.1]], seqs)
+    Y = torch.tensor([[0.9], [0.7], [0.8], [0.6], [-1.0]], dtype=torch.float64)
+    model = model_of(X, Y)
+    state = torch.tensor([0.45, 0.55], dtype=torch.float64)
+    found, means = decision_module.known_sequence_means(model, SPACE, state, X)
+    assert found == [PUSH, LIFT, third]
+    # each mean is the model's posterior at (state, sequence), asked one at a time
+    for seq, mean in zip(found, means, strict=True):
+        x = torch.cat([state, SPACE.encode([seq])[0]])[None, None]
+        with torch.no_grad():
+            alone = model.posterior(x).mean.reshape(())
+        assert float(mean) == pytest.approx(float(alone), rel=1e-12, abs=1e-14)
+    assert means.shape == (3,) and not means.requires_grad
