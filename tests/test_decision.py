@@ -281,3 +281,34 @@ def test_known_sequence_means_are_each_distinct_sequence_in_first_seen_order_at_
             alone = model.posterior(x).mean.reshape(())
         assert float(mean) == pytest.approx(float(alone), rel=1e-12, abs=1e-14)
     assert means.shape == (3,) and not means.requires_grad
+
+
+def test_a_sequence_first_seen_after_many_rows_keeps_its_own_first_row():
+    # More rows than the encoding is wide (2 * max_length = 8): a new sequence at row 10.
+    seqs = [PUSH] * 10 + [LIFT, PUSH]
+    X = inputs([[0.05 * i, 0.5] for i in range(12)], seqs)
+    Y = torch.full((12, 1), 0.8, dtype=torch.float64)
+    state = torch.tensor([0.3, 0.5], dtype=torch.float64)
+    found, means = decision_module.known_sequence_means(model_of(X, Y), SPACE, state, X)
+    assert found == [PUSH, LIFT] and means.shape == (2,)
+
+
+def test_the_distinct_codes_take_the_states_dtype():
+    X = inputs([[0.1, 0.2], [0.3, 0.4]], [PUSH, LIFT])
+    codes = decision_module._distinct_codes(X, torch.tensor([0.5, 0.5], dtype=torch.float32))
+    assert codes.dtype == torch.float32
+    assert torch.equal(codes, X[:, 2:].to(torch.float32))
+
+
+def test_best_known_sequence_asks_a_models_own_argmax_with_every_distinct_sequence():
+    third = SPACE.parse("grasp:c lift:a")
+    X = inputs([[0.1, 0.2], [0.3, 0.4], [0.5, 0.6], [0.7, 0.8]], [PUSH, LIFT, PUSH, third])
+    model = model_of(X, torch.tensor([[0.9], [0.7], [0.8], [0.6]], dtype=torch.float64))
+    state = torch.tensor([0.45, 0.55], dtype=torch.float64)
+    asked = []
+    # an argmax that names the last candidate, whatever the means say
+    model.mean_argmax = lambda Xq: asked.append(Xq) or Xq.shape[0] - 1
+    assert decision_module.best_known_sequence(model, SPACE, state, X) == third
+    (Xq,) = asked
+    assert torch.equal(Xq[:, :2], state.expand(3, -1))
+    assert torch.equal(Xq[:, 2:], SPACE.encode([PUSH, LIFT, third]).to(Xq))
