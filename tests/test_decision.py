@@ -4,6 +4,7 @@ import functools
 
 import pytest
 import torch
+from botorch.models.model import Model
 
 from _numerics import EPS64, mean_rounding
 from ilrl import decision as decision_module
@@ -312,3 +313,35 @@ def test_best_known_sequence_asks_a_models_own_argmax_with_every_distinct_sequen
     (Xq,) = asked
     assert torch.equal(Xq[:, :2], state.expand(3, -1))
     assert torch.equal(Xq[:, 2:], SPACE.encode([PUSH, LIFT, third]).to(Xq))
+
+
+class _MeansOnly(Model):
+    """A value model with a posterior and nothing else (no argmax of its own)."""
+
+    def __init__(self, inner: MixtureQModel) -> None:
+        super().__init__()
+        self.inner = inner
+
+    @property
+    def num_outputs(self) -> int:
+        return 1
+
+    def posterior(self, X, **kwargs):
+        return self.inner.posterior(X, **kwargs)
+
+
+def test_best_known_sequence_of_a_model_without_its_own_argmax_is_the_best_mean_one_by_one():
+    third = SPACE.parse("grasp:c lift:a")
+    seqs = [PUSH, LIFT, third, LIFT]
+    X = inputs([[0.1, 0.2], [0.6, 0.5], [0.2, 0.9], [0.5, 0.6]], seqs)
+    model = model_of(X, torch.tensor([[0.6], [0.95], [0.7], [0.9]], dtype=torch.float64))
+    state = torch.tensor([0.55, 0.55], dtype=torch.float64)
+    means = []
+    for seq in (PUSH, LIFT, third):
+        x = torch.cat([state, SPACE.encode([seq])[0]])[None, None]
+        with torch.no_grad():
+            means.append(float(model.posterior(x).mean))
+    best = (PUSH, LIFT, third)[max(range(3), key=means.__getitem__)]
+    assert best != PUSH  # not the first: the argmax is needed
+    assert decision_module.best_known_sequence(_MeansOnly(model), SPACE, state, X) == best
+    assert decision_module.best_known_sequence(model, SPACE, state, X) == best
