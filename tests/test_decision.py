@@ -345,3 +345,65 @@ def test_best_known_sequence_of_a_model_without_its_own_argmax_is_the_best_mean_
     assert best != PUSH  # not the first: the argmax is needed
     assert decision_module.best_known_sequence(_MeansOnly(model), SPACE, state, X) == best
     assert decision_module.best_known_sequence(model, SPACE, state, X) == best
+
+
+def _many_positives(n=80, seed=3):
+    g = torch.Generator().manual_seed(seed)
+    seqs = [(PUSH, LIFT, SPACE.parse("grasp:c lift:a"))[i % 3] for i in range(n)]
+    X = inputs(torch.rand(n, 2, generator=g, dtype=torch.float64), seqs)
+    Y = 0.5 + 0.4 * torch.rand(n, 1, generator=g, dtype=torch.float64)
+    return model_of(X, Y)
+
+
+class _BoundOnly(Model):
+    """The mixture's bound and success GP, but no means at the positives of its own."""
+
+    def __init__(self, inner: MixtureQModel) -> None:
+        super().__init__()
+        self.inner = inner
+        self.success_gp = inner.success_gp
+
+    @property
+    def num_outputs(self) -> int:
+        return 1
+
+    def positive_mean_upper_bound(self):
+        return self.inner.positive_mean_upper_bound()
+
+    def posterior(self, X, **kwargs):
+        return self.inner.posterior(X, **kwargs)
+
+
+def test_the_pruned_argmin_asks_the_models_means_at_positives_by_chunks():
+    model = _many_positives()
+    positives = model.success_gp.train_X
+    state = torch.tensor([0.4, 0.6], dtype=torch.float64)
+    asked = []
+    own = model.positive_posterior_mean
+
+    def recorded(index):
+        asked.append(index.clone())
+        return own(index)
+
+    model.positive_posterior_mean = recorded
+    index, score = decision_module._best_score(
+        model, positives, state, state_dim=2, alpha=1.0, q_max=1.0, state_weights=None
+    )
+    scores = decision_scores(model, positives, state, state_dim=2, alpha=1.0)
+    assert index == int(scores.argmin())
+    assert score == pytest.approx(float(scores.min()), rel=1e-12, abs=1e-12)
+    # chunks of at most 64 distinct positives, each asked by index
+    assert asked and all(0 < a.numel() <= 64 for a in asked)
+    seen = torch.cat(asked)
+    assert seen.unique().numel() == seen.numel() and int(seen.max()) < positives.shape[0]
+
+
+def test_the_pruned_argmin_of_a_model_without_means_at_positives_uses_its_posterior():
+    model = _many_positives()
+    positives = model.success_gp.train_X
+    state = torch.tensor([0.4, 0.6], dtype=torch.float64)
+    kw = dict(state_dim=2, alpha=1.0, q_max=1.0, state_weights=None)
+    index, score = decision_module._best_score(_BoundOnly(model), positives, state, **kw)
+    scores = decision_scores(model, positives, state, state_dim=2, alpha=1.0)
+    assert index == int(scores.argmin())
+    assert score == pytest.approx(float(scores.min()), rel=1e-12, abs=1e-12)
