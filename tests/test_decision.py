@@ -407,3 +407,20 @@ def test_the_pruned_argmin_of_a_model_without_means_at_positives_uses_its_poster
     scores = decision_scores(model, positives, state, state_dim=2, alpha=1.0)
     assert index == int(scores.argmin())
     assert score == pytest.approx(float(scores.min()), rel=1e-12, abs=1e-12)
+
+
+def test_state_weights_may_be_given_per_positive():
+    X = inputs([[0.1, 0.2], [0.6, 0.5], [0.2, 0.9]], [PUSH, LIFT, PUSH])
+    model = model_of(X, torch.tensor([[0.6], [0.95], [0.7]], dtype=torch.float64))
+    state = torch.tensor([0.55, 0.55], dtype=torch.float64)
+    plain = decide(model, SPACE, state, X)
+    # one row of weights per positive (3 rows, not the encoding's 10 columns)
+    ones = decide(model, SPACE, state, X, state_weights=torch.ones(3, 2, dtype=torch.float64))
+    assert (ones.kind, ones.example_index, ones.score) == (
+        plain.kind,
+        plain.example_index,
+        pytest.approx(plain.score, rel=1e-12, abs=1e-12),
+    )
+    far = torch.tensor([[1.0, 1.0], [50.0, 50.0], [1.0, 1.0]], dtype=torch.float64)
+    weighted = decide(model, SPACE, state, X, state_weights=far)
+    assert weighted.example_index != 1  # the second positive is now far away
