@@ -17,8 +17,9 @@ crashes, over all mutants) and lists the survivors.
     python scripts/mutate.py models --mutants 'ilrl.models.gp.*'       # re-test some mutants
     python scripts/mutate.py models --suspicious                       # re-test the suspicious
 
-``--suspicious`` re-tests the mutants whose last verdict is "suspicious" (one
-module at a time; see :data:`SPAWNED` for why a forked run gave many).
+``--suspicious`` re-tests the mutants whose last verdict is "suspicious", each
+in a fresh interpreter (one module at a time; see :data:`SPAWNED` for why a
+forked run gives them).
 ``--mutants`` takes mutmut's names or shell patterns (one module at a time):
 mutmut re-tests the matching mutants whatever their last verdict, e.g. the
 survivors after a new test. The score it prints afterwards may count only
@@ -207,8 +208,9 @@ MODULES: dict[str, tuple[list[str], list[str]]] = {
 #: mutant of these modules whose test fails is often reported killed by SIGTERM
 #: (exit -15, "suspicious") instead of failed: 204 of the 370 mutants of `decision`
 #: on 2026-12-25, while the same mutants, spawned, fail their tests (exit 1).
-#: Spawning costs about 5 s of imports per mutant; the other modules' tests fork
-#: cleanly and keep the default.
+#: Spawning costs about 5 s of imports per mutant. The other modules' forks end so
+#: rarely (31 of the first 1650 of `web`) that they keep the faster default, and
+#: ``--suspicious`` re-tests those spawned.
 SPAWNED = {"kernels", "models", "acquisition", "decision", "learner", "extensions"}
 
 
@@ -216,8 +218,11 @@ def _toml_list(items: list[str]) -> str:
     return "[" + ", ".join(json.dumps(i) for i in items) + "]"
 
 
-def prepare(module: str) -> Path:
-    """Refresh ``build/mutate/MODULE`` from the work tree; return it."""
+def prepare(module: str, spawn: bool = False) -> Path:
+    """Refresh ``build/mutate/MODULE`` from the work tree; return it.
+
+    ``spawn``: every mutant in a fresh interpreter, as for :data:`SPAWNED`.
+    """
     mutated, tests = MODULES[module]
     work = WORK / module
     work.mkdir(parents=True, exist_ok=True)
@@ -237,7 +242,7 @@ pytest_add_cli_args_test_selection = {_toml_list(tests)}
 pytest_add_cli_args = ["-p", "no:randomly", "-p", "no:cacheprovider", "-q"]
 use_git_change_detection = false
 """
-    if module in SPAWNED:
+    if spawn or module in SPAWNED:
         pyproject += 'process_isolation = "spawn"\n'
     (work / "pyproject.toml").write_text(pyproject)
     return work
@@ -318,7 +323,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--suspicious",
         action="store_true",
-        help="re-test only the mutants whose last verdict is suspicious (one module)",
+        help="re-test only the suspicious mutants, each spawned (one module)",
     )
     parser.add_argument("--results", action="store_true", help="report only, run nothing")
     parser.add_argument("--show", metavar="MUTANT", help="print one mutant's diff")
@@ -347,7 +352,9 @@ def main(argv: list[str] | None = None) -> int:
                     print(f"== {module}: no suspicious mutant to re-test", flush=True)
                     summary[module] = results(module)
                     continue
-            work = prepare(module)
+            # The suspicious are re-tested spawned, in every module (few, and the
+            # reason a fork ended them is the fork).
+            work = prepare(module, spawn=args.suspicious)
             print(f"== {module}: mutmut run in {work.relative_to(ROOT)}", flush=True)
             mutmut(work, "run", "--max-children", str(args.max_children), *chosen)
         stats = results(module)
