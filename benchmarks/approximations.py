@@ -162,11 +162,7 @@ def main() -> None:
     X, Y = D.experiences(space, args.n)
     exact = component(X, Y)
     Xs, Ys = exact.train_X, exact.train_Y
-    long_seq = D.ActionSequence(
-        [D.Step("grasp", "start_1"), D.Step("displace", "store_a_0")] * 2
-        + [D.Step("grasp", "start_0"), D.Step("push", "target_0")] * 2
-        + [D.Step("grasp", "store_a_0"), D.Step("displace", "target_1"), D.Step("retract", "rest")]
-    )
+    long_seq = D.long_sequence()
     states = [
         torch.rand(D.STATE_DIM, dtype=torch.float64, generator=torch.Generator().manual_seed(r))
         for r in range(args.states)

@@ -90,6 +90,15 @@ def sequence_pool(space: ActionSpace, rng: random.Random, size: int = 40) -> lis
     return pool
 
 
+def long_sequence() -> ActionSequence:
+    """The sequence whose neighbourhood the learner's search scores (1186 candidates)."""
+    return ActionSequence(
+        [Step("grasp", "start_1"), Step("displace", "store_a_0")] * 2
+        + [Step("grasp", "start_0"), Step("push", "target_0")] * 2
+        + [Step("grasp", "store_a_0"), Step("displace", "target_1"), Step("retract", "rest")]
+    )
+
+
 def experiences(space: ActionSpace, n: int, seed: int = 0) -> tuple[torch.Tensor, torch.Tensor]:
     rng = random.Random(seed)
     pool = sequence_pool(space, rng)
@@ -223,11 +232,7 @@ def bench(
     t0 = time.perf_counter()
     evidence.model.add(X[:n], torch.where(Y[:n, 0] > 0, 1.0, -1.0).to(X))
     build_evidence = time.perf_counter() - t0
-    long_seq = ActionSequence(
-        [Step("grasp", "start_1"), Step("displace", "store_a_0")] * 2
-        + [Step("grasp", "start_0"), Step("push", "target_0")] * 2
-        + [Step("grasp", "store_a_0"), Step("displace", "target_1"), Step("retract", "rest")]
-    )
+    long_seq = long_sequence()
     keys = (
         "episode",
         "unbounded",

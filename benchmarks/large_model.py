@@ -45,11 +45,7 @@ def main() -> None:
     t0 = time.perf_counter()
     model = MixtureQModel(X[:n], Y[:n], state_dim=D.STATE_DIM, max_length=12, weighting="precision")
     build, build_peak = time.perf_counter() - t0, peak_mb()
-    long_seq = D.ActionSequence(
-        [D.Step("grasp", "start_1"), D.Step("displace", "store_a_0")] * 2
-        + [D.Step("grasp", "start_0"), D.Step("push", "target_0")] * 2
-        + [D.Step("grasp", "store_a_0"), D.Step("displace", "target_1"), D.Step("retract", "rest")]
-    )
+    long_seq = D.long_sequence()
     times, outcomes = [], []
     for r in range(reps):
         state = torch.rand(

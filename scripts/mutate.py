@@ -347,10 +347,11 @@ def main(argv: list[str] | None = None) -> int:
         if not args.results:
             chosen = args.mutants
             if args.suspicious:
-                chosen = results(module)["suspicious"]
+                last = results(module)
+                chosen = last["suspicious"]
                 if not chosen:
                     print(f"== {module}: no suspicious mutant to re-test", flush=True)
-                    summary[module] = results(module)
+                    summary[module] = last
                     continue
             # The suspicious are re-tested spawned, in every module (few, and the
             # reason a fork ended them is the fork).

@@ -355,23 +355,15 @@ def _many_positives(n=80, seed=3):
     return model_of(X, Y)
 
 
-class _BoundOnly(Model):
+class _BoundOnly(_MeansOnly):
     """The mixture's bound and success GP, but no means at the positives of its own."""
 
     def __init__(self, inner: MixtureQModel) -> None:
-        super().__init__()
-        self.inner = inner
+        super().__init__(inner)
         self.success_gp = inner.success_gp
-
-    @property
-    def num_outputs(self) -> int:
-        return 1
 
     def positive_mean_upper_bound(self):
         return self.inner.positive_mean_upper_bound()
-
-    def posterior(self, X, **kwargs):
-        return self.inner.posterior(X, **kwargs)
 
 
 def test_the_pruned_argmin_asks_the_models_means_at_positives_by_chunks():

@@ -87,10 +87,6 @@ def test_a_task_with_a_view_gets_its_own_view_built_from_the_segmenter_and_seed(
         teacher.close()
 
 
-class _Ep(SimpleNamespace):
-    pass
-
-
 def episode(**kw):
     base = dict(
         asked_teacher=False,
@@ -103,7 +99,7 @@ def episode(**kw):
         success=True,
     )
     base.update(kw)
-    return _Ep(**base)
+    return SimpleNamespace(**base)
 
 
 def test_the_bar_counts_what_was_done_before_and_after_and_shows_the_mean_reward():
